@@ -3,14 +3,17 @@
   The two-joint arm of the paper's Section 4 (Yao, Chan, Wang 1994). The paper takes its
   robot from an earlier paper whose parameters we do not have; these are our choice,
   documented in the README ("The paper's arm"):
-    - the arm moves in the world x-y plane, joints turn about +z; the x-y plane is vertical
-      with y up, so gravity is (0, -9.81, 0) in both the plant and the controller model;
+    - the arm moves in the horizontal world x-y plane, joints turn about +z (the vertical
+      axis the surface turns about in Fig. 2), gravity is (0, 0, -9.81) and G(q) = 0 in the
+      plane of motion (a vertical-plane variant is a matter of the gravity parameter);
     - base (joint 1 axis) at (-0.35, 0.05, 0) so that the whole task sector of Section 4
       (r_p in [0, 0.28] m along the line through the surface's rotation axis, the world z
       axis, at phi in [pi/4, pi/2]) lies between 0.35 m and 0.57 m from the base, well
       inside the annulus 0.1 m .. 0.7 m the links reach;
-    - link 1: 0.40 m, 2.0 kg, uniform rod; link 2: 0.30 m, 1.5 kg, uniform rod;
-    - tool: a 0.25 kg probe with a wrist force/torque frame at the tip of link 2; its
+    - link 1: 0.40 m, 6.0 kg, uniform rod; link 2: 0.30 m, 4.0 kg, uniform rod (a
+      direct-drive research arm: heavy enough that the paper's gains with a 2.5 ms sample
+      keep the boundary-layer loop (eps + delta_r) / Delta discrete-time stable);
+    - tool: a 0.5 kg probe with a wrist force/torque frame at the tip of link 2; its
       origin is the contact point x(q).
   These are the nominal ("catalogue") values: the plant simulates them (optionally scaled)
   and the controller's model uses configured estimates of them.
@@ -34,13 +37,13 @@
     <child link="link1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.2832" upper="6.2832" effort="60.0" velocity="10.0"/>
+    <limit lower="-6.2832" upper="6.2832" effort="100.0" velocity="10.0"/>
   </joint>
   <link name="link1">
     <inertial>
       <origin xyz="0.20 0 0" rpy="0 0 0"/>
-      <mass value="2.0"/>
-      <inertia ixx="0.0010" ixy="0" ixz="0" iyy="0.026667" iyz="0" izz="0.026667"/>
+      <mass value="6.0"/>
+      <inertia ixx="0.0012" ixy="0" ixz="0" iyy="0.08" iyz="0" izz="0.08"/>
     </inertial>
     <visual>
       <origin xyz="0.20 0 0" rpy="0 1.5708 0"/>
@@ -54,13 +57,13 @@
     <child link="link2"/>
     <origin xyz="0.40 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.1416" upper="3.1416" effort="40.0" velocity="10.0"/>
+    <limit lower="-3.1416" upper="3.1416" effort="60.0" velocity="10.0"/>
   </joint>
   <link name="link2">
     <inertial>
       <origin xyz="0.15 0 0" rpy="0 0 0"/>
-      <mass value="1.5"/>
-      <inertia ixx="0.0006" ixy="0" ixz="0" iyy="0.01125" iyz="0" izz="0.01125"/>
+      <mass value="4.0"/>
+      <inertia ixx="0.0006" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/>
     </inertial>
     <visual>
       <origin xyz="0.15 0 0" rpy="0 1.5708 0"/>
@@ -77,8 +80,8 @@
   <link name="tool">
     <inertial>
       <origin xyz="-0.02 0 0" rpy="0 0 0"/>
-      <mass value="0.25"/>
-      <inertia ixx="0.00004" ixy="0" ixz="0" iyy="0.00004" iyz="0" izz="0.00004"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.00008" ixy="0" ixz="0" iyy="0.00008" iyz="0" izz="0.00008"/>
     </inertial>
     <visual>
       <geometry><sphere radius="0.012"/></geometry>
