@@ -133,16 +133,28 @@ class VSAController:
         N = self.surface.evaluate(x, np.zeros(self.model.d), t).N
         return np.linalg.lstsq(N, F, rcond=None)[0]
 
-    def step(self, gains: Gains, state: ControllerState, meas: Measurement) -> StepResult:
-        """One control step (module docstring). Never returns a non-finite or over-limit tau."""
+    def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
+        """A safe command when the force loop cannot run (no valid wrench): estimated
+        gravity compensation and joint damping, tau = ^G(q) - damping q', saturated. (n,) [N m]."""
+        G = self.model.dynamics(q, np.zeros(self.dims.n))[2]
+        tau = G - float(damping) * np.asarray(qd, dtype=float)
+        return np.clip(np.nan_to_num(tau), -self.effort_limits, self.effort_limits)
+
+    def step(self, gains: Gains, state: ControllerState, meas: Measurement,
+             freeze_adaptation: bool = False) -> StepResult:
+        """One control step (module docstring). Never returns a non-finite or over-limit tau.
+
+        freeze_adaptation: keep beta_hat as it is this step (e.g. when the force
+        measurement is old), the law otherwise unchanged.
+        """
         n, m = self.dims.n, self.dims.m
         try:
-            return self._step(gains, state, meas)
+            return self._step(gains, state, meas, freeze_adaptation)
         except (ValueError, np.linalg.LinAlgError) as err:
             # Singular J_q or a non-finite intermediate: hold the arm against the estimated
             # gravity and keep the estimate; the fault is reported.
-            G = self.model.dynamics(meas.q, np.zeros(n))[2] if np.all(np.isfinite(meas.q)) else np.zeros(n)
-            tau = np.clip(np.nan_to_num(G), -self.effort_limits, self.effort_limits)
+            ok = np.shape(meas.q) == (n,) and np.all(np.isfinite(meas.q))
+            tau = self.hold_torque(meas.q, np.zeros(n), 0.0) if ok else np.zeros(n)
             nan_n = np.full(n, np.nan)
             diag = Diagnostics(e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), s=nan_n, z=nan_n,
                                z_1_dot=nan_n, delta_r=nan_n, r=nan_n, r_dot=nan_n, T_r=nan_n, tau_raw=nan_n,
@@ -150,7 +162,7 @@ class VSAController:
                                contact_lost=False, fault=True, fault_reason=str(err))
             return StepResult(tau=tau, state=state, diagnostics=diag)
 
-    def _step(self, gains: Gains, state: ControllerState, meas: Measurement) -> StepResult:
+    def _step(self, gains: Gains, state: ControllerState, meas: Measurement, freeze: bool) -> StepResult:
         n, m = self.dims.n, self.dims.m
         q, qd, f_n, t = meas.q, meas.qd, np.asarray(meas.f_n, dtype=float), float(meas.t)
         for label, v, size in (('q', q, n), ('qd', qd, n), ('f_n', f_n, m)):
@@ -172,12 +184,12 @@ class VSAController:
         P = self.parameterization
         Y_1, Y_2 = P.Y_1(f_nd_dot), P.Y_2(f_nd_dot)
         beta_hat = state.beta_hat
-        if gains.adaptation == 'adaptive':
+        if gains.adaptation == 'adaptive' and not freeze:
             rate = adaptation_rate(gains.Gamma, Y_1, e_f, beta_hat, gains.sigma, gains.beta_hat_0)
             if gains.projection:
                 rate = project_rate(beta_hat, rate, gains.beta_min, gains.beta_max)
         else:
-            beta_hat = gains.beta_hat_0
+            beta_hat = gains.beta_hat_0 if gains.adaptation == 'fixed' else beta_hat
             rate = np.zeros_like(beta_hat)
 
         z = law.design_functions(Y_1, Y_2, beta_hat, gains.D_f, e_f, r_pd_dot, gains.D_p, e_p)
