@@ -1,0 +1,65 @@
+"""Unmodelled effects of the plant: the f~(t) of equation (1), and sensor errors.
+
+    M(q) q'' + C(q, q') q' + G(q) + J^T F + f~ = tau                      (1)
+    f~_i = b_i q'_i + c_i tanh(q'_i / eps_q) + a_i sin(2 pi f_i t)
+
+b [N m s/rad] viscous and c [N m] Coulomb joint friction (regularised over eps_q
+[rad/s]), a [N m] and f [Hz] a sinusoidal disturbance. Sensors read
+true + bias + std * N(0, 1) from a numpy generator seeded at every reset, so a run is
+repeatable. Pure numpy.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import NoiseConfig, WorldConfig
+
+
+def per_joint(name: str, values: tuple[float, ...], n: int) -> np.ndarray:
+    """``values`` broadcast to (n,): one value for all, or exactly n; ValueError otherwise."""
+    if len(values) == 1:
+        return np.full(n, values[0])
+    if len(values) != n:
+        raise ValueError(f'{name} must have 1 or {n} values, got {list(values)!r}')
+    return np.array(values, dtype=float)
+
+
+class JointDisturbance:
+    """f~(t, q') (n,) [N m] of (1): joint friction plus the sinusoidal disturbance."""
+
+    def __init__(self, cfg: WorldConfig, n: int) -> None:
+        self.b = per_joint('joint_viscous_friction', cfg.joint_viscous_friction, n)
+        self.c = per_joint('joint_coulomb_friction', cfg.joint_coulomb_friction, n)
+        self.eps = cfg.joint_friction_velocity_eps
+        self.a = per_joint('disturbance.amplitude', cfg.disturbance.amplitude, n)
+        self.f = per_joint('disturbance.frequency', cfg.disturbance.frequency, n)
+        self.active = bool(np.any(self.b) or np.any(self.c) or np.any(self.a))
+
+    def __call__(self, t: float, qd: np.ndarray) -> np.ndarray:
+        """f~ (n,) [N m] at time t [s] and joint velocity qd (n,) [rad/s]."""
+        return (self.b * qd + self.c * np.tanh(qd / self.eps)
+                + self.a * np.sin(2.0 * np.pi * self.f * t))
+
+
+class SensorNoise:
+    """Bias and white noise on the joint velocities (n,) and on the wrench force (3,)."""
+
+    def __init__(self, cfg: NoiseConfig, n: int) -> None:
+        self.seed = cfg.seed
+        self.qd_std = per_joint('noise.qd_std', cfg.qd_std, n)
+        self.qd_bias = per_joint('noise.qd_bias', cfg.qd_bias, n)
+        self.force_std = per_joint('noise.force_std', cfg.force_std, 3)
+        self.force_bias = per_joint('noise.force_bias', cfg.force_bias, 3)
+        self.reset()
+
+    def reset(self) -> None:
+        """Re-seed: the noise sequence starts again."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def qd(self, qd_true: np.ndarray) -> np.ndarray:
+        """Measured joint velocities (n,) [rad/s]."""
+        return qd_true + self.qd_bias + self.qd_std * self.rng.standard_normal(qd_true.shape)
+
+    def force(self, f_true: np.ndarray) -> np.ndarray:
+        """Measured force (3,) [N] in the sensor frame."""
+        return f_true + self.force_bias + self.force_std * self.rng.standard_normal(3)
