@@ -13,10 +13,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-TOL_POSITION = 1e-8
+TOL_POSITION = 1e-12
 """[m] convergence threshold on |x* - x(q)|: far below any force-relevant length
-(f_n / k_e is 1e-3 m in the paper, 1e-8 m is 5e-5 N at k_e = 5000 N/m), and above the
-~1e-9 m to which PyBullet's forward kinematics resolves a link position."""
+(1e-12 m is 5e-9 N at k_e = 5000 N/m), and above the double-precision round-off of a
+forward kinematics of links ~0.5 m long (~1e-16 m)."""
 
 
 def solve_position_ik(fk: Callable[[np.ndarray], np.ndarray],

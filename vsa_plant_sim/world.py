@@ -132,6 +132,12 @@ class World:
             raise ValueError(f'tool_frame {cfg.tool_frame!r} is not a link of '
                              f'{cfg.robot_description_file!r} (links: {self.link_names})')
         self.tool = self.link_names.index(cfg.tool_frame)
+        # the tool frame in the tool's centre-of-mass frame: PyBullet reports link frames
+        # (getLinkState [4], [5]) in single precision, the centre-of-mass frame ([0], [1]) in double
+        dyn = p.getDynamicsInfo(self.body, self.tool, physicsClientId=c)
+        R_inertial = np.array(p.getMatrixFromQuaternion(dyn[4])).reshape(3, 3)
+        self._R_com_tool = R_inertial.T
+        self._p_com_tool = -R_inertial.T @ np.asarray(dyn[3])
         scale = per_joint('inertia_scale', cfg.inertia_scale, len(self.link_names))
         for link, s in enumerate(scale):
             dyn = p.getDynamicsInfo(self.body, link, physicsClientId=c)
@@ -206,9 +212,10 @@ class World:
         """Tool origin x (3,) [m], its velocity x' (3,) [m/s], tool frame rotation R (3, 3)."""
         s = p.getLinkState(self.body, self.tool, computeLinkVelocity=1, computeForwardKinematics=1,
                            physicsClientId=self.client)
-        x, com = np.asarray(s[4]), np.asarray(s[0])
+        com, R_com = np.asarray(s[0]), np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
+        x = com + R_com @ self._p_com_tool
         xd = np.asarray(s[6]) + np.cross(np.asarray(s[7]), x - com)
-        return x, xd, np.array(p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+        return x, xd, R_com @ self._R_com_tool
 
     def tool_jacobian(self, q: np.ndarray | None = None) -> np.ndarray:
         """J (3, n) = dx/dq of the tool origin at q (default: the current q)."""
