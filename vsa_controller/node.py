@@ -1,0 +1,336 @@
+"""ROS 2 node around the VSA core (Yao, Chan and Wang, Automatica 30(9), 1994).
+
+One control step of the core per joint state: ``/joint_states`` + ``/ft_sensor/wrench``
+(matched by stamp; whichever of the pair arrives second triggers the step) in,
+``/effort_controller/commands`` (ordered by ``joints``) out, computed at t = the stamp of
+the answered joint state, never the node's own clock. ``~/errors`` and ``~/state`` carry
+e_p, e_f and the step's diagnostics (layout: docs/topics.md).
+
+Parameters: every gain of ``gains.GAIN_TABLE`` under its paper symbol (live; validated
+with ``make_gains`` on the merged values, refused with the ValueError text), every
+structural key of ``config.STRUCTURAL_DEFAULTS`` (read-only) and the node's own
+``NODE_PARAMS``. The environment's unknowns (k_e, mu, r_fe) are never read from the plant.
+
+Input policy: a JointState must name every joint of ``joints`` exactly once, with as many
+positions and velocities as names and finite values for our joints; extra joints (e.g. a
+gripper) are ignored. Anything else is rejected (throttled error) and answered with
+nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench after
+``wrench_wait`` wall seconds (or when the next joint state comes first) the step uses the
+last wrench if it is at most ``wrench_timeout`` sim seconds old, with the adaptation
+frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections import OrderedDict
+from typing import Any, NamedTuple
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
+from .controller import Measurement
+from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
+
+NODE_NAME = 'vsa_controller'
+READY = 'vsa_controller ready'
+"""Logged once the node listens (the launcher waits for it)."""
+
+#: The node's own parameters: default, meaning, lower bound.
+NODE_PARAMS: dict[str, tuple[float, str, float]] = {
+    'wrench_timeout': (0.05, 'oldest wrench used (adaptation frozen) when the matching one is missing [sim s]; '
+                       'older: hold_torque', 0.0),
+    'wrench_wait': (0.05, 'how long a joint state waits for its wrench before the stale policy applies [wall s]', 0.0),
+    'hold_damping': (2.0, 'joint damping of hold_torque [N m s/rad]', 0.0),
+    'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
+}
+STAMP_BUFFER = 32
+"""Wrenches kept for matching by stamp (a few periods of reordering in realtime mode)."""
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+_BIG = sys.float_info.max
+_TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
+          bool: ParameterType.PARAMETER_BOOL}
+
+
+class _Pending(NamedTuple):
+    key: tuple[int, int]
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    stamp: Any
+
+
+def stamp_key(stamp: Any) -> tuple[int, int]:
+    """A builtin_interfaces/Time as a hashable (sec, nanosec)."""
+    return int(stamp.sec), int(stamp.nanosec)
+
+
+def indexed(prefix: str, size: int, plain_if_one: bool = False) -> list[str]:
+    """'s0', 's1', ... (or just 's' when size is 1 and ``plain_if_one``)."""
+    return [prefix] if plain_if_one and size == 1 else [f'{prefix}{i}' for i in range(size)]
+
+
+def gain_descriptor(spec: GainSpec) -> tuple[Any, ParameterDescriptor]:
+    """Default value and descriptor of one GAIN_TABLE row as a ROS parameter."""
+    desc = ParameterDescriptor(description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}')
+    if spec.kind in ('choice', 'bool'):
+        desc.type = _TYPES[str if spec.kind == 'choice' else bool]
+        if spec.kind == 'choice':
+            desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+        return spec.default, desc
+    if spec.kind.startswith('scalar_'):
+        desc.type = ParameterType.PARAMETER_DOUBLE
+        desc.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=_BIG, step=0.0)]
+        return float(spec.default), desc
+    desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+    return [float(v) for v in spec.default], desc
+
+
+def structural_descriptor(name: str, default: Any) -> tuple[Any, ParameterDescriptor]:
+    """Default and read-only descriptor of one structural parameter."""
+    desc = ParameterDescriptor(description=STRUCTURAL_DOC.get(name, name), read_only=True)
+    if isinstance(default, (list, tuple)):
+        is_str = bool(default) and isinstance(default[0], str)
+        desc.type = ParameterType.PARAMETER_STRING_ARRAY if is_str else ParameterType.PARAMETER_DOUBLE_ARRAY
+        return (list(default) if is_str else [float(v) for v in default]), desc
+    desc.type = _TYPES[type(default) if isinstance(default, (str, bool)) else float]
+    return (float(default) if desc.type == ParameterType.PARAMETER_DOUBLE else default), desc
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if hasattr(value, '__len__') and not isinstance(value, str) else value
+
+
+class VSAControllerNode(Node):
+    """The controller node; see the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._declare()
+        structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS}
+        structural['effort_limits'] = structural['effort_limits'] or []
+        self._ctrl, self._gains = build({**structural, **self._gain_values()})
+        self.dims = self._ctrl.dims
+        self.joints: list[str] = list(structural['joints'])
+        self.tool_frame: str = structural['tool_frame']
+        self._state = self._ctrl.initial_state(self._gains)
+        self._pending: _Pending | None = None
+        self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
+        self._last_wrench: tuple[float, np.ndarray] | None = None
+        self.step_times: list[float] = []
+        self._names_state = self._state_names()
+        n, m = self.dims.n, self.dims.m
+        self._names_errors = indexed('e_p', n - m, True) + indexed('e_f', m, True)
+
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._pub_cmd = self.create_publisher(Float64MultiArray, '/effort_controller/commands', QOS)
+        self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
+        self._pub_state = self.create_publisher(JointState, '~/state', QOS)
+        self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
+        self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+        self.create_subscription(JointState, '/joint_states', self._on_joint_state, QOS)
+        self.create_subscription(WrenchStamped, '/ft_sensor/wrench', self._on_wrench, QOS)
+        self.get_logger().info(f'{READY}: joints {self.joints}, n={n} m={m} k={self.dims.k}, '
+                               f'switching {self._gains.switching}, adaptation {self._gains.adaptation}')
+
+    # --- parameters ------------------------------------------------------------------
+    def _declare(self) -> None:
+        decl = [(s.name, *gain_descriptor(s)) for s in GAIN_TABLE]
+        for name, default in STRUCTURAL_DEFAULTS.items():
+            value, desc = structural_descriptor(name, default)
+            # An empty list has no type of its own: declare by type, read with a default.
+            decl.append((name, Parameter.Type(desc.type) if value == [] else value, desc))
+        for name, (default, meaning, low) in NODE_PARAMS.items():
+            decl.append((name, default, ParameterDescriptor(
+                description=meaning, type=ParameterType.PARAMETER_DOUBLE,
+                floating_point_range=[FloatingPointRange(from_value=low, to_value=_BIG, step=0.0)])))
+        self.declare_parameters('', decl)
+
+    def _value(self, name: str) -> Any:
+        return _plain(self.get_parameter_or(name, Parameter(name, value=[])).value)
+
+    def _gain_values(self) -> dict[str, Any]:
+        return {name: self._value(name) for name in GAIN_NAMES}
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changed = {p.name: _plain(p.value) for p in params if p.name in GAIN_NAMES}
+        if not changed:
+            return SetParametersResult(successful=True)
+        try:
+            make_gains({**self._gain_values(), **changed}, self.dims)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        if any(p.name in GAIN_NAMES for p in params):
+            self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
+            self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
+        if any(p.name == 'wrench_wait' for p in params):
+            self._wait_timer.timer_period_ns = int(self._value('wrench_wait') * 1e9)
+
+    def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        self._state = self._ctrl.initial_state(self._gains)
+        resp.success, resp.message = True, f'beta_hat = beta_hat_0 = {self._state.beta_hat.tolist()}'
+        self.get_logger().info(resp.message)
+        return resp
+
+    # --- input -----------------------------------------------------------------------
+    def _warn(self, text: str, error: bool = False) -> None:
+        log = self.get_logger()
+        (log.error if error else log.warning)(text, throttle_duration_sec=self._value('log_throttle'))
+
+    def _parse_joint_state(self, msg: JointState) -> _Pending | None:
+        names = list(msg.name)
+        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+            self._warn(f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
+                       f'{len(msg.velocity)} velocities', error=True)
+            return None
+        bad = [j for j in self.joints if names.count(j) != 1]
+        if bad:
+            self._warn(f'joint state rejected: joints {bad} missing or repeated in {names}', error=True)
+            return None
+        idx = [names.index(j) for j in self.joints]
+        q = np.array([msg.position[i] for i in idx], dtype=float)
+        qd = np.array([msg.velocity[i] for i in idx], dtype=float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            self._warn(f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}', error=True)
+            return None
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        new = self._parse_joint_state(msg)
+        if new is None:
+            return
+        if self._pending is not None:  # its wrench did not come within a whole period
+            self._answer_stale()
+        if self._last_wrench is not None and new.t < self._last_wrench[0] - 1e-12:
+            self.get_logger().info(f'time went back to {new.t:.4f} s (plant reset?): wrench buffer cleared')
+            self._wrenches.clear()
+            self._last_wrench = None
+        self._pending = new
+        if new.key in self._wrenches:
+            self._answer(self._wrenches[new.key][1], stale=False)
+        else:
+            self._wait_timer.reset()
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        f = msg.wrench.force
+        force = np.array([f.x, f.y, f.z], dtype=float)
+        if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
+            self._warn(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
+                       f'force {force.tolist()}', error=True)
+            return
+        key = stamp_key(msg.header.stamp)
+        self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
+        while len(self._wrenches) > STAMP_BUFFER:
+            self._wrenches.popitem(last=False)
+        if self._pending is not None and self._pending.key == key:
+            self._answer(force, stale=False)
+
+    def _on_wait_expired(self) -> None:
+        self._wait_timer.cancel()
+        if self._pending is not None:
+            self._answer_stale()
+
+    def _answer_stale(self) -> None:
+        t = self._pending.t
+        last = self._last_wrench
+        if last is not None and 0.0 <= t - last[0] <= self._value('wrench_timeout'):
+            self._warn(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, adaptation frozen')
+            self._answer(last[1], stale=True)
+        else:
+            self._warn(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)', error=True)
+            self._answer(None, stale=True)
+
+    # --- the step --------------------------------------------------------------------
+    def _answer(self, force: np.ndarray | None, stale: bool) -> None:
+        """One control step for the pending joint state; ``force`` None = hold."""
+        p, self._pending = self._pending, None
+        self._wait_timer.cancel()
+        c0 = time.perf_counter()
+        beta_used = self._state.beta_hat
+        if force is None:
+            tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, self._value('hold_damping')), None, None
+        else:
+            f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
+            res = self._ctrl.step(self._gains, self._state, Measurement(p.t, p.q, p.qd, f_n), freeze_adaptation=stale)
+            tau, diag, self._state = res.tau, res.diagnostics, res.state
+        compute = time.perf_counter() - c0
+        self.step_times.append(compute)
+        self._pub_cmd.publish(Float64MultiArray(data=[float(v) for v in tau]))
+        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute)
+
+    def _state_names(self) -> list[str]:
+        n, m, k = self.dims.n, self.dims.m, self.dims.k
+        sizes = [('q', n), ('qd', n), ('f_n', m), ('e_p', n - m), ('e_f', m), ('r', n), ('r_dot', n), ('s', n),
+                 ('z', n), ('delta_r', n), ('T_r', n), ('tau_raw', n), ('tau', n), ('beta_hat', k)]
+        return ([name for prefix, size in sizes for name in indexed(prefix, size)]
+                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time'])
+
+    def _publish_diagnostics(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
+                             beta: np.ndarray, stale: bool, compute: float) -> None:
+        n, m = self.dims.n, self.dims.m
+        nan = np.full(n, np.nan)
+        d = diag
+        law = ([d.e_p, d.e_f, d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
+               else [np.full(n - m, np.nan), np.full(m, np.nan)] + [nan] * 7)
+        f = f_n if f_n is not None else np.full(m, np.nan)
+        flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
+        flags += [stale, d is None, bool(d.fault) if d is not None else False]
+        values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute]])
+        self._pub_state.publish(JointState(header=self._header(p), name=self._names_state, position=values.tolist()))
+        self._pub_err.publish(JointState(header=self._header(p), name=self._names_errors,
+                                         position=np.concatenate(law[:2]).tolist()))
+        if d is not None and d.fault:
+            self._warn(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)', error=True)
+        if d is not None and d.contact_lost:
+            self._warn(f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N')
+        if d is not None and d.saturated:
+            self._warn(f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
+
+    def _header(self, p: _Pending) -> Any:
+        msg = JointState()
+        msg.header.stamp = p.stamp
+        return msg.header
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = VSAControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, FileNotFoundError) as err:
+        print(f'[{NODE_NAME}] cannot start: {err}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            if node.step_times:
+                ms = 1e3 * np.asarray(node.step_times)
+                node.get_logger().info(f'{ms.size} steps, compute time per step: median {np.median(ms):.3f} ms, '
+                                       f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms')
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
