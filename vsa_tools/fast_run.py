@@ -1,0 +1,218 @@
+"""ROS-free fast runner: the VSA core and the plant world, stepped in one process.
+
+Yao, Chan and Wang, Automatica 30(9), 1994, Section 4. This runner does per control
+step exactly what the two nodes do in lockstep over DDS (docs/architecture.md, "Time"):
+
+    1. the plant observes at t_k: q, q' (joint state) and the tool-frame wrench;
+    2. the controller converts the wrench to f_n with ``force_from_wrench`` (9), forms
+       ``Measurement(t_k, q, q', f_n)`` and calls ``VSAController.step`` once (11)-(25);
+    3. the plant holds that tau over [t_k, t_k+1) (zero-order hold) and integrates.
+
+It reads the same params YAML as the nodes (the ``vsa_plant_sim`` section builds the
+``WorldConfig``, the ``vsa_controller`` section goes to ``vsa_controller.config.build``)
+and returns the same :class:`~vsa_tools.recording.Recording`, so the report and the
+comparison tests treat a fast run and a run through the nodes alike.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import yaml
+
+from vsa_controller.config import build
+from vsa_controller.controller import Measurement
+from vsa_plant_sim.config import WorldConfig
+from vsa_plant_sim.world import World
+from vsa_shared.paths import resolve
+
+from .recording import Recording, RecordingBuilder
+
+PLANT, CONTROLLER = 'vsa_plant_sim', 'vsa_controller'
+Progress = Callable[[int, int], None]
+
+
+def _flatten(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested YAML mappings to dotted ROS parameter names ({'a': {'b': 1}} -> {'a.b': 1})."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def _sections(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The flat ``ros__parameters`` of each node of a params file (leading '/' ignored)."""
+    out: dict[str, dict[str, Any]] = {PLANT: {}, CONTROLLER: {}}
+    for node, body in doc.items():
+        name = str(node).lstrip('/')
+        if name not in out:
+            continue
+        if not isinstance(body, Mapping):
+            raise ValueError(f'params: section {node!r} must be a mapping, got {body!r}')
+        params = body.get('ros__parameters', body)
+        out[name] = _flatten(params)
+    return out
+
+
+def load_params(source: str | Path | Mapping[str, Any],
+                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, dict[str, Any]]:
+    """Both nodes' parameters, flat: ``{'vsa_plant_sim': {...}, 'vsa_controller': {...}}``.
+
+    source: a params YAML (path, or ``package://vsa_control/config/...``) or the same
+    structure as a mapping. overrides: ``{'vsa_controller': {'Delta': [...]}, ...}``,
+    applied on top (nested or dotted keys). ValueError names an unknown node.
+    """
+    if isinstance(source, Mapping):
+        doc = copy.deepcopy(dict(source))
+    else:
+        with open(resolve(source)) as fh:
+            doc = yaml.safe_load(fh) or {}
+    params = _sections(doc)
+    for node, values in (overrides or {}).items():
+        if node not in params:
+            raise ValueError(f'overrides: unknown node {node!r} (expected {PLANT!r} or {CONTROLLER!r})')
+        params[node].update(_flatten(values))
+    return params
+
+
+def world_config(plant_params: Mapping[str, Any]) -> tuple[WorldConfig, list[str]]:
+    """The WorldConfig of the plant node's parameters, and the names it does not use
+    (node-only parameters such as ``use_sim_time``)."""
+    known = set(WorldConfig().to_dict())
+    used = {k: v for k, v in plant_params.items() if k in known}
+    return WorldConfig.from_dict(used), sorted(set(plant_params) - known)
+
+
+def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: float,
+                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                 progress: Progress | None = None, name: str | None = None) -> Recording:
+    """Run one scenario for ``duration`` [s] and return its Recording (one row per step).
+
+    Rows k = 0 .. N-1, N = round(duration / T), T the plant's control period: the
+    observation at t_k, the command tau_k computed from it and held to t_k+1, the
+    diagnostics of that step, ``beta_hat`` as used in that step (k_f_hat of Fig. 5), and
+    the plant's ground truth at t_k. progress(k, N) is called every step when given.
+    """
+    params = load_params(params_file_or_dict, overrides)
+    cfg, unused = world_config(params[PLANT])
+    ctrl, gains = build(params[CONTROLLER])
+    if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
+        raise ValueError(f'sample_time: controller {ctrl.T!r} s differs from the plant control_period '
+                         f'{cfg.control_period!r} s; lockstep needs them equal')
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f'duration: {duration!r} must be > 0')
+    steps = int(round(duration / cfg.control_period))
+    label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
+                     else 'scenario')
+    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration,
+                            'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused})
+    world = World(cfg)
+    try:
+        state = ctrl.initial_state(gains)
+        for k in range(steps):
+            obs = world.observe()
+            f_n = ctrl.force_from_wrench(obs.q, obs.force, obs.t)
+            res = ctrl.step(gains, state, Measurement(obs.t, obs.q, obs.qd, f_n))
+            d, tr = res.diagnostics, obs.truth
+            rec.append(t=obs.t, q=obs.q, qd=obs.qd, f_n=f_n, tau=res.tau, e_p=d.e_p, e_f=d.e_f, s=d.s,
+                       delta_r=d.delta_r, beta_hat=state.beta_hat, saturated=d.saturated,
+                       contact_lost=d.contact_lost, truth_r_f=tr.r_f, truth_r_p=tr.r_p, truth_f_n=tr.f_n,
+                       truth_f_t=tr.f_t, truth_phi=tr.phi)
+            state = res.state
+            world.step(res.tau)
+            if progress is not None:
+                progress(k + 1, steps)
+    finally:
+        world.close()
+    out = rec.build()
+    out.check()
+    return out
+
+
+def console_progress(label: str, every: float = 0.1) -> Progress:
+    """A progress callback printing ``label  40 % (640/1600 steps)`` every ``every`` of the run."""
+    state = {'next': 0.0}
+
+    def report(k: int, n: int) -> None:
+        if k / n + 1e-12 >= state['next'] or k == n:
+            print(f'  {label}: {100 * k / n:5.1f} % ({k}/{n} steps)', flush=True)
+            state['next'] = k / n + every
+    return report
+
+
+def timed_run(params: str | Path | Mapping[str, Any], duration: float,
+              overrides: Mapping[str, Mapping[str, Any]] | None = None, label: str = 'run',
+              quiet: bool = False) -> tuple[Recording, float]:
+    """run_scenario with console progress; returns the Recording and the wall time [s]."""
+    t0 = time.perf_counter()
+    rec = run_scenario(params, duration, overrides, None if quiet else console_progress(label), name=label)
+    wall = time.perf_counter() - t0
+    rec.meta['wall_time'] = wall
+    return rec, wall
+
+
+def _parse_sweep(text: str) -> tuple[str, list[Any]]:
+    """'Gamma=0.001,0.01' or 'Delta=[0.005,0.0075];[0.01,0.015]' -> (name, values)."""
+    name, sep, values = text.partition('=')
+    if not sep or not name or not values:
+        raise ValueError(f'--sweep: {text!r} must be NAME=V1,V2,... (or V1;V2;... for list values)')
+    parts = values.split(';') if ';' in values or values.strip().startswith('[') else values.split(',')
+    return name.strip(), [yaml.safe_load(v) for v in parts]
+
+
+def sweep(params: str | Path, duration: float, name: str, values: list[Any]) -> list[dict[str, Any]]:
+    """One fast run per value of the controller parameter ``name``; the report's metrics of each."""
+    from .report import metrics
+    rows = []
+    for v in values:
+        rec, wall = timed_run(params, duration, {CONTROLLER: {name: v}}, label=f'{name}={v}', quiet=True)
+        rows.append({name: v, **metrics(rec), 'wall_time': wall})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='vsa_fast_run', description=__doc__.split('\n\n')[0])
+    ap.add_argument('params', help='params YAML (both nodes\' sections), e.g. config/paper_case1.yaml')
+    ap.add_argument('--duration', type=float, default=4.0, help='simulated time [s] (default 4)')
+    ap.add_argument('--out', type=Path, help='save the Recording here (.npz and .csv)')
+    ap.add_argument('--set', action='append', default=[], metavar='NODE.NAME=VALUE',
+                    help="override one parameter, e.g. vsa_controller.Gamma=0.05 (YAML value)")
+    ap.add_argument('--sweep', metavar='NAME=V1,V2,...',
+                    help="sweep a controller parameter and print a table, e.g. Gamma=0.001,0.01,0.1 "
+                         "or 'Delta=[0.005,0.0075];[0.01,0.015];[0.02,0.03]'")
+    args = ap.parse_args(argv)
+    if args.sweep:
+        name, values = _parse_sweep(args.sweep)
+        rows = sweep(args.params, args.duration, name, values)
+        print(f'| {name} | rms e_p [mm] | rms e_f [N] | max e_f [N] | k_f_hat end [m/N] | TV tau [N m/s] |')
+        print('|---|---|---|---|---|---|')
+        for r in rows:
+            tv = ', '.join(f'{v:.3g}' for v in r['tv_tau'])
+            print(f"| {r[name]} | {1e3 * r['rms_e_p']:.4f} | {r['rms_e_f']:.4f} | {r['max_e_f']:.4f} | "
+                  f"{r['k_f_hat_end']:.3e} | {tv} |")
+        return 0
+    overrides: dict[str, dict[str, Any]] = {}
+    for item in args.set:
+        key, sep, value = item.partition('=')
+        node, dot, pname = key.partition('.')
+        if not sep or not dot:
+            ap.error(f'--set {item!r}: expected NODE.NAME=VALUE')
+        overrides.setdefault(node, {})[pname] = yaml.safe_load(value)
+    rec, wall = timed_run(args.params, args.duration, overrides, label=Path(args.params).stem)
+    sim = len(rec) * rec.meta['sample_time']
+    print(f'{len(rec)} steps, {sim:.3f} s simulated in {wall:.2f} s wall: {sim / wall:.1f}x real time')
+    if args.out:
+        print(f'saved {rec.save(args.out)}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
