@@ -50,9 +50,10 @@ class GainSpec:
 
     def valid_range(self) -> str:
         """The valid range in words (README and ParameterDescriptor)."""
+        p = self.size if len(self.size) == 1 else f'({self.size})'
         return {
-            'spd': f'{self.size} diagonal entries > 0, or {self.size}x{self.size} s.p.d. row-major',
-            'nonneg_matrix': f'{self.size} diagonal or {self.size}x{self.size} entries, all >= 0',
+            'spd': f'{self.size} diagonal entries > 0, or {p}x{p} s.p.d. row-major',
+            'nonneg_matrix': f'{self.size} diagonal or {p}x{p} entries, all >= 0',
             'positive': f'{self.size} values, each > 0',
             'nonneg': f'{self.size} values, each >= 0',
             'vector': f'{self.size} finite values',
@@ -68,7 +69,7 @@ GAIN_TABLE: tuple[GainSpec, ...] = (
     GainSpec('epsilon', 'eps', 'switching gain of (23) (reaching speed, Theorem 2)', 'N', 'positive', 'n', [1.0, 1.0]),
     GainSpec('D_f', 'D_f', 'force error feedback of the force design function (16)', 'm/(N s)', 'spd', 'm', [0.02]),
     GainSpec('D_p', 'D_p', 'motion error feedback of z_p = r_pd\' - D_p e_p', '1/s', 'spd', 'n-m', [20.0]),
-    GainSpec('Gamma', 'Gamma', 'adaptation gain of (17)', 'm/(N^2 s)', 'spd', 'k', [0.01]),
+    GainSpec('Gamma', 'Gamma', 'adaptation gain of (17)', 'm/N^3', 'spd', 'k', [0.01]),
     GainSpec('Delta', 'Delta', "boundary-layer thickness of sat(s/Delta) (Remark 2); used when switching is 'sat'",
              'm/s', 'positive', 'n', [0.01, 0.015]),
     GainSpec('switching', 'sgn / sat', "'sgn': the discontinuous law (23) as written; 'sat': boundary layer (Remark 2) "

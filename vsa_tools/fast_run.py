@@ -25,7 +25,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from vsa_controller.config import build
+from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.controller import Measurement
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
@@ -91,6 +91,21 @@ def world_config(plant_params: Mapping[str, Any]) -> tuple[WorldConfig, list[str
     return WorldConfig.from_dict(used), sorted(set(plant_params) - known)
 
 
+def stamp_time(t: float) -> float:
+    """t [s] as the controller node reads it back from the plant's stamp: the plant rounds
+    to integer nanoseconds (sec, nanosec), the node computes sec + 1e-9 nanosec."""
+    ns = round(t * 1e9)
+    return ns // 1_000_000_000 + 1e-9 * (ns % 1_000_000_000)
+
+
+def joint_order(world_joints: list[str], ctrl_joints: list[str]) -> np.ndarray:
+    """Indices taking world-ordered joint arrays to the controller's ``joints`` order (the
+    nodes exchange names with joint_states and order commands by ``joints``)."""
+    if sorted(world_joints) != sorted(ctrl_joints):
+        raise ValueError(f'joints: controller {ctrl_joints!r} is not a permutation of the plant\'s {world_joints!r}')
+    return np.array([world_joints.index(j) for j in ctrl_joints])
+
+
 def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: float,
                  overrides: Mapping[str, Mapping[str, Any]] | None = None,
                  progress: Progress | None = None, name: str | None = None) -> Recording:
@@ -104,6 +119,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
     ctrl, gains = build(params[CONTROLLER])
+    ctrl_joints = list(params[CONTROLLER].get('joints', STRUCTURAL_DEFAULTS['joints']))
     if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
         raise ValueError(f'sample_time: controller {ctrl.T!r} s differs from the plant control_period '
                          f'{cfg.control_period!r} s; lockstep needs them equal')
@@ -116,18 +132,22 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                             'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused})
     world = World(cfg)
     try:
+        idx = joint_order(world.joint_names, ctrl_joints)
         state = ctrl.initial_state(gains)
+        tau_world = np.zeros(world.n)
         for k in range(steps):
             obs = world.observe()
-            f_n = ctrl.force_from_wrench(obs.q, obs.force, obs.t)
-            res = ctrl.step(gains, state, Measurement(obs.t, obs.q, obs.qd, f_n))
+            t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
+            f_n = ctrl.force_from_wrench(q, obs.force, t)
+            res = ctrl.step(gains, state, Measurement(t, q, qd, f_n))
             d, tr = res.diagnostics, obs.truth
-            rec.append(t=obs.t, q=obs.q, qd=obs.qd, f_n=f_n, tau=res.tau, e_p=d.e_p, e_f=d.e_f, s=d.s,
+            rec.append(t=t, q=q, qd=qd, f_n=f_n, tau=res.tau, e_p=d.e_p, e_f=d.e_f, s=d.s,
                        delta_r=d.delta_r, beta_hat=state.beta_hat, saturated=d.saturated,
                        contact_lost=d.contact_lost, truth_r_f=tr.r_f, truth_r_p=tr.r_p, truth_f_n=tr.f_n,
                        truth_f_t=tr.f_t, truth_phi=tr.phi)
             state = res.state
-            world.step(res.tau)
+            tau_world[idx] = res.tau
+            world.step(tau_world)
             if progress is not None:
                 progress(k + 1, steps)
     finally:

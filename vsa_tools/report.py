@@ -162,6 +162,11 @@ _COLUMNS = (('rms_e_p', 'rms e_p [mm]', 1e3, '.4f'), ('max_e_p', 'max abs e_p [m
             ('max_f_n', 'max f_n [N]', 1.0, '.3f'), ('k_f_hat_end', 'k_f_hat(end) [m/N]', 1.0, '.3e'))
 
 
+def _md(text: str) -> str:
+    """Text safe inside a Markdown table cell."""
+    return text.replace('|', '\\|')
+
+
 def _row(c: int, m: Mapping[str, Any]) -> list[str]:
     cells = [format(m[key] * scale, fmt) for key, _, scale, fmt in _COLUMNS]
     cells += ['; '.join(f'{v:.1f}' for v in m['tv_tau']), '; '.join(f'{v:.3f}' for v in m['hf_rms_tau'])]
@@ -195,9 +200,10 @@ def write_table(metrics_by_case: Mapping[int, Mapping[str, Any]], claims: Sequen
               'Thresholds: ' + '; '.join(f'{k} = {v:g}' for k, v in THRESHOLDS.items())
               + ' (see vsa_tools/report.py THRESHOLDS).', '',
               '| claim | verdict | evidence |', '|---|---|---|']
-    lines += [f'| {claim} | {"holds" if ok else "DOES NOT HOLD"} | {ev} |' for claim, ok, ev in claims]
-    notes = [f'case {c}: k_f_hat reaches the true k_f at t = {m["k_f_hat_cross_time"]:.3f} s and ends at '
-             f'{m["k_f_hat_end"]:.3e} m/N (the paper\'s Fig. 5 shows it approaching without reaching it)'
+    lines += [f'| {_md(claim)} | {"holds" if ok else "**DOES NOT HOLD**"} | {_md(ev)} |' for claim, ok, ev in claims]
+    notes = [f'case {c}: k_f_hat first reaches the true k_f at t = {m["k_f_hat_cross_time"]:.3f} s and ends at '
+             f'{m["k_f_hat_end"]:.3e} m/N (the paper: k_f_hat approximates k_f but does not converge to it '
+             'in the short run, Fig. 5)'
              for c, m in sorted(metrics_by_case.items()) if np.isfinite(m['k_f_hat_cross_time'])]
     notes += [f'case {c}: the torque command hit the effort limit in {m["saturated_steps"]} steps'
               for c, m in sorted(metrics_by_case.items()) if m['saturated_steps']]
