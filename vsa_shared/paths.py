@@ -7,6 +7,7 @@ live at the repository root. Both are tried, installed share first.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 PACKAGE = 'vsa_control'
@@ -14,14 +15,16 @@ SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
 
 def share_dirs() -> list[Path]:
-    """Candidate share directories of the package, installed first, then the source tree."""
+    """Candidate share directories of the package: through the ament index, then the
+    running Python's own prefix (an install without AMENT_PREFIX_PATH set), then the
+    source tree."""
     dirs: list[Path] = []
     try:
         from ament_index_python.packages import get_package_share_directory
         dirs.append(Path(get_package_share_directory(PACKAGE)))
-    except Exception:  # not installed, or ament_index_python missing: source tree only
+    except Exception:  # not on AMENT_PREFIX_PATH, or ament_index_python missing
         pass
-    dirs.append(SOURCE_ROOT)
+    dirs += [Path(sys.prefix) / 'share' / PACKAGE, SOURCE_ROOT]
     return dirs
 
 
