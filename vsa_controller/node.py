@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
+import rclpy.logging
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -309,6 +310,15 @@ class VSAControllerNode(Node):
         return msg.header
 
 
+def step_time_summary(times: list[float]) -> str:
+    """Median, p99 and max of the per-step compute times [s], in words."""
+    if not times:
+        return 'no control step computed'
+    ms = 1e3 * np.asarray(times)
+    return (f'{ms.size} steps, compute time per step: median {np.median(ms):.3f} ms, '
+            f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms')
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
     rclpy.init(args=args)
@@ -323,11 +333,10 @@ def main(args: list[str] | None = None) -> int:
         return 1
     finally:
         if node is not None:
-            if node.step_times:
-                ms = 1e3 * np.asarray(node.step_times)
-                node.get_logger().info(f'{ms.size} steps, compute time per step: median {np.median(ms):.3f} ms, '
-                                       f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms')
+            summary = step_time_summary(node.step_times)
             node.destroy_node()
+            # after SIGINT the context is shut down: log once the node (and its rosout) is gone
+            rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()
     return 0
 
