@@ -1,0 +1,246 @@
+"""Plain Python launcher: the plant, the controller (and the recorder) as separate processes.
+
+Each node is ``sys.executable -m <module> --ros-args --params-file F ...`` with one params
+file holding both nodes' sections (``config/paper_case1.yaml`` ...). The recorder and the
+controller start first; once both log that they listen, the plant starts (in lockstep it
+waits for its peers). When the plant exits (``duration`` sim seconds reached) the others
+get SIGINT, then SIGKILL after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
+child (children run in their own session, so a terminal's Ctrl-C reaches them once).
+Each node's output goes to ``<output_dir>/<node>.log``.
+
+    vsa_launch --params paper_case1 --duration 4 --record runs/case1.npz
+    python -m vsa_tools.launch --params config/paper_case2.yaml --mode realtime --gui
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vsa_shared.paths import resolve
+
+MODULES = {'vsa_recorder': 'vsa_tools.recorder', 'vsa_controller': 'vsa_controller.node',
+           'vsa_plant_sim': 'vsa_plant_sim.node'}
+READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller ready'}
+"""Log lines that say a node listens (the nodes' READY constants; a test keeps them equal)."""
+MODES = ('lockstep', 'realtime')
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class LaunchResult:
+    """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 130
+    interrupted (Ctrl-C); exit_codes per node (None: killed); log_dir; recording path
+    (None without --record); wall_time [s]; message: what happened, in words."""
+
+    returncode: int
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    log_dir: Path | None = None
+    recording: Path | None = None
+    wall_time: float = 0.0
+    message: str = ''
+
+
+def params_path(params: str | os.PathLike) -> Path:
+    """A params file path, or a shipped name ('paper_case1' -> config/paper_case1.yaml)."""
+    text = os.fspath(params)
+    if Path(text).is_file():
+        return Path(text).resolve()
+    name = text if text.endswith(('.yaml', '.yml')) else f'{text}.yaml'
+    try:
+        return resolve(name if '/' in name else f'config/{name}')
+    except FileNotFoundError as err:
+        raise ValueError(f'params: {text!r} is neither a file nor a shipped params name ({err})') from None
+
+
+def _yaml_str(text: str) -> str:
+    return "'" + text.replace("'", "''") + "'"
+
+
+class Launch:
+    """The node processes of one run. ``start()``, then ``wait()`` for the plant's end,
+    ``stop()`` for the rest (also on ``with`` exit). Tests use it to talk to a live run."""
+
+    def __init__(self, params: str | os.PathLike, mode: str | None = None, duration: float | None = None,
+                 record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
+                 output_dir: str | os.PathLike | None = None, ready_timeout: float = 60.0,
+                 stop_timeout: float = 10.0, plant: bool = True) -> None:
+        if mode is not None and mode not in MODES:
+            raise ValueError(f'mode: {mode!r} must be one of {", ".join(MODES)}')
+        if duration is not None and not (duration > 0 and duration < float('inf')):
+            raise ValueError(f'duration: {duration!r} must be > 0 sim seconds')
+        self.params = params_path(params)
+        self.mode, self.duration, self.gui, self.plant = mode, duration, gui, plant
+        self.record = Path(record).resolve().with_suffix('.npz') if record else None
+        stamp = time.strftime('%Y%m%d-%H%M%S')
+        default_dir = (self.record.parent / f'{self.record.stem}_logs' if self.record
+                       else Path.cwd() / 'vsa_runs' / f'{self.params.stem}_{stamp}')
+        self.log_dir = Path(output_dir).resolve() if output_dir else default_dir
+        self.domain_id, self.ready_timeout, self.stop_timeout = domain_id, ready_timeout, stop_timeout
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, object] = {}
+
+    def command(self, node: str) -> list[str]:
+        """The command line of one node."""
+        cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self.params)]
+        if node == 'vsa_plant_sim':
+            for name, value in (('mode', self.mode), ('duration', self.duration),
+                                ('gui', 'true' if self.gui else None)):
+                if value is not None:
+                    cmd += ['-p', f'{name}:={float(value)!r}' if name == 'duration' else f'{name}:={value}']
+        if node == 'vsa_recorder':
+            cmd += ['-p', f'output:={_yaml_str(str(self.record))}', '-p', f'scenario:={_yaml_str(self.params.stem)}',
+                    '-p', f'params_file:={_yaml_str(str(self.params))}']
+        return cmd
+
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(PACKAGE_ROOT), env.get('PYTHONPATH')]))
+        if self.domain_id is not None:
+            env['ROS_DOMAIN_ID'] = str(int(self.domain_id))
+        return env
+
+    def _spawn(self, node: str) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log = open(self.log_dir / f'{node}.log', 'w')
+        self._logs[node] = log
+        self.procs[node] = subprocess.Popen(self.command(node), stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True)
+
+    def log(self, node: str) -> str:
+        """The node's output so far."""
+        path = self.log_dir / f'{node}.log'
+        return path.read_text(errors='replace') if path.exists() else ''
+
+    def _wait_ready(self, nodes: list[str]) -> None:
+        end = time.monotonic() + self.ready_timeout
+        waiting = list(nodes)
+        while waiting:
+            for node in list(waiting):
+                if READY[node] in self.log(node):
+                    waiting.remove(node)
+                elif self.procs[node].poll() is not None:
+                    raise RuntimeError(f'{node} exited with {self.procs[node].returncode} before it was ready; '
+                                       f'see {self.log_dir / (node + ".log")}')
+            if waiting and time.monotonic() > end:
+                raise RuntimeError(f'{waiting} not ready within {self.ready_timeout} s; see {self.log_dir}')
+            time.sleep(0.05)
+
+    def start(self) -> None:
+        """Start the recorder (with ``record``), the controller, then (``plant``) the plant."""
+        first = (['vsa_recorder'] if self.record else []) + ['vsa_controller']
+        try:
+            for node in first:
+                self._spawn(node)
+            self._wait_ready(first)
+            if self.plant:
+                self._spawn('vsa_plant_sim')
+        except BaseException:
+            self.stop()
+            raise
+
+    def failed(self) -> list[str]:
+        """Nodes that have already exited, other than a plant that ended with 0."""
+        return [n for n, p in self.procs.items()
+                if p.poll() is not None and not (n == 'vsa_plant_sim' and p.returncode == 0)]
+
+    def signal_all(self, signum: int = signal.SIGINT) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signum)
+
+    def stop(self) -> dict[str, int | None]:
+        """SIGINT every running node, wait up to stop_timeout, SIGKILL the rest; exit codes
+        (None = had to be killed)."""
+        self.signal_all(signal.SIGINT)
+        end = time.monotonic() + self.stop_timeout
+        codes: dict[str, int | None] = {}
+        for node, p in self.procs.items():
+            try:
+                codes[node] = p.wait(timeout=max(0.1, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+                codes[node] = None
+        for log in self._logs.values():
+            log.close()
+        return codes
+
+    def __enter__(self) -> Launch:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, duration: float | None = None,
+        record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
+        output_dir: str | os.PathLike | None = None, timeout: float | None = None) -> LaunchResult:
+    """Run one scenario through the nodes until the plant ends (``duration`` sim s), a node
+    fails, ``timeout`` wall seconds pass or Ctrl-C; returns what happened (never raises for
+    a failed node). ``mode``/``duration``/``gui`` override the plant's params-file values."""
+    t0 = time.monotonic()
+    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir)
+    interrupted = []
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+    try:
+        try:
+            launch.start()
+        except RuntimeError as err:
+            return LaunchResult(1, {}, launch.log_dir, None, time.monotonic() - t0, str(err))
+        plant = launch.procs['vsa_plant_sim']
+        why = ''
+        while not why:
+            if interrupted:
+                why = 'interrupted (Ctrl-C): nodes stopped'
+            elif plant.poll() is not None:
+                why = f'plant ended with {plant.returncode}'
+            elif launch.failed():
+                why = f'{launch.failed()} exited early'
+            elif timeout is not None and time.monotonic() - t0 > timeout:
+                why = f'timeout: {timeout} s wall passed'
+            else:
+                time.sleep(0.05)
+        codes = launch.stop()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    bad = {n: c for n, c in codes.items() if c != 0}
+    rc = 130 if interrupted else (1 if bad or why.startswith('timeout') else 0)
+    if bad:
+        why += '; failed: ' + ', '.join(f'{n} ({"killed" if c is None else c})' for n, c in bad.items())
+    recording = launch.record if launch.record and launch.record.exists() else None
+    return LaunchResult(rc, codes, launch.log_dir, recording, time.monotonic() - t0, why)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='vsa_launch', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--params', default='paper_case1',
+                    help='params file, or a shipped name: paper_case1 | paper_case2 | paper_case3 (default paper_case1)')
+    ap.add_argument('--mode', choices=MODES, help="plant loop (default: the params file's)")
+    ap.add_argument('--duration', type=float, help='simulated seconds, then stop (default: run until Ctrl-C)')
+    ap.add_argument('--gui', action='store_true', help='show the PyBullet GUI')
+    ap.add_argument('--record', type=Path, metavar='PATH', help='record the run to PATH (.npz and .csv)')
+    ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for the nodes (default: inherited)')
+    ap.add_argument('--output-dir', type=Path, help='where the node logs go (default: beside the recording, '
+                    'else ./vsa_runs/<params>_<time>)')
+    ap.add_argument('--timeout', type=float, help='give up after this many wall seconds')
+    a = ap.parse_args(argv)
+    try:
+        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout)
+    except ValueError as err:
+        ap.error(str(err))
+    print(f'vsa_launch: {res.message} after {res.wall_time:.1f} s wall; exit codes {res.exit_codes}')
+    print(f'vsa_launch: logs in {res.log_dir}')
+    if a.record:
+        print(f'vsa_launch: recording {res.recording or "NOT written (see the vsa_recorder log)"}')
+    return res.returncode if res.recording or not a.record or res.returncode else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
