@@ -1,0 +1,108 @@
+"""Running nodes over real DDS in tests: a private rclpy context per test, the plant node
+spun by its own executor in a thread, and a peer node (the test's controller stand-in)
+spun by the test thread while it waits for a condition.
+
+The context takes ROS_DOMAIN_ID from the environment the test runner set, so parallel
+suites on one machine do not hear each other.
+"""
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from vsa_plant_sim.node import STATE_QOS, PlantNode
+
+
+@contextlib.contextmanager
+def ros_context() -> Iterator[rclpy.Context]:
+    """A fresh, initialised rclpy context (domain from ROS_DOMAIN_ID), shut down afterwards."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@contextlib.contextmanager
+def running_plant(context: rclpy.Context, **params: Any) -> Iterator[PlantNode]:
+    """A PlantNode with ``params`` (dotted names as keywords via dict unpacking), spun in a
+    thread by its own SingleThreadedExecutor until the block ends."""
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    node = PlantNode(context=context, parameter_overrides=overrides)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.02)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
+        executor.shutdown()
+        node.destroy_node()
+
+
+class Peer:
+    """The other end of the loop: records states, sends commands; spun by the caller."""
+
+    def __init__(self, context: rclpy.Context, answer: Callable[[JointState], list[float] | None] | None = None):
+        self.node = Node('plant_test_peer', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.states: list[JointState] = []
+        self.truth: list[JointState] = []
+        self.clock: list[Clock] = []
+        self.answer = answer
+        self.pub = self.node.create_publisher(Float64MultiArray, 'effort_controller/commands', STATE_QOS)
+        self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', self.truth.append, STATE_QOS)
+        self.node.create_subscription(Clock, '/clock', self.clock.append, STATE_QOS)
+
+    def _on_state(self, msg: JointState) -> None:
+        self.states.append(msg)
+        if self.answer is not None:
+            u = self.answer(msg)
+            if u is not None:
+                self.send(u)
+
+    def send(self, u: list[float]) -> None:
+        self.pub.publish(Float64MultiArray(data=[float(v) for v in u]))
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = 5.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, timeout=seconds)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def stamp(msg: Any) -> float:
+    """Header stamp [s] of a stamped message, or the time of a Clock."""
+    t = msg.clock if isinstance(msg, Clock) else msg.header.stamp
+    return t.sec + 1e-9 * t.nanosec

@@ -1,0 +1,181 @@
+"""The plant node over real DDS: lockstep stepping, timeouts, reset, bad commands,
+realtime staleness, parameters, and the process entry point (exit codes, SIGINT)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from std_srvs.srv import Trigger
+
+from plant_ros import Peer, ros_context, running_plant, stamp
+from vsa_plant_sim.config import WorldConfig
+from vsa_plant_sim.world import World
+
+pytestmark = pytest.mark.ros
+T = 0.0025
+LONG = 5.0
+"""[s] a lockstep_timeout no test waits out unless it means to."""
+
+
+@pytest.fixture
+def context():
+    with ros_context() as ctx:
+        yield ctx
+
+
+@pytest.fixture
+def peer(context):
+    p = Peer(context)
+    yield p
+    p.close()
+
+
+def test_lockstep_one_command_advances_exactly_one_period(context, peer):
+    commands = [[1.0, -0.5], [2.0, 0.25]]
+    with running_plant(context, lockstep_timeout=LONG) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        peer.spin_for(0.2)
+        assert len(peer.states) == 1 and stamp(peer.states[0]) == 0.0   # it waits for the answer
+        for k, u in enumerate(commands, start=1):
+            peer.send(u)
+            assert peer.spin_until(lambda: len(peer.states) == k + 1)
+            peer.spin_for(0.1)
+            assert len(peer.states) == k + 1                            # one command, one step
+            assert stamp(peer.states[-1]) == pytest.approx(k * T, abs=1e-9)
+            assert peer.spin_until(lambda: peer.clock and stamp(peer.clock[-1]) == pytest.approx(k * T))
+            assert_allclose(peer.states[-1].effort, u)
+        assert plant.counters['lockstep_misses'] == 0
+        assert peer.states[0].name == ['joint1', 'joint2']
+        assert peer.truth[-1].name == ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y']
+    # and it is the same run as the ROS-free world's, step for step
+    with World(WorldConfig()) as w:
+        for u in commands:
+            w.step(np.array(u))
+        assert_allclose(peer.states[-1].position, w.observe().q, rtol=0, atol=0)
+
+
+def test_missing_command_times_out_holds_the_previous_and_is_counted(context, peer):
+    with running_plant(context, lockstep_timeout=0.05) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        peer.send([3.0, 1.0])
+        assert peer.spin_until(lambda: len(peer.states) >= 4)
+        assert plant.counters['lockstep_misses'] >= 2
+        for msg in peer.states[1:4]:
+            assert_allclose(msg.effort, [3.0, 1.0])                      # held
+        assert_allclose(np.diff([stamp(m) for m in peer.states[:4]]), T, atol=1e-9)
+
+
+def test_reset_returns_the_initial_state(context, peer):
+    with running_plant(context, lockstep_timeout=0.02) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        initial = peer.states[0]
+        peer.send([20.0, 10.0])
+        assert peer.spin_until(lambda: len(peer.states) >= 30)
+        assert np.max(np.abs(np.subtract(peer.states[-1].position, initial.position))) > 1e-4
+        client = peer.node.create_client(Trigger, 'vsa_plant_sim/reset')
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert peer.spin_until(future.done) and future.result().success
+        assert peer.spin_until(lambda: stamp(peer.states[-1]) < 10 * T)
+        after = next(m for m in reversed(peer.states) if stamp(m) == 0.0)
+        assert_allclose(after.position, initial.position, atol=1e-12)
+        assert_allclose(after.velocity, 0.0, atol=1e-12)
+        assert_allclose(after.effort, 0.0)
+        assert plant.world.t < 10 * T
+
+
+def test_malformed_command_is_rejected_and_lockstep_holds_the_last_good(context, peer):
+    with running_plant(context, lockstep_timeout=0.3) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        peer.send([4.0, -2.0])
+        assert peer.spin_until(lambda: len(peer.states) == 2)
+        peer.send([1.0, 2.0, 3.0])
+        peer.send([float('nan'), 0.0])
+        peer.spin_for(0.15)
+        assert len(peer.states) == 2                                    # not an answer
+        assert peer.spin_until(lambda: len(peer.states) == 3)           # the timeout steps
+        assert_allclose(peer.states[2].effort, [4.0, -2.0])
+        assert plant.counters['rejected_commands'] == 2
+        assert plant.counters['lockstep_misses'] == 1
+
+
+def test_realtime_stale_or_malformed_command_goes_to_zero_effort(context, peer):
+    with running_plant(context, mode='realtime', command_timeout=0.05) as plant:
+        def fresh():
+            peer.send([5.0, 1.0])
+            return len(peer.states) > 20 and list(peer.states[-1].effort) == [5.0, 1.0]
+        assert peer.spin_until(fresh)
+        peer.send([5.0, 1.0, 0.0])
+        n = len(peer.states)
+        assert peer.spin_until(lambda: len(peer.states) > n and list(peer.states[-1].effort) == [0.0, 0.0],
+                               timeout=2.0)
+        assert plant.counters['rejected_commands'] == 1
+        ts = [stamp(m) for m in peer.states]
+        assert_allclose(np.diff(ts), T, atol=1e-9)                      # sim time in steps of T
+
+
+def test_joints_parameter_orders_commands_and_states(context, peer):
+    with running_plant(context, joints=['joint2', 'joint1'], lockstep_timeout=LONG):
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        peer.send([7.0, -3.0])
+        assert peer.spin_until(lambda: len(peer.states) == 2)
+        assert peer.states[1].name == ['joint2', 'joint1']
+        assert_allclose(peer.states[1].effort, [7.0, -3.0])
+    with World(WorldConfig()) as w:
+        w.step(np.array([-3.0, 7.0]))
+        assert_allclose(peer.states[1].position, w.observe().q[::-1], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize('params, field', [({'mode': 'fast'}, 'mode'),
+                                           ({'joints': ['joint1', 'elbow']}, 'joints'),
+                                           ({'surface.k_e': -1.0}, 'surface.k_e'),
+                                           ({'lockstep_timeout': 0.0}, 'lockstep_timeout')])
+def test_bad_parameters_are_refused_with_their_name(context, params, field):
+    with pytest.raises(ValueError, match=field.replace('.', r'\.')):
+        with running_plant(context, **params):
+            pass
+
+
+def run_node(*ros_args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'vsa_plant_sim.node', '--ros-args', *ros_args],
+                          capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), **kw)
+
+
+def test_process_runs_a_params_file_for_its_duration_and_exits_0(tmp_path):
+    params = tmp_path / 'plant.yaml'
+    params.write_text(textwrap.dedent('''\
+        vsa_plant_sim:
+          ros__parameters:
+            duration: 0.01
+            start_timeout: 0.2
+            lockstep_timeout: 0.01
+            surface.k_e: 2500
+            contact_model: pybullet
+        '''))
+    done = run_node('--params-file', str(params))
+    assert done.returncode == 0, done.stderr
+    assert 'duration 0.01 s reached' in done.stderr + done.stdout
+    assert 'lockstep_misses 4' in done.stderr + done.stdout   # 0.01 s = 4 steps, nobody answered
+    bad = run_node('-p', 'contact_model:=magic')
+    assert bad.returncode == 1 and 'contact_model' in bad.stderr
+
+
+def test_sigint_ends_the_process_cleanly(context, peer):
+    proc = subprocess.Popen([sys.executable, '-m', 'vsa_plant_sim.node', '--ros-args', '-p', 'mode:=realtime'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        assert peer.spin_until(lambda: len(peer.states) > 10, timeout=30.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20.0)
+        assert proc.returncode == 0, err
+        assert 'stopped at t =' in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -1,0 +1,94 @@
+"""The plant node's parameters: one table for the declarations, the defaults, the docs.
+
+World parameters take their defaults from :class:`~vsa_plant_sim.config.WorldConfig`
+(the paper's Section 4 values) and are validated by it; the node's own parameters
+(loop mode and timeouts) are validated here. ``dynamic`` marks numeric parameters that
+take a double or a double array (one value for every joint, or one per joint), so a YAML
+``k_e: 5000`` (an integer) is accepted too. No rclpy: usable by the launcher and the docs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from .config import WorldConfig
+
+MODES = ('lockstep', 'realtime')
+
+
+@dataclass(frozen=True)
+class PlantParam:
+    """name, default, description (with unit and valid range), read_only, dynamic typing."""
+
+    name: str
+    default: Any
+    description: str
+    read_only: bool = True
+    dynamic: bool = False
+
+
+_WORLD_DOCS: dict[str, tuple[str, bool]] = {
+    'robot_description_file': ('arm URDF (package:// URI or path), the true plant', False),
+    'tool_frame': ("URDF link whose origin is the contact point and the force/torque frame", False),
+    'control_period': ('T [s] > 0, the period of /joint_states and of the effort hold', True),
+    'physics_steps_per_control': ('K >= 1 physics steps of h = T / K per control period', False),
+    'gravity': ('gravity (3,) [m/s^2] in the world frame', True),
+    'gui': ('show the PyBullet GUI (when a display exists)', False),
+    'contact_model': ("'analytic' (law (8), (35)) or 'pybullet' (Bullet soft contact)", False),
+    'inertia_scale': ('mass and inertia factor > 0, one or one per URDF link', True),
+    'joint_viscous_friction': ('b >= 0 [N m s/rad], one or one per joint', True),
+    'joint_coulomb_friction': ('c >= 0 [N m], one or one per joint', True),
+    'joint_friction_velocity_eps': ('eps_q > 0 [rad/s], tanh regularisation of Coulomb friction', True),
+    'surface.phi_mean': ('phi(t) = phi_mean + phi_amplitude cos(phi_omega t) (33) [rad]', True),
+    'surface.phi_amplitude': ('[rad], see surface.phi_mean', True),
+    'surface.phi_omega': ('[rad/s], see surface.phi_mean', True),
+    'surface.center': ('(x, y) [m] of the rotation axis (parallel to z)', True),
+    'surface.k_e': ('k_e > 0 [N/m], true surface stiffness (8)', True),
+    'surface.mu': ('mu >= 0, true Coulomb friction coefficient (35)', True),
+    'surface.r_fe': ('r_fe [m], the undeformed surface offset (8)', True),
+    'surface.damping': ('d >= 0 [N s/m], normal contact damping (0 = pure spring)', True),
+    'surface.friction_velocity_eps': ('v_eps > 0 [m/s], tanh(v / v_eps) regularisation of sgn', True),
+    'surface.size': ('(length, thickness, depth) > 0 [m] of the surface box', True),
+    'initial.r_f': ('r_f(0) [m]; the arm starts still at (r_f(0), r_p(0))', True),
+    'initial.r_p': ('r_p(0) [m]', True),
+    'initial.z': ('tool height z(0) [m] (spatial arms)', True),
+    'initial.q_guess': ('IK seed q (n,) [rad], picks the elbow', True),
+    'disturbance.amplitude': ('a [N m] of f~ = a sin(2 pi f t), one or one per joint', True),
+    'disturbance.frequency': ('f >= 0 [Hz], one or one per joint', True),
+    'noise.qd_std': ('joint velocity noise std >= 0 [rad/s], one or one per joint', True),
+    'noise.qd_bias': ('joint velocity bias [rad/s], one or one per joint', True),
+    'noise.force_std': ('wrench force noise std >= 0 [N], one or 3 (tool axes)', True),
+    'noise.force_bias': ('wrench force bias [N], one or 3 (tool axes)', True),
+    'noise.seed': ('integer >= 0, seed of the sensor noise (re-seeded at reset)', False),
+}
+
+_DEFAULTS = WorldConfig().to_dict()
+WORLD_PARAMS: tuple[PlantParam, ...] = tuple(
+    PlantParam(name, _DEFAULTS[name], doc, read_only=True, dynamic=dynamic)
+    for name, (doc, dynamic) in _WORLD_DOCS.items())
+assert set(_DEFAULTS) == set(_WORLD_DOCS), 'every WorldConfig field has a parameter'
+
+NODE_PARAMS: tuple[PlantParam, ...] = (
+    PlantParam('mode', 'lockstep', "'lockstep' (step when the command answers) or 'realtime' (wall clock)"),
+    PlantParam('lockstep_timeout', 0.5, 'wall seconds > 0 to wait for a command before holding the '
+               'previous one (a lockstep miss)', read_only=False, dynamic=True),
+    PlantParam('command_timeout', 0.05, 'wall seconds > 0 after which a realtime command is stale '
+               'and replaced by zero effort', read_only=False, dynamic=True),
+    PlantParam('start_timeout', 30.0, 'wall seconds >= 0 to wait for the loop peers before '
+               'the first lockstep step', dynamic=True),
+    PlantParam('duration', 0.0, 'sim seconds >= 0 to run, then exit 0 (0 = forever)', dynamic=True),
+)
+"""``joints`` (string array, default the URDF's joint order) is declared once the URDF is loaded."""
+
+
+def check_node_value(name: str, value: Any) -> None:
+    """ValueError naming ``name`` and ``value`` when a node parameter is out of range."""
+    if name == 'mode':
+        if value not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {value!r}')
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'{name} must be a number, got {value!r}')
+    strict = name in ('lockstep_timeout', 'command_timeout')
+    if not value == value or value < 0 or (strict and value == 0) or value == float('inf'):
+        raise ValueError(f"{name} must be {'> 0' if strict else '>= 0'} and finite, got {value!r}")
