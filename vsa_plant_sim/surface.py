@@ -22,6 +22,11 @@ from .config import SurfaceConfig
 E_Z = np.array([0.0, 0.0, 1.0])
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (3,) vectors; numpy.cross costs ~10x more on one pair (hot physics loop)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 @dataclass(frozen=True)
 class RotatingPlane:
     """The plane r_f = r_fe turning as phi(t) about the z axis through ``center`` (2,) [m]."""
@@ -74,7 +79,8 @@ class RotatingPlane:
 
     def velocity_at(self, x: np.ndarray, t: float) -> np.ndarray:
         """Velocity (3,) [m/s] of the surface material at world point ``x``: phi' e_z x (x - c)."""
-        return self.phi_dot(t) * np.cross(E_Z, np.asarray(x, dtype=float) - self.c)
+        d = np.asarray(x, dtype=float) - self.c
+        return self.phi_dot(t) * np.array([-d[1], d[0], 0.0])
 
     def relative_velocity(self, x: np.ndarray, xd: np.ndarray, t: float) -> np.ndarray:
         """Velocity (3,) [m/s] of a point at ``x`` moving with ``xd`` relative to the surface.

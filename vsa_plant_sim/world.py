@@ -36,7 +36,7 @@ from .config import WorldConfig
 from .contact import analytic_contact
 from .effects import JointDisturbance, SensorNoise, per_joint
 from .ik import solve_position_ik
-from .surface import E_Z, RotatingPlane
+from .surface import E_Z, RotatingPlane, cross3
 from .surface_body import SurfaceBody
 
 _log = logging.getLogger(__name__)
@@ -214,7 +214,7 @@ class World:
                            physicsClientId=self.client)
         com, R_com = np.asarray(s[0]), np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
         x = com + R_com @ self._p_com_tool
-        xd = np.asarray(s[6]) + np.cross(np.asarray(s[7]), x - com)
+        xd = np.asarray(s[6]) + cross3(s[7], x - com)
         return x, xd, R_com @ self._R_com_tool
 
     def tool_jacobian(self, q: np.ndarray | None = None) -> np.ndarray:
