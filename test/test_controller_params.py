@@ -1,0 +1,150 @@
+"""The controller's parameters: shipped params files against GAIN_TABLE and the paper's
+cases, the declarations from the table, live changes and their refusal, reset_adaptation."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from vsa_controller.config import STRUCTURAL_DEFAULTS
+from vsa_controller.gains import GAIN_NAMES, GAIN_TABLE, Dims, defaults, make_gains
+from vsa_shared.paths import SOURCE_ROOT
+
+CASES = {1: {'switching': 'sat', 'adaptation': 'adaptive'},
+         2: {'switching': 'sgn', 'adaptation': 'adaptive'},
+         3: {'switching': 'sat', 'adaptation': 'fixed'}}
+
+
+def flat(d: dict, prefix: str = '') -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(flat(v, f'{prefix}{k}.') if isinstance(v, dict) else {f'{prefix}{k}': v})
+    return out
+
+
+def sections(case: int) -> tuple[dict, dict]:
+    doc = yaml.safe_load((SOURCE_ROOT / 'config' / f'paper_case{case}.yaml').read_text())
+    return flat(doc['vsa_plant_sim']['ros__parameters']), flat(doc['vsa_controller']['ros__parameters'])
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_params_file_gain_keys_are_the_gain_table(case):
+    from vsa_controller.node import NODE_PARAMS
+    _, ctrl = sections(case)
+    gains = {k: v for k, v in ctrl.items() if k in GAIN_NAMES}
+    assert set(gains) == set(GAIN_NAMES), f'missing {set(GAIN_NAMES) - set(gains)}'
+    unknown = set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - {'use_sim_time'}
+    assert not unknown, f'keys the controller does not declare: {unknown}'
+    assert ctrl['use_sim_time'] is True
+    make_gains(gains, Dims(2, 1, 1))
+    # typed ROS parameters: every number a float (a YAML integer would not load into a double)
+    for name in (g.name for g in GAIN_TABLE if g.kind not in ('choice', 'bool')):
+        values = gains[name] if isinstance(gains[name], list) else [gains[name]]
+        assert all(isinstance(v, float) for v in values), f'{name}: {gains[name]!r} must be floats'
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_params_file_is_the_papers_case(case):
+    plant, ctrl = sections(case)
+    want = {**defaults(), **CASES[case], 'beta_hat_0': [0.002]}
+    for name in ('K_s', 'epsilon', 'D_f', 'D_p', 'Gamma', 'Delta', 'switching', 'adaptation', 'beta_hat_0',
+                 'K_e_hat', 'delta_Ke', 'mu_max'):
+        assert ctrl[name] == want[name], name
+    assert ctrl['Delta'] == [0.01, 0.015] and ctrl['K_s'] == [100.0, 100.0] and ctrl['D_p'] == [20.0]
+    assert (plant['surface.k_e'], plant['surface.mu'], plant['surface.r_fe']) == (5000.0, 0.2, 0.0008)
+    assert (plant['initial.r_f'], plant['initial.r_p'], plant['control_period']) == (-0.0002, 0.0, 0.0025)
+    assert plant['physics_steps_per_control'] == 5 and plant['gravity'] == [0.0, 0.0, -9.81]
+    # the unmodelled effects stay inside the controller's bounds (10)
+    for truth, bound in (('joint_viscous_friction', 'joint_viscous_bound'),
+                         ('joint_coulomb_friction', 'joint_coulomb_bound'),
+                         ('disturbance.amplitude', 'disturbance_bound')):
+        assert np.all(np.array(plant[truth]) <= np.array(ctrl[bound])), (truth, bound)
+    assert plant['disturbance.frequency'] == [1.5, 1.5]
+    assert all(v == [0.0] for k, v in plant.items() if k.startswith('noise.') and k != 'noise.seed')
+    assert ctrl['sample_time'] == plant['control_period']
+    for key in ('phi_mean', 'phi_amplitude', 'phi_omega'):
+        assert math.isclose(ctrl[f'surface.{key}'], plant[f'surface.{key}'], rel_tol=0, abs_tol=1e-15)
+    assert not {'surface.k_e', 'surface.mu', 'surface.r_fe'} & set(ctrl), 'the unknowns are not the controller\'s'
+
+
+def test_plant_section_keys_are_plant_parameters():
+    from vsa_plant_sim.params import NODE_PARAMS, WORLD_PARAMS
+    known = {p.name for p in WORLD_PARAMS + NODE_PARAMS} | {'joints', 'use_sim_time'}
+    for case in CASES:
+        plant, _ = sections(case)
+        assert set(plant) <= known, f'case {case}: {set(plant) - known}'
+
+
+@pytest.mark.ros
+def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_context):
+    from rcl_interfaces.msg import ParameterType
+    from vsa_controller.node import VSAControllerNode
+    node = VSAControllerNode(context=ros_context)
+    try:
+        for spec in GAIN_TABLE:
+            d = node.describe_parameter(spec.name)
+            assert spec.meaning in d.description and spec.valid_range() in d.description and spec.unit in d.description
+            assert not d.read_only
+            if spec.kind.startswith('scalar_'):
+                assert d.type == ParameterType.PARAMETER_DOUBLE and d.floating_point_range[0].from_value == 0.0
+        for name in STRUCTURAL_DEFAULTS:
+            assert node.describe_parameter(name).read_only, name
+        for name in ('K_e', 'k_e', 'mu', 'r_fe', 'surface.k_e'):
+            assert not node.has_parameter(name)
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.ros
+def test_live_change_is_validated_applied_and_keeps_the_adaptation_state(ros_context):
+    from rclpy.parameter import Parameter
+    from vsa_controller.node import VSAControllerNode
+    node = VSAControllerNode(context=ros_context)
+    try:
+        from vsa_controller.controller import ControllerState
+        node._state = ControllerState(beta_hat=np.array([0.0011]))
+        ok = node.set_parameters([Parameter('K_s', value=[50.0, 50.0])])[0]
+        assert ok.successful
+        np.testing.assert_array_equal(node._gains.K_s, np.diag([50.0, 50.0]))
+        np.testing.assert_array_equal(node._state.beta_hat, [0.0011])
+        bad = {'K_s': [-1.0, 100.0], 'epsilon': [float('nan'), 1.0], 'D_p': [20.0, 20.0, 1.0],
+               'Delta': [0.01], 'switching': 'tanh', 'beta_hat_0': [0.5]}
+        for name, value in bad.items():
+            res = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not res.successful and res.reason.startswith(f'{name}:'), (name, res.reason)
+        typed = node.set_parameters([Parameter('K_s', value=[1, 2])])[0]   # integers: wrong type
+        assert not typed.successful
+        ro = node.set_parameters([Parameter('sample_time', value=0.001)])[0]
+        assert not ro.successful and 'read-only' in ro.reason
+        np.testing.assert_array_equal(node._gains.K_s, np.diag([50.0, 50.0]))
+        assert list(node.get_parameter('K_s').value) == [50.0, 50.0]
+        assert node._gains.switching == 'sat' and node._ctrl.T == 0.0025
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.ros
+def test_reset_adaptation_service_returns_beta_hat_0(ros_context, spin_until):
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+    from vsa_controller.controller import ControllerState
+    from vsa_controller.node import VSAControllerNode
+    node = VSAControllerNode(context=ros_context)
+    client_node = __import__('rclpy').create_node('reset_client', context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    ex.add_node(client_node)
+    try:
+        node._state = ControllerState(beta_hat=np.array([0.0007]))
+        cli = client_node.create_client(Trigger, '/vsa_controller/reset_adaptation')
+        assert spin_until(ex, cli.service_is_ready, 10.0)
+        fut = cli.call_async(Trigger.Request())
+        assert spin_until(ex, fut.done, 10.0)
+        assert fut.result().success and '0.002' in fut.result().message
+        np.testing.assert_array_equal(node._state.beta_hat, [0.002])
+    finally:
+        ex.shutdown()
+        client_node.destroy_node()
+        node.destroy_node()
