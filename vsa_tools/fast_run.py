@@ -157,7 +157,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     return out
 
 
-def console_progress(label: str, every: float = 0.1) -> Progress:
+def console_progress(label: str, every: float = 0.25) -> Progress:
     """A progress callback printing ``label  40 % (640/1600 steps)`` every ``every`` of the run."""
     state = {'next': 0.0}
 

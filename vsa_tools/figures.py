@@ -21,7 +21,7 @@ from matplotlib.patches import FancyArrowPatch  # noqa: E402
 from vsa_shared.paths import DEFAULT_URDF, resolve  # noqa: E402
 
 from .recording import Recording  # noqa: E402
-from .report import CASE_NAMES, K_F_TRUE_DEFAULT  # noqa: E402
+from .report import CASE_NAMES, K_F_TRUE_DEFAULT, scenario_params  # noqa: E402
 
 STYLE = {1: dict(color='tab:blue', lw=1.3), 2: dict(color='tab:red', lw=0.8, alpha=0.85),
          3: dict(color='tab:green', lw=1.3, ls='--')}
@@ -33,7 +33,7 @@ def _label(c: int) -> str:
 
 
 def _params(rec: Recording, node: str) -> Mapping[str, Any]:
-    return rec.meta.get('params', {}).get(node, {})
+    return scenario_params(rec).get(node, {})
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:

@@ -66,8 +66,20 @@ def high_frequency_rms(t: np.ndarray, x: np.ndarray, cutoff: float = HF_CUTOFF) 
     return np.sqrt(np.mean(np.fft.irfft(X, n=N, axis=0) ** 2, axis=0))
 
 
+def scenario_params(rec: Recording) -> dict[str, dict[str, Any]]:
+    """Both nodes' flat parameters of a run: ``meta['params']`` (fast runner, vsa_tools.paper),
+    else read from ``meta['params_file']`` (recorder), else empty sections."""
+    if rec.meta.get('params'):
+        return rec.meta['params']
+    path = rec.meta.get('params_file')
+    if path and Path(path).is_file():
+        from .fast_run import load_params
+        return load_params(path)
+    return {'vsa_plant_sim': {}, 'vsa_controller': {}}
+
+
 def _k_f_true(rec: Recording) -> float:
-    k_e = rec.meta.get('params', {}).get('vsa_plant_sim', {}).get('surface.k_e')
+    k_e = scenario_params(rec).get('vsa_plant_sim', {}).get('surface.k_e')
     return 1.0 / float(k_e) if k_e else K_F_TRUE_DEFAULT
 
 
@@ -225,8 +237,11 @@ def report(recs_by_case: Mapping[int, Recording], outdir: str | Path, run_info: 
     """Metrics, claims, table and figures of the three cases into ``outdir``."""
     ms = {c: metrics(r) for c, r in recs_by_case.items()}
     claims = check_claims(ms)
-    paths = list(write_table(ms, claims, outdir, run_info)) + write_figures(recs_by_case, Path(outdir) / 'figures')
-    return ms, claims, paths
+    md, csv_path = write_table(ms, claims, outdir, run_info)
+    figs = write_figures(recs_by_case, Path(outdir) / 'figures')
+    with open(md, 'a') as fh:
+        fh.write('\n## Figures\n\n' + ''.join(f'![{p.stem}](figures/{p.name})\n\n' for p in figs))
+    return ms, claims, [md, csv_path] + figs
 
 
 def main(argv: list[str] | None = None) -> int:
