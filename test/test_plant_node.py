@@ -9,6 +9,7 @@ import sys
 import textwrap
 
 import numpy as np
+import rclpy.parameter
 import pytest
 from numpy.testing import assert_allclose
 from std_srvs.srv import Trigger
@@ -179,3 +180,27 @@ def test_sigint_ends_the_process_cleanly(context, peer):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+CONTRACT_PARAMETERS = [
+    'robot_description_file', 'joints', 'tool_frame', 'mode', 'control_period', 'physics_steps_per_control',
+    'lockstep_timeout', 'command_timeout', 'start_timeout', 'duration', 'gravity', 'gui', 'contact_model',
+    'surface.phi_mean', 'surface.phi_amplitude', 'surface.phi_omega', 'surface.center', 'surface.k_e',
+    'surface.mu', 'surface.r_fe', 'surface.damping', 'surface.friction_velocity_eps', 'initial.r_f',
+    'initial.r_p', 'initial.q_guess', 'inertia_scale', 'joint_viscous_friction', 'joint_coulomb_friction',
+    'disturbance.amplitude', 'disturbance.frequency', 'noise.qd_std', 'noise.qd_bias', 'noise.force_std',
+    'noise.force_bias', 'noise.seed']
+"""The names the scenario YAML and the launcher rely on."""
+
+
+def test_declares_the_contract_parameters_with_descriptions(context):
+    with running_plant(context, start_timeout=0.0) as plant:
+        descriptors = plant.describe_parameters(CONTRACT_PARAMETERS)
+        assert all(d.description for d in descriptors)
+        read_only = {d.name for d in descriptors if d.read_only}
+        assert {'robot_description_file', 'joints', 'mode', 'control_period', 'contact_model'} <= read_only
+        assert 'lockstep_timeout' not in read_only
+        assert plant.get_parameter('surface.k_e').value == 5000.0
+        assert plant.get_parameter('joints').value == ['joint1', 'joint2']
+        result = plant.set_parameters([rclpy.parameter.Parameter('lockstep_timeout', value=-1.0)])[0]
+        assert not result.successful and 'lockstep_timeout' in result.reason

@@ -25,8 +25,9 @@ topic are matched (or start_timeout passed), publish state 0; the first valid co
 received after publishing state k is its answer and steps to t_k+1. If none arrives within
 lockstep_timeout wall seconds the previous command is held, the miss counted, and the
 plant steps anyway. Commands carry no stamp, so a late answer counts for the next state.
-``realtime``: step every control_period on the wall clock holding the latest command; a
-command older than command_timeout gives zero effort (throttled warning).
+``realtime``: step every control_period on the wall clock holding the latest command (a
+late tick is not caught up: sim time then runs slower than wall time); a command older
+than command_timeout gives zero effort (throttled warning).
 
 A command of the wrong length or with non-finite values is rejected (throttled error) and
 never applied: in lockstep it is not an answer (the state waits, then times out and holds
@@ -70,6 +71,14 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('vsa_plant_sim', **kwargs)
+        self.world: World | None = None
+        try:
+            self._setup()
+        except BaseException:  # a bad parameter: release the node and the PyBullet client
+            self.destroy_node()
+            raise
+
+    def _setup(self) -> None:
         values = {p.name: self._declare(p.name, p.default, p.description, p.read_only, p.dynamic)
                   for p in WORLD_PARAMS + NODE_PARAMS}
         for p in NODE_PARAMS:
@@ -242,7 +251,8 @@ class PlantNode(Node):
         self._pub_diag.publish(msg)
 
     def destroy_node(self) -> None:
-        self.world.close()
+        if self.world is not None:
+            self.world.close()
         super().destroy_node()
 
 

@@ -66,7 +66,8 @@ _DEFAULTS = WorldConfig().to_dict()
 WORLD_PARAMS: tuple[PlantParam, ...] = tuple(
     PlantParam(name, _DEFAULTS[name], doc, read_only=True, dynamic=dynamic)
     for name, (doc, dynamic) in _WORLD_DOCS.items())
-assert set(_DEFAULTS) == set(_WORLD_DOCS), 'every WorldConfig field has a parameter'
+if set(_DEFAULTS) != set(_WORLD_DOCS):  # a WorldConfig field without its parameter, or the reverse
+    raise RuntimeError(f'plant parameter table out of date: {sorted(set(_DEFAULTS) ^ set(_WORLD_DOCS))}')
 
 NODE_PARAMS: tuple[PlantParam, ...] = (
     PlantParam('mode', 'lockstep', "'lockstep' (step when the command answers) or 'realtime' (wall clock)"),

@@ -20,6 +20,9 @@ point contact). With n_hat the surface normal pointing to the free side,
 f_n = n_hat . F_world <= 0 in contact, as in the paper. ``Truth`` holds the values an
 evaluation needs, never the controller: r_f, r_p of (34), the true f_n and
 f_t = t_hat . F_world [N], phi [rad] and the tool position x (3,) [m].
+
+With ``contact_model='pybullet'`` the force is what Bullet's solver applied in the last
+physics step, so right after a reset (no step yet) it reads zero.
 """
 from __future__ import annotations
 
@@ -90,7 +93,11 @@ class StepInfo:
 
 def _connect(gui: bool) -> int:
     if gui and (os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
-        return p.connect(p.GUI)
+        client = p.connect(p.GUI)
+        p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
+        p.resetDebugVisualizerCamera(cameraDistance=1.2, cameraYaw=0.0, cameraPitch=-89.0,
+                                     cameraTargetPosition=[-0.1, 0.1, 0.0], physicsClientId=client)
+        return client
     if gui:
         _log.warning('gui requested but no display found; running PyBullet headless (DIRECT)')
     return p.connect(p.DIRECT)
