@@ -190,25 +190,27 @@ class VSAControllerNode(Node):
         return resp
 
     # --- input -----------------------------------------------------------------------
-    def _warn(self, text: str, error: bool = False) -> None:
-        log = self.get_logger()
-        (log.error if error else log.warning)(text, throttle_duration_sec=self._value('log_throttle'))
+    @property
+    def _throttle(self) -> float:
+        return self._value('log_throttle')
 
     def _parse_joint_state(self, msg: JointState) -> _Pending | None:
         names = list(msg.name)
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            self._warn(f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
-                       f'{len(msg.velocity)} velocities', error=True)
+            self.get_logger().error(f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
+                                    f'{len(msg.velocity)} velocities', throttle_duration_sec=self._throttle)
             return None
         bad = [j for j in self.joints if names.count(j) != 1]
         if bad:
-            self._warn(f'joint state rejected: joints {bad} missing or repeated in {names}', error=True)
+            self.get_logger().error(f'joint state rejected: joints {bad} missing or repeated in {names}',
+                                    throttle_duration_sec=self._throttle)
             return None
         idx = [names.index(j) for j in self.joints]
         q = np.array([msg.position[i] for i in idx], dtype=float)
         qd = np.array([msg.velocity[i] for i in idx], dtype=float)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            self._warn(f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}', error=True)
+            self.get_logger().error(f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}',
+                                    throttle_duration_sec=self._throttle)
             return None
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
@@ -233,8 +235,8 @@ class VSAControllerNode(Node):
         f = msg.wrench.force
         force = np.array([f.x, f.y, f.z], dtype=float)
         if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
-            self._warn(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
-                       f'force {force.tolist()}', error=True)
+            self.get_logger().error(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
+                                    f'force {force.tolist()}', throttle_duration_sec=self._throttle)
             return
         key = stamp_key(msg.header.stamp)
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
@@ -252,10 +254,12 @@ class VSAControllerNode(Node):
         t = self._pending.t
         last = self._last_wrench
         if last is not None and 0.0 <= t - last[0] <= self._value('wrench_timeout'):
-            self._warn(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, adaptation frozen')
+            self.get_logger().warning(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
+                                      'adaptation frozen', throttle_duration_sec=self._throttle)
             self._answer(last[1], stale=True)
         else:
-            self._warn(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)', error=True)
+            self.get_logger().error(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)',
+                                    throttle_duration_sec=self._throttle)
             self._answer(None, stale=True)
 
     # --- the step --------------------------------------------------------------------
@@ -298,11 +302,14 @@ class VSAControllerNode(Node):
         self._pub_err.publish(JointState(header=self._header(p), name=self._names_errors,
                                          position=np.concatenate(law[:2]).tolist()))
         if d is not None and d.fault:
-            self._warn(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)', error=True)
+            self.get_logger().error(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)',
+                                    throttle_duration_sec=self._throttle)
         if d is not None and d.contact_lost:
-            self._warn(f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N')
+            self.get_logger().warning(f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N',
+                                      throttle_duration_sec=self._throttle)
         if d is not None and d.saturated:
-            self._warn(f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
+            self.get_logger().warning(f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m',
+                                      throttle_duration_sec=self._throttle)
 
     def _header(self, p: _Pending) -> Any:
         msg = JointState()

@@ -1,0 +1,203 @@
+"""The controller node against a fake plant (a test node publishing joint states and
+wrenches with chosen stamps) over real DDS: one core step per matched pair at the stamp,
+the topics' layout, input rejection, the stale-wrench policy, finite and limited commands."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+Q, QD = np.array([1.0, -2.0]), np.array([0.1, -0.2])
+F = np.array([0.0, 5.0, 0.0])   # tool-frame force on the surface [N]
+SETTLE = 0.3
+"""Wall seconds to wait before concluding that no command came (matched peers answer in ~1 ms)."""
+
+
+class Rig:
+    """The controller node and a fake plant in one executor."""
+
+    def __init__(self, ctx, **params):
+        import rclpy
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from vsa_controller.node import QOS, VSAControllerNode
+        self.JointState, self.WrenchStamped = JointState, WrenchStamped
+        self.node = VSAControllerNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+        self.peer = rclpy.create_node('fake_plant', context=ctx)
+        self.commands, self.states, self.errors = [], [], []
+        self.peer.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                      lambda m: self.commands.append(np.array(m.data)), QOS)
+        self.peer.create_subscription(JointState, '/vsa_controller/state', self.states.append, QOS)
+        self.peer.create_subscription(JointState, '/vsa_controller/errors', self.errors.append, QOS)
+        self.pub_js = self.peer.create_publisher(JointState, '/joint_states', QOS)
+        self.pub_w = self.peer.create_publisher(WrenchStamped, '/ft_sensor/wrench', QOS)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.peer)
+        topics = ('/effort_controller/commands', '/vsa_controller/state', '/vsa_controller/errors')
+        self.spin(lambda: self.pub_js.get_subscription_count() and self.pub_w.get_subscription_count()
+                  and all(self.peer.count_publishers(t) for t in topics), 10.0)
+
+    def spin(self, predicate, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not predicate():
+            self.ex.spin_once(timeout_sec=0.005)
+        return bool(predicate())
+
+    @staticmethod
+    def stamp(msg, t):
+        ns = round(t * 1e9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 10**9, ns % 10**9
+
+    def js(self, t, q=Q, qd=QD, names=('joint1', 'joint2')):
+        m = self.JointState(name=list(names), position=[float(v) for v in q], velocity=[float(v) for v in qd])
+        self.stamp(m, t)
+        self.pub_js.publish(m)
+
+    def wrench(self, t, force=F, frame='tool'):
+        m = self.WrenchStamped()
+        self.stamp(m, t)
+        m.header.frame_id = frame
+        m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = (float(v) for v in force)
+        self.pub_w.publish(m)
+
+    def next_command(self, timeout=5.0):
+        """Wait for one more command (and its state and errors messages); returns (tau, state dict) or None."""
+        k = len(self.commands)
+        if not self.spin(lambda: len(self.commands) > k and len(self.states) > k and len(self.errors) > k, timeout):
+            return None
+        s = self.states[k]
+        return self.commands[k], dict(zip(s.name, s.position)) | {'_stamp': (s.header.stamp.sec, s.header.stamp.nanosec)}
+
+    def close(self):
+        self.ex.shutdown()
+        self.peer.destroy_node()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def rig(ros_context):
+    r = Rig(ros_context, wrench_wait=0.02)
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def core():
+    from vsa_controller.config import build
+    return build({})
+
+
+def test_one_step_per_pair_at_the_stamp_whichever_arrives_second(rig):
+    from vsa_controller.controller import Measurement
+    from rclpy.parameter import Parameter
+    ctrl, gains = core()
+    state = ctrl.initial_state(gains)
+    assert rig.node.set_parameters([Parameter('wrench_wait', value=1.0)])[0].successful
+    for k, (t, wrench_first) in enumerate(((0.0125, False), (0.015, True), (7.3, False))):
+        if wrench_first:
+            rig.wrench(t)
+            rig.spin(lambda: False, 0.05)
+            assert len(rig.commands) == k, 'a wrench alone triggers nothing'
+            rig.js(t)
+        else:
+            rig.js(t)
+            rig.spin(lambda: False, 0.2)
+            assert len(rig.commands) == k, 'a joint state waits for its wrench (up to wrench_wait)'
+            rig.wrench(t)
+        tau, st = rig.next_command()
+        want = ctrl.step(gains, state, Measurement(t, Q, QD, ctrl.force_from_wrench(Q, F, t)))
+        np.testing.assert_array_equal(tau, want.tau)
+        ns = round(t * 1e9)
+        assert st['_stamp'] == (ns // 10**9, ns % 10**9)
+        assert st['beta_hat0'] == state.beta_hat[0]
+        np.testing.assert_array_equal([st['s0'], st['s1']], want.diagnostics.s)
+        err = rig.errors[k]
+        assert list(err.name) == ['e_p', 'e_f'] and err.header.stamp == rig.states[k].header.stamp
+        np.testing.assert_array_equal(err.position, [want.diagnostics.e_p[0], want.diagnostics.e_f[0]])
+        state = want.state
+    assert rig.spin(lambda: False, SETTLE) is False and len(rig.commands) == 3
+
+
+def test_state_topic_layout():
+    from vsa_controller.gains import Dims
+    from vsa_controller.node import VSAControllerNode
+    node = VSAControllerNode.__new__(VSAControllerNode)
+    node.dims = Dims(2, 1, 1)
+    assert node._state_names() == [
+        'q0', 'q1', 'qd0', 'qd1', 'f_n0', 'e_p0', 'e_f0', 'r0', 'r1', 'r_dot0', 'r_dot1', 's0', 's1', 'z0', 'z1',
+        'delta_r0', 'delta_r1', 'T_r0', 'T_r1', 'tau_raw0', 'tau_raw1', 'tau0', 'tau1', 'beta_hat0',
+        'saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time']
+
+
+def test_extra_joints_are_ignored_and_order_is_by_name(rig):
+    from vsa_controller.controller import Measurement
+    ctrl, gains = core()
+    rig.wrench(0.0)
+    rig.js(0.0, q=[0.5, Q[1], Q[0]], qd=[9.0, QD[1], QD[0]], names=('gripper', 'joint2', 'joint1'))
+    tau, st = rig.next_command()
+    want = ctrl.step(gains, ctrl.initial_state(gains), Measurement(0.0, Q, QD, ctrl.force_from_wrench(Q, F, 0.0)))
+    np.testing.assert_array_equal(tau, want.tau)
+    assert (st['q0'], st['q1']) == tuple(Q)
+
+
+def test_bad_joint_states_give_no_command_and_the_loop_goes_on(rig):
+    limits = rig.node._ctrl.effort_limits
+    bad = [dict(q=[np.nan, -2.0]), dict(qd=[0.0, np.inf]), dict(q=[1.0], qd=[0.0], names=('joint1',)),
+           dict(names=('jointA', 'jointB')), dict(names=('joint1', 'joint1')), dict(q=[1.0, -2.0, 0.3])]
+    for k, kwargs in enumerate(bad):
+        t = 0.0025 * k
+        rig.wrench(t)
+        rig.js(t, **kwargs)
+        assert rig.spin(lambda: bool(rig.commands), SETTLE) is False, f'command from bad state {kwargs}'
+    rig.wrench(1.0)
+    rig.js(1.0)
+    tau, st = rig.next_command()
+    assert st['wrench_stale'] == 0 and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= limits)
+
+
+def test_saturation_and_singular_configuration_stay_finite_and_limited(rig):
+    limits = rig.node._ctrl.effort_limits
+    rig.wrench(0.0)
+    rig.js(0.0)
+    tau, st = rig.next_command()
+    assert st['saturated'] == 1 and st['tau_raw1'] < -limits[1], 'the paper arm at (1, -2) asks for more than 60 N m'
+    assert tau[1] == -limits[1] and np.all(np.abs(tau) <= limits)
+    rig.wrench(0.0025)
+    rig.js(0.0025, q=[1.0, 0.0])          # stretched arm: J_q singular
+    tau, st = rig.next_command()
+    assert st['fault'] == 1 and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= limits)
+
+
+def test_missing_wrench_uses_the_last_one_frozen_then_holds(rig):
+    from vsa_controller.controller import Measurement
+    ctrl, gains = core()
+    s0 = ctrl.initial_state(gains)
+    t0 = 0.5                                   # f_nd' != 0: the estimate moves
+    rig.wrench(t0)
+    rig.js(t0)
+    _, st = rig.next_command()
+    beta_1 = rig.node._state.beta_hat.copy()
+    assert st['wrench_stale'] == 0 and beta_1[0] != s0.beta_hat[0]
+    t = t0 + 0.04                              # 40 ms after the last wrench <= wrench_timeout 50 ms
+    rig.js(t)
+    tau, st = rig.next_command()
+    first = ctrl.step(gains, s0, Measurement(t0, Q, QD, ctrl.force_from_wrench(Q, F, t0)))
+    want = ctrl.step(gains, first.state, Measurement(t, Q, QD, ctrl.force_from_wrench(Q, F, t)),
+                     freeze_adaptation=True)
+    np.testing.assert_array_equal(tau, want.tau)
+    assert st['wrench_stale'] == 1 and st['hold'] == 0
+    np.testing.assert_array_equal(rig.node._state.beta_hat, beta_1)   # adaptation frozen
+    rig.wrench(t0 + 0.2, frame='world')        # rejected: wrong frame
+    rig.js(t0 + 0.2)                           # 200 ms after the last good wrench: hold
+    tau, st = rig.next_command()
+    np.testing.assert_array_equal(tau, ctrl.hold_torque(Q, QD, rig.node._value('hold_damping')))
+    assert st['wrench_stale'] == 1 and st['hold'] == 1 and np.isnan(st['e_f0'])
+    np.testing.assert_array_equal(rig.node._state.beta_hat, beta_1)
