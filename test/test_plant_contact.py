@@ -72,7 +72,8 @@ def test_analytic_contact_force_on_the_surface_points_into_it():
 
 
 def run_cartesian(w, arm, v_target_along_t: float, steps: int = SETTLE_STEPS):
-    """Press with F_TARGET along -n_hat ... (n_hat f_n) and slide at v along t_hat; returns observations."""
+    """Push on the surface with f_n = F_TARGET (force F_TARGET n_hat) while sliding at
+    ``v_target_along_t`` along t_hat; returns the observations before each step."""
     obs = []
     for _ in range(steps):
         o = w.observe()

@@ -43,8 +43,9 @@ from .surface import E_Z, RotatingPlane, cross3
 from .surface_body import SurfaceBody
 
 _log = logging.getLogger(__name__)
-SPATIAL_AXIS_TOL = 1e-9
-"""A joint whose world axis leaves e_z by more than this (sin of the angle) makes the arm spatial."""
+SPATIAL_AXIS_TOL = 1e-6
+"""A joint whose world axis leaves e_z by more than this (sin of the angle) makes the arm
+spatial; PyBullet's link frames are single precision (~1e-8)."""
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,15 @@ def _connect(gui: bool) -> int:
 
 
 class World:
-    """One PyBullet client owning the arm and the surface; see the module docstring."""
+    """One PyBullet client owning the arm and the surface; see the module docstring.
+
+    Attributes read by users: ``joint_names`` (n movable joints, URDF order, the order of
+    every joint array here), ``link_names`` (PyBullet links, the order of
+    ``inertia_scale``), ``effort_limits`` (n,) [N m], ``n``, ``spatial``, ``plane``
+    (:class:`~vsa_plant_sim.surface.RotatingPlane`), ``q0`` (n,) and ``x0`` (3,) the
+    initial state, ``tau`` (n,) the effort applied over the last step, ``client`` and
+    ``body`` (PyBullet ids, for tests and benchmarks).
+    """
 
     def __init__(self, config: WorldConfig) -> None:
         self.config = cfg = config
