@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
+from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.controller import Measurement
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
@@ -118,7 +119,9 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
-    ctrl, gains = build(params[CONTROLLER])
+    core = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
+    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})
+    node_only = sorted(set(params[CONTROLLER]) - core)
     ctrl_joints = list(params[CONTROLLER].get('joints', STRUCTURAL_DEFAULTS['joints']))
     if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
         raise ValueError(f'sample_time: controller {ctrl.T!r} s differs from the plant control_period '
@@ -129,7 +132,8 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
                      else 'scenario')
     rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration,
-                            'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused})
+                            'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused,
+                            'controller_params_not_in_core': node_only})
     world = World(cfg)
     try:
         idx = joint_order(world.joint_names, ctrl_joints)

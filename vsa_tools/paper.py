@@ -50,11 +50,15 @@ class ClockProgress:
     not take part in the lockstep handshake (which waits on /joint_states subscribers and
     command publishers)."""
 
+    HEARTBEAT = 3.0
+    """[s] wall time between 'running' lines while no simulated time is printed."""
+
     def __init__(self, label: str, duration: float, every: float = 0.25) -> None:
         self.label, self.duration, self.every = label, duration, every
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._next = 0.0
+        self._t0 = self._last_print = time.monotonic()
 
     def __enter__(self) -> 'ClockProgress':
         self._thread.start()
@@ -63,45 +67,81 @@ class ClockProgress:
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
         self._thread.join(timeout=5.0)
+        print(f'  {self.label}: run ended', flush=True)
 
     def _on_clock(self, msg: Any) -> None:
         t = msg.clock.sec + 1e-9 * msg.clock.nanosec
         if t + 1e-9 >= self._next * self.duration:
-            print(f'  {self.label}: t = {t:6.3f} s of {self.duration:g} s ({100 * t / self.duration:5.1f} %)',
-                  flush=True)
-            self._next += self.every
+            self._print(f't = {t:6.3f} s of {self.duration:g} s ({100 * t / self.duration:5.1f} %)')
+            self._next = (np.floor(t / (self.every * self.duration) + 1e-9) + 1) * self.every
+
+    def _print(self, text: str) -> None:
+        print(f'  {self.label}: {text}', flush=True)
+        self._last_print = time.monotonic()
+
+    def _heartbeat(self) -> None:
+        """Until /clock is heard (DDS discovery can take seconds): wall time every HEARTBEAT s."""
+        if time.monotonic() - self._last_print > self.HEARTBEAT:
+            self._print(f'running, {time.monotonic() - self._t0:.0f} s wall')
 
     def _spin(self) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         ctx = rclpy.Context()
         rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         try:
             node = rclpy.create_node('vsa_paper_progress', context=ctx)
-            node.create_subscription(Clock, '/clock', self._on_clock, 10)
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # never slows the plant
+            node.create_subscription(Clock, '/clock', self._on_clock, qos)
             ex = SingleThreadedExecutor(context=ctx)
             ex.add_node(node)
             while not self._stop.is_set():
                 ex.spin_once(timeout_sec=0.1)
+                self._heartbeat()
             node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
 
 
-def run_through_nodes(case: int, duration: float, out: Path, timeout: float) -> Recording:
+def incomplete(rec: Recording | None, steps: int, T: float) -> str:
+    """Why a recording through the nodes is not the whole run ('' when it is): it must hold
+    rows k = 0 .. steps-1 at t_k = k T."""
+    if rec is None:
+        return 'no recording written'
+    t = np.asarray(rec['t'])
+    if len(t) != steps or abs(t[0]) > 1e-9 or abs(t[-1] - (steps - 1) * T) > 1e-9:
+        return (f'{len(t)} of {steps} rows, t from {t[0]:.4f} to {t[-1]:.4f} s '
+                f"({rec.meta.get('rows_without_truth', '?')} steps without ground truth)")
+    return ''
+
+
+def run_through_nodes(case: int, duration: float, out: Path, timeout: float, attempts: int = 5) -> Recording:
     """One case through the nodes (lockstep over DDS) with :func:`vsa_tools.launch.run`;
-    the recorder's Recording with ``meta['params']`` (both nodes' parameters) added."""
+    the recorder's Recording with ``meta['params']`` (both nodes' parameters) added.
+
+    A run whose recording misses rows (the recorder's subscriptions can be discovered after
+    the plant's first states) is repeated, at most ``attempts`` times in all; the number of
+    attempts is kept in ``meta['attempts']`` and the misses are printed."""
     from .launch import run
     path = params_file(case)
-    with ClockProgress(f'case {case} (nodes)', duration):
-        res = run(path, mode='lockstep', duration=duration, record=out / 'runs' / f'case{case}.npz',
-                  output_dir=out / 'logs' / f'case{case}', timeout=timeout)
-    if res.returncode != 0 or res.recording is None:
-        raise RuntimeError(f'case {case} through the nodes failed: {res.message}; logs in {res.log_dir}')
-    rec = Recording.load(res.recording)
-    rec.meta.update(params=load_params(path), wall_time=res.wall_time, scenario=f'paper_case{case}')
-    return rec
+    params = load_params(path)
+    T = float(params['vsa_plant_sim'].get('control_period', 0.0025))
+    steps = int(round(duration / T))
+    why = ''
+    for attempt in range(1, attempts + 1):
+        with ClockProgress(f'case {case} (nodes)', duration):
+            res = run(path, mode='lockstep', duration=duration, record=out / 'runs' / f'case{case}.npz',
+                      output_dir=out / 'logs' / f'case{case}', timeout=timeout)
+        rec = Recording.load(res.recording) if res.recording is not None else None
+        why = res.message if res.returncode != 0 else incomplete(rec, steps, T)
+        if not why:
+            rec.meta.update(params=params, wall_time=res.wall_time, scenario=f'paper_case{case}', attempts=attempt)
+            return rec
+        print(f'[paper] case {case}, attempt {attempt}: incomplete run through the nodes: {why}; '
+              f'logs in {res.log_dir}', flush=True)
+    raise RuntimeError(f'case {case} through the nodes failed {attempts} times, last: {why}')
 
 
 def run_fast(case: int, duration: float, quiet: bool = False) -> Recording:
@@ -111,11 +151,15 @@ def run_fast(case: int, duration: float, quiet: bool = False) -> Recording:
 
 
 def difference(a: Recording, b: Recording) -> dict[str, float]:
-    """Largest |a - b| of each compared series over the common rows (nan when a lacks rows)."""
-    n = min(len(a), len(b))
-    out = {'rows': float(n), 'row_mismatch': float(abs(len(a) - len(b)))}
+    """Largest |a - b| of each compared series over the rows of equal stamp (``rows``; rows of
+    one without a partner in the other: ``row_mismatch``)."""
+    ka = np.round(np.asarray(a['t']) * 1e9).astype(np.int64)
+    kb = np.round(np.asarray(b['t']) * 1e9).astype(np.int64)
+    common, ia, ib = np.intersect1d(ka, kb, return_indices=True)
+    out = {'rows': float(common.size), 'row_mismatch': float(max(len(a), len(b)) - common.size)}
     for key in COMPARED:
-        out[key] = float(np.max(np.abs(np.asarray(a[key])[:n] - np.asarray(b[key])[:n])))
+        d = np.abs(np.asarray(a[key])[ia] - np.asarray(b[key])[ib])
+        out[key] = float(np.max(d)) if d.size else float('nan')
     return out
 
 
@@ -128,7 +172,8 @@ def _run_info(mode: str, duration: float, walls: dict[int, float], diffs: dict[i
              + ', '.join(f'case {c}: {w:.1f} s' for c, w in walls.items()) + '.']
     if mode == 'nodes':
         lines.append('Lockstep integrity (recorder): ' + '; '.join(
-            f"case {c}: {len(r)} rows, {r.meta.get('unanswered_joint_states', '?')} unanswered joint states, "
+            f"case {c}: {len(r)} rows (attempt {r.meta.get('attempts', 1)}), "
+            f"{r.meta.get('unanswered_joint_states', '?')} unanswered joint states, "
             f"{r.meta.get('commands_differing_from_state_tau', '?')} commands differing from the state's tau"
             for c, r in recs.items()) + '.')
     if diffs:
