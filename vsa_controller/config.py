@@ -39,6 +39,10 @@ STRUCTURAL_DEFAULTS: dict[str, Any] = {
     'surface.phi_amplitude': -np.pi / 8,
     'surface.phi_omega': np.pi / 2,
     'surface.center': [0.0, 0.0],
+    'surface.m': 1,
+    'surface.normals': [0.0],
+    'surface.tangents': [0.0],
+    'surface.origin': [0.0],
     'r_pd.offset': [0.14], 'r_pd.amplitude': [-0.14], 'r_pd.omega': [0.5 * np.pi], 'r_pd.phase': [0.0],
     'f_nd.offset': [-10.0], 'f_nd.amplitude': [5.0], 'f_nd.omega': [np.pi], 'f_nd.phase': [0.0],
 }
@@ -61,6 +65,10 @@ STRUCTURAL_DOC: dict[str, str] = {
     'surface.phi_amplitude': 'see surface.phi_mean [rad]',
     'surface.phi_omega': 'see surface.phi_mean [rad/s]',
     'surface.center': 'where the rotation axis crosses the plane of motion [m]',
+    'surface.m': "static_planes: number m of planes",
+    'surface.normals': 'static_planes: m unit normals (flat m*d), pointing to the free side',
+    'surface.tangents': 'static_planes: n-m unit directions along the planes (flat)',
+    'surface.origin': 'static_planes: the point where r = 0 [m] (d)',
     'r_pd.offset': 'r_pd(t) = offset + amplitude cos(omega t + phase) [m]',
     'r_pd.amplitude': 'see r_pd.offset [m]', 'r_pd.omega': 'see r_pd.offset [rad/s]', 'r_pd.phase': 'see r_pd.offset [rad]',
     'f_nd.offset': 'f_nd(t) = offset + amplitude cos(omega t + phase) [N]',
@@ -95,7 +103,10 @@ def build_controller(params: Mapping[str, Any]) -> VSAController:
 
 def build(params: Mapping[str, Any]) -> tuple[VSAController, Gains]:
     """Controller and validated gains from one flat parameter mapping (ValueError on bad input)."""
-    ctrl = build_controller({k: v for k, v in params.items() if k in STRUCTURAL_DEFAULTS})
     from .gains import GAIN_NAMES
+    unknown = sorted(k for k in params if k not in STRUCTURAL_DEFAULTS and k not in GAIN_NAMES)
+    if unknown:
+        raise ValueError(f'{unknown[0]}: not a parameter of the VSA controller')
+    ctrl = build_controller({k: v for k, v in params.items() if k in STRUCTURAL_DEFAULTS})
     gains = make_gains({k: v for k, v in params.items() if k in GAIN_NAMES}, ctrl.dims)
     return ctrl, gains
