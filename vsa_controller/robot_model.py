@@ -91,6 +91,9 @@ class RobotModel:
         # Pinocchio orders q by its own joint order; perm maps ours onto it.
         idx_q = {full.names[i]: full.joints[i].idx_q for i in range(1, full.njoints)}
         self._perm = np.array([idx_q[j] for j in self.joint_names])
+        self._identity_order = bool(np.all(self._perm == np.arange(self.n)))
+        self._ix = np.ix_(self._perm, self._perm)
+        self._lower = np.tril_indices(self.n, -1)
         if not all(a in _AXES for a in workspace_axes) or len(workspace_axes) != self.n:
             raise ValueError(f'workspace_axes: {workspace_axes!r} must be {self.n} of x, y, z '
                              'for a nonredundant arm with this many joints')
@@ -137,23 +140,35 @@ class RobotModel:
 
     # -- conversions between our joint order and Pinocchio's --------------------------
     def _to_pin(self, v: np.ndarray) -> np.ndarray:
+        if self._identity_order:
+            return np.asarray(v, dtype=float)
         out = np.empty(self.n)
         out[self._perm] = v
         return out
 
     def _mat_from_pin(self, A: np.ndarray) -> np.ndarray:
-        return A[np.ix_(self._perm, self._perm)]
+        return A.copy() if self._identity_order else A[self._ix]
+
+    def _symmetric_from_upper(self, M: np.ndarray) -> np.ndarray:
+        """crba fills the upper triangle (in Pinocchio's order): mirror it, in place."""
+        M[self._lower] = M.T[self._lower]
+        return M
+
+    def _symmetric_from_pin(self, M_ours: np.ndarray) -> np.ndarray:
+        """As _symmetric_from_upper, for a matrix already permuted to our joint order."""
+        up = np.triu(np.ones((self.n, self.n), dtype=bool))[self._ix]  # where Pinocchio's upper part landed
+        return np.where(up, M_ours, M_ours.T)
 
     def body_terms(self, q: np.ndarray, qd: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """(M_b, C_b, G_b) of each body alone at (q, q'), in our joint order."""
         qp, vp = self._to_pin(q), self._to_pin(qd)
         out = []
         for mb, db in zip(self._models, self._datas):
-            Mb = pin.crba(mb, db, qp)
-            Mb = np.triu(Mb) + np.triu(Mb, 1).T
-            Cb = pin.computeCoriolisMatrix(mb, db, qp, vp)
-            Gb = pin.computeGeneralizedGravity(mb, db, qp)
-            out.append((self._mat_from_pin(Mb), self._mat_from_pin(Cb.copy()), Gb[self._perm]))
+            Mb = self._mat_from_pin(pin.crba(mb, db, qp))
+            Mb = self._symmetric_from_upper(Mb) if self._identity_order else self._symmetric_from_pin(Mb)
+            Cb = self._mat_from_pin(pin.computeCoriolisMatrix(mb, db, qp, vp))
+            Gb = pin.computeGeneralizedGravity(mb, db, qp)[self._perm]
+            out.append((Mb, Cb, Gb))
         return out
 
     def dynamics(self, q: np.ndarray, qd: np.ndarray, scale: np.ndarray | None = None
