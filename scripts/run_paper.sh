@@ -5,7 +5,7 @@
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$VSA_ROOT"
 # A fresh domain for this run, so that other runs on the machine never hear its nodes.
-export ROS_DOMAIN_ID=$(( ( $$ % 90 ) + 10 ))   # 10..99: inside the range DDS maps to ports safely
+export ROS_DOMAIN_ID=$(( ( $$ % 40 ) + 10 ))   # 10..49 (tests take 50..99): safe DDS port range
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export MPLBACKEND=Agg PYTHONDONTWRITEBYTECODE=1
 echo "[paper] ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
