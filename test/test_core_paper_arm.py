@@ -6,7 +6,7 @@ import numpy as np
 
 from core_support import paper_initial_q, two_link_params
 from vsa_controller.config import build
-from vsa_tools.gen_docs import README, render
+from vsa_tools.gen_docs import README, RESULTS, render
 
 #: The task of Section 4: r_p in [0, 0.28] m at phi in [pi/4, pi/2], r_f within millimetres.
 PHI = np.linspace(np.pi / 4, np.pi / 2, 31)
@@ -41,6 +41,6 @@ def test_whole_task_is_reachable_and_well_conditioned_as_documented():
     assert (sv[:, 0] / sv[:, -1]).max() < 4.0
 
 
-def test_readme_parameter_list_is_generated_from_the_gain_table():
+def test_readme_parameter_lists_and_results_are_generated_from_their_sources():
     text = README.read_text()
-    assert render(text) == text, 'run: python -m vsa_tools.gen_docs'
+    assert render(text, RESULTS.read_text()) == text, 'run: python -m vsa_tools.gen_docs'

@@ -1,7 +1,9 @@
 """Generate the README's parameter lists from the nodes' tables (one table drives everything).
 
-``python -m vsa_tools.gen_docs`` rewrites the part of README.md between the markers
-``<!-- gains:begin -->`` and ``<!-- gains:end -->``; a test checks it is up to date.
+``python -m vsa_tools.gen_docs`` rewrites the parts of README.md between the markers
+``<!-- gains:begin -->`` / ``<!-- gains:end -->`` (parameter lists) and
+``<!-- results:begin -->`` / ``<!-- results:end -->`` (the tables of docs/results.md, which
+``./scripts/run_paper.sh --docs`` regenerates and then calls this); a test checks both.
 """
 from __future__ import annotations
 
@@ -13,7 +15,9 @@ from vsa_controller.gains import GAIN_TABLE
 from vsa_plant_sim.params import NODE_PARAMS, WORLD_PARAMS
 
 BEGIN, END = '<!-- gains:begin -->', '<!-- gains:end -->'
+RESULTS_BEGIN, RESULTS_END = '<!-- results:begin -->', '<!-- results:end -->'
 README = Path(__file__).resolve().parents[1] / 'README.md'
+RESULTS = README.parent / 'docs' / 'results.md'
 
 
 def _fmt(v) -> str:
@@ -43,16 +47,35 @@ def gains_markdown() -> str:
     return '\n'.join(lines)
 
 
-def render(readme: str) -> str:
-    """README text with the generated block replaced."""
-    head, rest = readme.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    return f'{head}{BEGIN}\n{gains_markdown()}\n{END}{tail}'
+def _replace(text: str, begin: str, end: str, body: str) -> str:
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return f'{head}{begin}\n{body}\n{end}{tail}'
+
+
+def results_markdown(results_md: str) -> str:
+    """The results table and the claims table of docs/results.md (written by the paper run)."""
+    tables, current = [], []
+    for line in results_md.splitlines() + ['']:
+        if line.startswith('|'):
+            current.append(line)
+        elif current:
+            tables.append('\n'.join(current))
+            current = []
+    return '\n\n'.join(tables[:2])
+
+
+def render(readme: str, results_md: str | None = None) -> str:
+    """README text with the generated blocks replaced (parameters; results when given)."""
+    text = _replace(readme, BEGIN, END, gains_markdown())
+    if results_md is not None:
+        text = _replace(text, RESULTS_BEGIN, RESULTS_END, results_markdown(results_md))
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
     text = README.read_text()
-    new = render(text)
+    new = render(text, RESULTS.read_text() if RESULTS.is_file() else None)
     if new != text:
         README.write_text(new)
         print(f'updated {README.name}')

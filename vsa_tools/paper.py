@@ -31,6 +31,7 @@ import numpy as np
 from vsa_shared.paths import resolve
 
 from .fast_run import load_params, timed_run
+from .gen_docs import main as refresh_readme
 from .recording import Recording
 from .report import report
 
@@ -234,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             if p.suffix == '.png':
                 shutil.copy2(p, docs / 'figures' / p.name)
         print(f'[paper] docs written: {docs / "results.md"}, {docs / "results.csv"}, {docs / "figures"}')
+        refresh_readme([])  # the README's results block mirrors docs/results.md
     print(f'[paper] results: {out / "results.md"}')
     return 0 if all(ok for _, ok, _ in claims) else 2
 
