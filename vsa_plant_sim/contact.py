@@ -18,6 +18,7 @@ the clip keeps a damped contact from pulling. Pure numpy, no simulator.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,12 +60,23 @@ def friction_force(f_n: float, v_t: np.ndarray, mu: float, v_eps: float) -> np.n
 def analytic_contact(plane: RotatingPlane, x: np.ndarray, xd: np.ndarray, t: float, *,
                      k_e: float, mu: float, damping: float, v_eps: float) -> ContactForce:
     """The contact force F for the end effector at ``x`` (3,) [m] moving with ``xd`` (3,)
-    [m/s] at time ``t`` [s] against ``plane``: (8) for the normal part, (35) for friction."""
+    [m/s] at time ``t`` [s] against ``plane``: (8) for the normal part, (35) for friction.
+
+    Written out in scalars (it runs every physics step): with d = x - c, the surface
+    velocity phi' e_z x d, v_rel = x' - phi' e_z x d, r_f' = n_hat . v_rel and the sliding
+    velocity v_t = v_rel - r_f' n_hat, which for this plane is (t_hat . v_rel) t_hat plus
+    the z component of v_rel."""
     phi = plane.phi(t)
-    n_hat, t_hat = plane.normal(phi), plane.tangent(phi)
-    r_f, _ = plane.task_coordinates(x, t)
-    v_rel = plane.relative_velocity(x, xd, t)
-    r_f_dot = float(n_hat @ v_rel)
+    s, c = math.sin(phi), math.cos(phi)
+    w = plane.phi_dot(t)
+    dx, dy = float(x[0]) - plane.center[0], float(x[1]) - plane.center[1]
+    vx, vy, vz = float(xd[0]) + w * dy, float(xd[1]) - w * dx, float(xd[2])
+    r_f, r_f_dot, v_p = -s * dx + c * dy, -s * vx + c * vy, c * vx + s * vy
     f_n = normal_force(r_f, r_f_dot, k_e, plane.r_fe, damping)
-    force = f_n * n_hat + friction_force(f_n, v_rel - r_f_dot * n_hat, mu, v_eps)
-    return ContactForce(force=force, f_n=f_n, f_t=float(t_hat @ force))
+    speed = math.sqrt(v_p * v_p + vz * vz)
+    if f_n == 0.0:
+        return ContactForce(force=np.zeros(3), f_n=0.0, f_t=0.0)
+    g = mu * abs(f_n) * math.tanh(speed / v_eps) / speed if speed > 0.0 else 0.0
+    f_t = g * v_p
+    force = np.array([-s * f_n + c * f_t, c * f_n + s * f_t, g * vz])
+    return ContactForce(force=force, f_n=f_n, f_t=f_t)
