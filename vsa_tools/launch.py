@@ -139,10 +139,15 @@ class Launch:
                 self._spawn(node)
             self._wait_ready(first)
             if self.plant:
-                self._spawn('vsa_plant_sim')
+                self.start_plant()
         except BaseException:
             self.stop()
             raise
+
+    def start_plant(self) -> None:
+        """Start the plant (done by start() unless ``plant=False``: then the caller picks the moment)."""
+        if 'vsa_plant_sim' not in self.procs:
+            self._spawn('vsa_plant_sim')
 
     def failed(self) -> list[str]:
         """Nodes that have already exited, other than a plant that ended with 0."""
