@@ -61,7 +61,7 @@ STAMP_BUFFER = 32
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 _BIG = sys.float_info.max
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
-          bool: ParameterType.PARAMETER_BOOL}
+          bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
 
 
 class _Pending(NamedTuple):
@@ -105,7 +105,7 @@ def structural_descriptor(name: str, default: Any) -> tuple[Any, ParameterDescri
         is_str = bool(default) and isinstance(default[0], str)
         desc.type = ParameterType.PARAMETER_STRING_ARRAY if is_str else ParameterType.PARAMETER_DOUBLE_ARRAY
         return (list(default) if is_str else [float(v) for v in default]), desc
-    desc.type = _TYPES[type(default) if isinstance(default, (str, bool)) else float]
+    desc.type = _TYPES[type(default) if isinstance(default, (str, bool, int)) else float]
     return (float(default) if desc.type == ParameterType.PARAMETER_DOUBLE else default), desc
 
 
@@ -335,6 +335,9 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():   # a real error; else SIGINT shut the context down mid-take (an rclpy race)
+            raise
     except (ValueError, FileNotFoundError) as err:
         print(f'[{NODE_NAME}] cannot start: {err}', file=sys.stderr)
         return 1

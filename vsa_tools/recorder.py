@@ -115,16 +115,17 @@ class RecorderNode(Node):
 
     @property
     def rows(self) -> int:
-        """Complete rows so far (state and truth for the same stamp)."""
-        return len(self._state.keys() & self._truth.keys())
+        """Rows so far (controller states)."""
+        return len(self._state)
 
     def recording(self) -> Recording:
-        """The rows with both the controller's state and the truth, in stamp order (ValueError if none)."""
+        """One row per controller state, in stamp order; truth_* are NaN where the plant's ground
+        truth for that stamp never came (counted in meta 'rows_without_truth'). ValueError if no row."""
         names = self._state_names or []
-        stamps = sorted(self._state.keys() & self._truth.keys())
+        stamps = sorted(self._state)
         if not stamps:
-            raise ValueError(f'recording: no complete step (state messages {len(self._state)}, '
-                             f'ground truth messages {len(self._truth)})')
+            raise ValueError(f'recording: no step (state messages 0, ground truth messages {len(self._truth)})')
+        no_truth = np.full(len(TRUTH), np.nan)
         cols = {s: _columns(names, s) for s in FROM_STATE}
         flags = {f: names.index(f) for f in FLAGS}
         taus = np.array([self._state[k][cols['tau']] for k in sorted(self._state)])
@@ -139,7 +140,7 @@ class RecorderNode(Node):
             'commands_differing_from_state_tau': mismatched,
             'rows_without_truth': len(self._state.keys() - self._truth.keys())})
         for k in stamps:
-            v, tr = self._state[k], self._truth[k]
+            v, tr = self._state[k], self._truth.get(k, no_truth)
             b.append(t=k[0] + 1e-9 * k[1], **{s: v[c] for s, c in cols.items()},
                      **{f: v[i] for f, i in flags.items()},
                      **{f'truth_{n}': tr[i] for i, n in enumerate(TRUTH)})

@@ -1,0 +1,123 @@
+"""The launcher as a user runs it (a subprocess), its failure and Ctrl-C paths, and the
+`ros2 run` readiness of the install (run after scripts/env.sh, as the test command does)."""
+from __future__ import annotations
+
+import configparser
+import os
+import signal
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vsa_shared.paths import SOURCE_ROOT
+
+STEPS_1S = 400   # 1 s / 2.5 ms
+
+
+def launcher(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, '-m', 'vsa_tools.launch', *args], cwd=SOURCE_ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.ros
+def test_launcher_runs_one_second_and_records_every_step(tmp_path):
+    from vsa_tools.recording import REQUIRED, Recording
+    p = launcher('--params', 'paper_case1', '--duration', '1', '--record', str(tmp_path / 'run.npz'))
+    out, _ = p.communicate(timeout=90)
+    assert p.returncode == 0, out
+    assert f'recording {tmp_path / "run.npz"}' in out and f'logs in {tmp_path / "run_logs"}' in out
+    rec = Recording.load(tmp_path / 'run.npz')
+    assert set(REQUIRED) <= set(rec.series)
+    assert abs(len(rec) - STEPS_1S) <= 1, (len(rec), rec.meta)
+    assert rec.meta['unanswered_joint_states'] == 0 and rec.meta['commands'] == STEPS_1S
+    # DDS discovery of the plant's ground-truth writer by the recorder can lag in this environment
+    # (see the commit message); rows without it carry NaN truth, and meta counts them
+    assert np.isnan(rec['truth_f_n']).sum() == rec.meta['rows_without_truth'], rec.meta
+    assert (tmp_path / 'run.csv').exists()
+    assert {f.name for f in (tmp_path / 'run_logs').iterdir()} == {
+        'vsa_plant_sim.log', 'vsa_controller.log', 'vsa_recorder.log'}
+
+
+@pytest.mark.ros
+def test_ctrl_c_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path):
+    p = launcher('--params', 'paper_case2', '--mode', 'lockstep', '--record', str(tmp_path / 'r.npz'),
+                 '--timeout', '60')
+    try:
+        log = tmp_path / 'r_logs' / 'vsa_plant_sim.log'
+        end = time.monotonic() + 60
+        while time.monotonic() < end and 'lockstep plant' not in (log.read_text() if log.exists() else ''):
+            time.sleep(0.1)
+        time.sleep(1.5)                                  # let the loop run
+        ps = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True, text=True)
+        pids = [int(x) for x in ps.stdout.split()]
+        assert len(pids) == 3, ps.stdout
+        os.kill(p.pid, signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            p.wait(timeout=30)
+    assert p.returncode == 130 and 'interrupted' in out, out
+    assert "'vsa_plant_sim': 0" in out and "'vsa_controller': 0" in out and "'vsa_recorder': 0" in out, out
+    from vsa_tools.recording import Recording
+    assert len(Recording.load(tmp_path / 'r.npz')) > 10
+    assert all(gone(pid) for pid in pids)
+
+
+@pytest.mark.ros
+def test_a_failing_node_gives_a_nonzero_result(tmp_path):
+    from vsa_tools.launch import run
+    doc = yaml.safe_load((SOURCE_ROOT / 'config' / 'paper_case1.yaml').read_text())
+    doc['vsa_plant_sim']['ros__parameters']['surface']['k_e'] = -1.0
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(yaml.safe_dump(doc))
+    res = run(bad, duration=0.5, output_dir=tmp_path / 'logs', timeout=60)
+    assert res.returncode == 1 and 'plant ended with 1' in res.message, res
+    assert 'surface.k_e' in (tmp_path / 'logs' / 'vsa_plant_sim.log').read_text()
+
+
+def test_launcher_arguments_and_ready_markers():
+    from vsa_controller.node import READY as CONTROLLER_READY
+    from vsa_tools.launch import READY, Launch, params_path
+    from vsa_tools.recorder import READY as RECORDER_READY
+    assert READY == {'vsa_controller': CONTROLLER_READY, 'vsa_recorder': RECORDER_READY}
+    assert params_path('paper_case3').name == 'paper_case3.yaml'
+    with pytest.raises(ValueError, match='paper_case9'):
+        params_path('paper_case9')
+    with pytest.raises(ValueError, match='mode'):
+        Launch('paper_case1', mode='fast')
+    cmd = Launch('paper_case1', mode='realtime', duration=1, gui=True).command('vsa_plant_sim')
+    assert cmd[:3] == [sys.executable, '-m', 'vsa_plant_sim.node']
+    assert ['-p', 'mode:=realtime'] == cmd[-6:-4] and ['-p', 'duration:=1.0'] == cmd[-4:-2]
+
+
+def test_ros2_run_finds_the_installed_package_and_its_executables(monkeypatch):
+    monkeypatch.setenv('AMENT_PREFIX_PATH', sys.prefix)
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+    prefix = Path(get_package_prefix('vsa_control'))
+    assert prefix == Path(sys.prefix)
+    share = Path(get_package_share_directory('vsa_control'))
+    assert (share / 'package.xml').is_file() and (share / 'config' / 'paper_case1.yaml').is_file()
+    for exe in ('vsa_controller', 'vsa_plant_sim', 'vsa_launch'):
+        path = prefix / 'lib' / 'vsa_control' / exe
+        assert path.is_file() and os.access(path, os.X_OK), path
+    pkg = ET.parse(SOURCE_ROOT / 'package.xml').getroot()
+    assert pkg.get('format') == '3' and pkg.findtext('export/build_type') == 'ament_python'
+    cfg = configparser.ConfigParser()
+    cfg.read(SOURCE_ROOT / 'setup.cfg')
+    assert cfg['develop']['script_dir'] == '$base/lib/vsa_control'
+    assert cfg['install']['install_scripts'] == '$base/lib/vsa_control'
