@@ -178,7 +178,9 @@ def test_garbage_joint_states_in_a_running_loop_change_nothing(probe, launched):
     assert len(sent) > 600, 'garbage was published during the run'
     cmds = np.array(probe.rec._commands)
     assert np.all(np.isfinite(cmds)) and np.all(np.abs(cmds) <= [100.0, 60.0])
-    assert len(cmds) == 400, 'one command per plant state (1 s / 2.5 ms), none for garbage'
+    # at most one command per plant state (1 s / 2.5 ms), none for garbage; the probe may miss the
+    # first one while DDS still matches its reader to the controller's writer
+    assert 399 <= len(cmds) <= 400, len(cmds)
     assert len(rec['t']) >= 399, 'the state topic of (nearly) every step reached this probe'
     logs = {n: launch.log(n)[-1500:] for n in ('vsa_plant_sim', 'vsa_controller')}
     assert 'lockstep_misses 0' in logs['vsa_plant_sim'], logs
