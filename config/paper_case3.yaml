@@ -95,3 +95,4 @@ vsa_controller:
     wrench_wait: 0.05
     hold_damping: 2.0
     log_throttle: 1.0
+    wait_for_state_subscribers: 0.0

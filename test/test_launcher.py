@@ -44,9 +44,7 @@ def test_launcher_runs_one_second_and_records_every_step(tmp_path):
     assert set(REQUIRED) <= set(rec.series)
     assert abs(len(rec) - STEPS_1S) <= 1, (len(rec), rec.meta)
     assert rec.meta['unanswered_joint_states'] == 0 and rec.meta['commands'] == STEPS_1S
-    # DDS discovery of the plant's ground-truth writer by the recorder can lag in this environment
-    # (see the commit message); rows without it carry NaN truth, and meta counts them
-    assert np.isnan(rec['truth_f_n']).sum() == rec.meta['rows_without_truth'], rec.meta
+    assert rec.meta['rows_without_truth'] == 0 and not np.isnan(rec['truth_f_n']).any(), rec.meta
     assert (tmp_path / 'run.csv').exists()
     assert {f.name for f in (tmp_path / 'run_logs').iterdir()} == {
         'vsa_plant_sim.log', 'vsa_controller.log', 'vsa_recorder.log'}
@@ -57,9 +55,9 @@ def test_ctrl_c_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path):
     p = launcher('--params', 'paper_case2', '--mode', 'lockstep', '--record', str(tmp_path / 'r.npz'),
                  '--timeout', '60')
     try:
-        log = tmp_path / 'r_logs' / 'vsa_plant_sim.log'
+        log = tmp_path / 'r_logs' / 'vsa_controller.log'
         end = time.monotonic() + 60
-        while time.monotonic() < end and 'lockstep plant' not in (log.read_text() if log.exists() else ''):
+        while time.monotonic() < end and 'vsa_controller ready' not in (log.read_text() if log.exists() else ''):
             time.sleep(0.1)
         time.sleep(1.5)                                  # let the loop run
         ps = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True, text=True)
@@ -93,8 +91,9 @@ def test_a_failing_node_gives_a_nonzero_result(tmp_path):
 def test_launcher_arguments_and_ready_markers():
     from vsa_controller.node import READY as CONTROLLER_READY
     from vsa_tools.launch import READY, Launch, params_path
-    from vsa_tools.recorder import READY as RECORDER_READY
-    assert READY == {'vsa_controller': CONTROLLER_READY, 'vsa_recorder': RECORDER_READY}
+    from vsa_tools.recorder import HEARS_PLANT, READY as RECORDER_READY
+    assert READY == {'vsa_controller': CONTROLLER_READY, 'vsa_recorder': RECORDER_READY,
+                     'vsa_recorder_plant': HEARS_PLANT}
     assert params_path('paper_case3').name == 'paper_case3.yaml'
     with pytest.raises(ValueError, match='paper_case9'):
         params_path('paper_case9')

@@ -55,6 +55,8 @@ NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'wrench_wait': (0.05, 'how long a joint state waits for its wrench before the stale policy applies [wall s]', 0.0),
     'hold_damping': (2.0, 'joint damping of hold_torque [N m s/rad]', 0.0),
     'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
+    'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
+                                   '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
 }
 STAMP_BUFFER = 32
 """Wrenches kept for matching by stamp (a few periods of reordering in realtime mode)."""
@@ -136,15 +138,26 @@ class VSAControllerNode(Node):
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._pub_cmd = self.create_publisher(Float64MultiArray, '/effort_controller/commands', QOS)
         self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
         self._pub_state = self.create_publisher(JointState, '~/state', QOS)
         self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
-        self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
+                                             autostart=False)
+        self._gate = self.create_timer(0.02, self._listen, clock=steady)
+        self._listen()
+
+    def _listen(self) -> None:
+        """Create the command publisher and the subscriptions (once ``wait_for_state_subscribers`` hear us)."""
+        if self._pub_state.get_subscription_count() < self._value('wait_for_state_subscribers'):
+            return
+        self._gate.cancel()
+        if hasattr(self, '_pub_cmd'):
+            return
+        self._pub_cmd = self.create_publisher(Float64MultiArray, '/effort_controller/commands', QOS)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state, QOS)
         self.create_subscription(WrenchStamped, '/ft_sensor/wrench', self._on_wrench, QOS)
-        self.get_logger().info(f'{READY}: joints {self.joints}, n={n} m={m} k={self.dims.k}, '
+        self.get_logger().info(f'{READY}: joints {self.joints}, n={self.dims.n} m={self.dims.m} k={self.dims.k}, '
                                f'switching {self._gains.switching}, adaptation {self._gains.adaptation}')
 
     # --- parameters ------------------------------------------------------------------

@@ -1,9 +1,12 @@
 """Plain Python launcher: the plant, the controller (and the recorder) as separate processes.
 
 Each node is ``sys.executable -m <module> --ros-args --params-file F ...`` with one params
-file holding both nodes' sections (``config/paper_case1.yaml`` ...). The recorder and the
-controller start first; once both log that they listen, the plant starts (in lockstep it
-waits for its peers). When the plant exits (``duration`` sim seconds reached) the others
+file holding both nodes' sections (``config/paper_case1.yaml`` ...). Without a recording the
+controller starts first and the plant once it listens. With one, the plant starts first (in
+lockstep it waits for the controller's command publisher), then the recorder, then, once
+the recorder hears the plant, the controller, which listens and commands only once the
+recorder subscribes to its state: on a loaded machine DDS discovery packets lost in the
+burst of a running loop delay a match by seconds, so every match is made before the loop. When the plant exits (``duration`` sim seconds reached) the others
 get SIGINT, then SIGKILL after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
 child (children run in their own session, so a terminal's Ctrl-C reaches them once).
 Each node's output goes to ``<output_dir>/<node>.log``.
@@ -26,7 +29,8 @@ from vsa_shared.paths import resolve
 
 MODULES = {'vsa_recorder': 'vsa_tools.recorder', 'vsa_controller': 'vsa_controller.node',
            'vsa_plant_sim': 'vsa_plant_sim.node'}
-READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller ready'}
+READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller ready',
+         'vsa_recorder_plant': 'vsa_recorder hears the plant'}
 """Log lines that say a node listens (the nodes' READY constants; a test keeps them equal)."""
 MODES = ('lockstep', 'realtime')
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
@@ -88,6 +92,8 @@ class Launch:
     def command(self, node: str) -> list[str]:
         """The command line of one node."""
         cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self.params)]
+        if node == 'vsa_controller' and self.record:
+            cmd += ['-p', 'wait_for_state_subscribers:=1.0']
         if node == 'vsa_plant_sim':
             for name, value in (('mode', self.mode), ('duration', self.duration),
                                 ('gui', 'true' if self.gui else None)):
@@ -117,12 +123,12 @@ class Launch:
         path = self.log_dir / f'{node}.log'
         return path.read_text(errors='replace') if path.exists() else ''
 
-    def _wait_ready(self, nodes: list[str]) -> None:
+    def _wait_ready(self, nodes: list[str], marker: str | None = None) -> None:
         end = time.monotonic() + self.ready_timeout
         waiting = list(nodes)
         while waiting:
             for node in list(waiting):
-                if READY[node] in self.log(node):
+                if (marker or READY[node]) in self.log(node):
                     waiting.remove(node)
                 elif self.procs[node].poll() is not None:
                     raise RuntimeError(f'{node} exited with {self.procs[node].returncode} before it was ready; '
@@ -132,12 +138,17 @@ class Launch:
             time.sleep(0.05)
 
     def start(self) -> None:
-        """Start the recorder (with ``record``), the controller, then (``plant``) the plant."""
-        first = (['vsa_recorder'] if self.record else []) + ['vsa_controller']
+        """Start the nodes in the order of the module docstring (``plant=False``: not the plant)."""
         try:
-            for node in first:
-                self._spawn(node)
-            self._wait_ready(first)
+            if self.record and self.plant:
+                self.start_plant()
+                self._spawn('vsa_recorder')
+                self._wait_ready(['vsa_recorder'], READY['vsa_recorder_plant'])
+            elif self.record:
+                self._spawn('vsa_recorder')
+                self._wait_ready(['vsa_recorder'])
+            self._spawn('vsa_controller')
+            self._wait_ready(['vsa_controller'])
             if self.plant:
                 self.start_plant()
         except BaseException:

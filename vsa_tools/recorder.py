@@ -32,6 +32,10 @@ from .recording import Recording, RecordingBuilder
 
 NODE_NAME = 'vsa_recorder'
 READY = 'vsa_recorder ready'
+HEARS_PLANT = 'vsa_recorder hears the plant'
+"""Logged once the plant's joint_states and ground_truth writers are matched (the launcher
+starts the controller, and with it the loop, only then: DDS discovery packets lost in the
+burst of a running loop can delay a match by seconds)."""
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
 TRUTH = ('r_f', 'r_p', 'f_n', 'f_t', 'phi')
 #: Recording series taken from the controller's state topic: (series, state-name prefix).
@@ -76,7 +80,13 @@ class RecorderNode(Node):
                   ('/vsa_plant_sim/ground_truth', JointState, self._on_truth))
         for topic, kind, cb in topics:
             self.create_subscription(kind, topic, cb, QOS)
+        self._plant_timer = self.create_timer(0.02, self._check_plant)
         self.get_logger().info(f'{READY}: recording to {self.output or "(memory)"}')
+
+    def _check_plant(self) -> None:
+        if all(self.count_publishers(t) for t in ('/joint_states', '/vsa_plant_sim/ground_truth')):
+            self._plant_timer.cancel()
+            self.get_logger().info(HEARS_PLANT)
 
     def _touch(self) -> None:
         self.last_message = time.monotonic()
