@@ -6,8 +6,9 @@ controller starts first and the plant once it listens. With one, the plant start
 lockstep it waits for the controller's command publisher), then the recorder, then, once
 the recorder hears the plant, the controller, which listens and commands only once the
 recorder subscribes to its state: on a loaded machine DDS discovery packets lost in the
-burst of a running loop delay a match by seconds, so every match is made before the loop. When the plant exits (``duration`` sim seconds reached) the others
-get SIGINT, then SIGKILL after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
+burst of a running loop delay a match by seconds, so every match is made before the loop.
+When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
+after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
 child (children run in their own session, so a terminal's Ctrl-C reaches them once).
 Each node's output goes to ``<output_dir>/<node>.log``.
 
