@@ -18,6 +18,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -72,7 +73,9 @@ class Peer:
         self.clock: list[Clock] = []
         self.answer = answer
         self.pub = self.node.create_publisher(Float64MultiArray, 'effort_controller/commands', STATE_QOS)
+        self.wrench: list[WrenchStamped] = []
         self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.node.create_subscription(WrenchStamped, 'ft_sensor/wrench', self.wrench.append, STATE_QOS)
         self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', self.truth.append, STATE_QOS)
         self.node.create_subscription(Clock, '/clock', self.clock.append, STATE_QOS)
 

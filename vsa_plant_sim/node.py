@@ -20,8 +20,9 @@ Subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, one effor
 joint in ``joints`` order, the ros2_control JointGroupEffortController convention).
 Serves ``~/reset`` (std_srvs/Trigger): back to the initial state, t = 0, zero effort.
 
-Modes. ``lockstep``: once a subscriber on joint_states and a publisher on the command
-topic are matched (or start_timeout passed), publish state 0; the first valid command
+Modes. ``lockstep``: once the controller is matched (a subscriber on the wrench and on
+joint_states, a publisher on the command topic) and ``wait_for_observers`` more subscribers
+on joint_states and ground_truth (a recorder), or start_timeout passed, publish state 0; the first valid command
 received after publishing state k is its answer and steps to t_k+1. If none arrives within
 lockstep_timeout wall seconds the previous command is held, the miss counted, and the
 plant steps anyway. Commands carry no stamp, so a late answer counts for the next state.
@@ -94,6 +95,7 @@ class PlantNode(Node):
         self._perm = np.array([self.world.joint_names.index(j) for j in self.joints])
         self._timeouts = {n: float(values[n]) for n in ('lockstep_timeout', 'command_timeout')}
         self.start_timeout, self.duration = float(values['start_timeout']), float(values['duration'])
+        self.observers = float(values['wait_for_observers'])
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -148,15 +150,19 @@ class PlantNode(Node):
 
     # --- loop ------------------------------------------------------------------------
     def _try_start(self) -> None:
-        peers = (self._pub_js.get_subscription_count() > 0
+        # The controller reads the wrench and joint_states and writes commands; observers read
+        # joint_states and the ground truth. Matched on our writers' side, so state 0 reaches all.
+        peers = (self._pub_wrench.get_subscription_count() > 0
+                 and self._pub_js.get_subscription_count() >= 1 + self.observers
+                 and self._pub_truth.get_subscription_count() >= self.observers
                  and self.count_publishers(self._sub.topic_name) > 0)
         waited = self._now() - self._started_at
         if not peers and waited < self.start_timeout:
             return
         self._start_timer.cancel()
         if not peers:
-            self.get_logger().warning(f'no controller matched after {self.start_timeout} s; '
-                                      'starting lockstep anyway (each step will time out)')
+            self.get_logger().warning(f'the loop peers (the controller and {self.observers:g} observers) '
+                                      f'were not all matched after {self.start_timeout} s; starting lockstep anyway')
         self._publish_state()
 
     def _on_command(self, msg: Float64MultiArray) -> None:

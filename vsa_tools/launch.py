@@ -6,7 +6,9 @@ controller starts first and the plant once it listens. With one, the plant start
 lockstep it waits for the controller's command publisher), then the recorder, then, once
 the recorder hears the plant, the controller, which listens and commands only once the
 recorder subscribes to its state: on a loaded machine DDS discovery packets lost in the
-burst of a running loop delay a match by seconds, so every match is made before the loop.
+burst of a running loop delay a match by seconds, so every match is made before the loop
+(the lockstep plant itself also waits for the recorder's ground-truth subscription:
+``wait_for_observers``).
 When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
 after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
 child (children run in their own session, so a terminal's Ctrl-C reaches them once).
@@ -96,6 +98,8 @@ class Launch:
         if node == 'vsa_controller' and self.record:
             cmd += ['-p', 'wait_for_state_subscribers:=1.0']
         if node == 'vsa_plant_sim':
+            if self.record:
+                cmd += ['-p', 'wait_for_observers:=1.0']
             for name, value in (('mode', self.mode), ('duration', self.duration),
                                 ('gui', 'true' if self.gui else None)):
                 if value is not None:
