@@ -5,13 +5,24 @@
   Nominal values: upper arm 0.35 m / 2.0 kg, forearm 0.30 m / 1.2 kg, tool 0.2 kg.
 -->
 <robot name="vsa_three_joint_arm">
-  <link name="world"/>
+  <!-- world and base_link are fixed: their inertia never enters the dynamics; it is given
+       only so that loaders (PyBullet) need not invent one and warn -->
+  <link name="world">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/>
+    </inertial>
+  </link>
   <joint name="world_to_base" type="fixed">
     <parent link="world"/>
     <child link="base_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="base_link">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/>
+    </inertial>
     <visual>
       <geometry><cylinder radius="0.05" length="0.05"/></geometry>
       <material name="grey"><color rgba="0.4 0.4 0.4 1"/></material>

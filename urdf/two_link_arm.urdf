@@ -19,13 +19,24 @@
   and the controller's model uses configured estimates of them.
 -->
 <robot name="vsa_two_link_arm">
-  <link name="world"/>
+  <!-- world and base_link are fixed: their inertia never enters the dynamics; it is given
+       only so that loaders (PyBullet) need not invent one and warn -->
+  <link name="world">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/>
+    </inertial>
+  </link>
   <joint name="world_to_base" type="fixed">
     <parent link="world"/>
     <child link="base_link"/>
     <origin xyz="-0.35 0.05 0" rpy="0 0 0"/>
   </joint>
   <link name="base_link">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/>
+    </inertial>
     <visual>
       <geometry><cylinder radius="0.04" length="0.06"/></geometry>
       <material name="grey"><color rgba="0.4 0.4 0.4 1"/></material>

@@ -274,6 +274,9 @@ def main(args: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():   # a real error; else SIGINT shut the context down mid-take (an rclpy race)
+            raise
     except ValueError as e:
         print(f'vsa_plant_sim: {e}', file=sys.stderr)
         return 1

@@ -2,7 +2,7 @@
 
 In a ROS install (``colcon build`` or ``scripts/env.sh``) the files live under
 ``<prefix>/share/vsa_control``, found through the ament index; in a source checkout they
-live at the repository root. Both are tried, installed share first.
+live at the repository root. Both are tried, the running code's own copy first.
 """
 from __future__ import annotations
 
@@ -15,17 +15,20 @@ SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
 
 def share_dirs() -> list[Path]:
-    """Candidate share directories of the package: through the ament index, then the
-    running Python's own prefix (an install without AMENT_PREFIX_PATH set), then the
-    source tree."""
+    """Candidate share directories of the package. Code running from a source checkout
+    uses that checkout's files first (so an older install never shadows them); an
+    installed copy uses the ament index, then the running Python's own prefix (an install
+    without AMENT_PREFIX_PATH set)."""
     dirs: list[Path] = []
     try:
         from ament_index_python.packages import get_package_share_directory
         dirs.append(Path(get_package_share_directory(PACKAGE)))
     except Exception:  # not on AMENT_PREFIX_PATH, or ament_index_python missing
         pass
-    dirs += [Path(sys.prefix) / 'share' / PACKAGE, SOURCE_ROOT]
-    return dirs
+    dirs.append(Path(sys.prefix) / 'share' / PACKAGE)
+    if (SOURCE_ROOT / 'package.xml').is_file():
+        return [SOURCE_ROOT] + dirs
+    return dirs + [SOURCE_ROOT]
 
 
 def resolve(uri: str | os.PathLike) -> Path:
