@@ -13,14 +13,9 @@ import pytest
 @pytest.fixture
 def ros_context() -> Iterator[object]:
     """A fresh, initialised rclpy Context, shut down afterwards whatever happens."""
-    import rclpy
-    from rclpy.context import Context
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
+    from plant_ros import ros_context as context
+    with context() as ctx:
         yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 @pytest.fixture
