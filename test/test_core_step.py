@@ -88,3 +88,40 @@ def test_wrench_to_normal_force_uses_the_tool_frame_and_the_surface_normal():
     F_world = -7.0 * n_hat + 1.4 * t_hat      # pressing with 7 N, friction along the surface
     f_n = ctrl.force_from_wrench(q, R.T @ F_world, t)
     np.testing.assert_allclose(f_n, [-7.0], atol=1e-12)
+
+
+def _step_at(gains_over: dict, beta_hat: float, f_n: float = -6.0, t: float = 0.3, qd=(0.05, -0.1)):
+    from vsa_controller.controller import ControllerState
+    ctrl, gains = build(gains_over)
+    res = ctrl.step(gains, ControllerState(np.array([beta_hat])),
+                    Measurement(t, paper_initial_q(), np.array(qd), np.array([f_n])))
+    return ctrl, gains, res
+
+
+def test_K_e_hat_from_the_adapted_compliance_enters_z1_dot_21():
+    ctrl, g, const = _step_at({}, 0.0005)
+    _, _, adapted = _step_at({'K_e_hat_mode': 'from_K_f'}, 0.0005)
+    r_f_dot = const.diagnostics.r_dot[0]
+    # z_1f' contains -D_f ^K_e r_f': only that term differs, ^K_e 500 -> 1/0.0005 = 2000 N/m
+    expected = -g.D_f[0, 0] * (2000.0 - 500.0) * r_f_dot
+    assert abs(r_f_dot) > 1e-4
+    np.testing.assert_allclose(adapted.diagnostics.z_1_dot - const.diagnostics.z_1_dot, [expected, 0.0],
+                               atol=1e-12)
+
+
+def test_sigma_modification_pulls_the_estimate_toward_beta_hat_0():
+    # at t = 0, f_nd' = 0: (17) alone gives no change; sigma adds -Gamma sigma (beta_hat - beta_hat_0)
+    ctrl, g, plain = _step_at({}, 0.001, t=0.0)
+    _, gs, mod = _step_at({'sigma': 2.0}, 0.001, t=0.0)
+    assert plain.state.beta_hat[0] == 0.001
+    expected = 0.001 - ctrl.T * gs.Gamma[0, 0] * 2.0 * (0.001 - 0.002)
+    assert mod.state.beta_hat[0] == pytest.approx(expected, rel=1e-12)
+
+
+def test_projection_keeps_the_estimate_inside_its_bounds():
+    # e_f > 0 with f_nd' > 0 drives beta_hat down (17); at beta_min the projection stops it
+    t = 1.5  # f_nd' = -5 pi sin(1.5 pi) = 5 pi > 0, and e_f = -2 - f_nd(1.5) = 8 N > 0
+    _, _, free = _step_at({'projection': False, 'Gamma': [10.0]}, 0.0004, f_n=-2.0, t=t)
+    _, _, held = _step_at({'beta_min': [0.0004], 'Gamma': [10.0]}, 0.0004, f_n=-2.0, t=t)
+    assert free.state.beta_hat[0] < 0.0004            # without projection it would leave the box
+    assert held.state.beta_hat[0] == 0.0004
