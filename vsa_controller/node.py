@@ -32,13 +32,16 @@ import rclpy.logging
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+
+from vsa_shared.signals import StopFlag
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
@@ -131,6 +134,7 @@ class VSAControllerNode(Node):
         self._pending: _Pending | None = None
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
+        self._last_state_t = -np.inf   # joint states come in order from one writer: a step back is a reset
         self.step_times: list[float] = []
         self._names_state = self._state_names()
         n, m = self.dims.n, self.dims.m
@@ -234,10 +238,13 @@ class VSAControllerNode(Node):
             return
         if self._pending is not None:  # its wrench did not come within a whole period
             self._answer_stale()
-        if self._last_wrench is not None and new.t < self._last_wrench[0] - 1e-12:
-            self.get_logger().info(f'time went back to {new.t:.4f} s (plant reset?): wrench buffer cleared')
-            self._wrenches.clear()
+        if new.t < self._last_state_t - 1e-12:
+            self.get_logger().info(f'time went back from {self._last_state_t:.4f} s to {new.t:.4f} s (plant reset?): '
+                                   'the wrenches stamped after it dropped')
+            for key in [k for k, (t_w, _) in self._wrenches.items() if t_w > new.t + 1e-12]:
+                del self._wrenches[key]
             self._last_wrench = None
+        self._last_state_t = new.t
         self._pending = new
         if new.key in self._wrenches:
             self._answer(self._wrenches[new.key][1], stale=False)
@@ -341,16 +348,17 @@ def step_time_summary(times: list[float]) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = VSAControllerNode()
-        rclpy.spin(node)
+        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
+            node = VSAControllerNode()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
-        if rclpy.ok():   # a real error; else SIGINT shut the context down mid-take (an rclpy race)
-            raise
     except (ValueError, FileNotFoundError) as err:
         print(f'[{NODE_NAME}] cannot start: {err}', file=sys.stderr)
         return 1
@@ -358,7 +366,6 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             summary = step_time_summary(node.step_times)
             node.destroy_node()
-            # after SIGINT the context is shut down: log once the node (and its rosout) is gone
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()
     return 0

@@ -13,7 +13,6 @@ recording is written (``output`` parameter, .npz + .csv).
 from __future__ import annotations
 
 import re
-import signal
 import sys
 import time
 from pathlib import Path
@@ -27,6 +26,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
+from vsa_shared.signals import StopFlag
 
 from .recording import Recording, RecordingBuilder
 
@@ -178,21 +179,15 @@ def drain(executor: SingleThreadedExecutor, node: RecorderNode, idle: float = DR
 def main(args: list[str] | None = None) -> int:
     """Entry point (``python -m vsa_tools.recorder --ros-args -p output:=run.npz``)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {'signal': None}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop['signal'] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
     node, code = None, 0
     executor = SingleThreadedExecutor()
     try:
-        node = RecorderNode()
-        executor.add_node(node)
-        while stop['signal'] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        drain(executor, node)
+        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop, then the queues are drained
+            node = RecorderNode()
+            executor.add_node(node)
+            while not stop and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+            drain(executor, node)
         if node.output:
             path = node.save()
             node.get_logger().info(f'{node.rows} steps recorded to {path} (and {path.with_suffix(".csv").name})')
