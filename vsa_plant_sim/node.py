@@ -26,7 +26,8 @@ on joint_states and ground_truth (a recorder), or start_timeout passed, publish 
 received after publishing state k is its answer and steps to t_k+1. If none arrives within
 lockstep_timeout wall seconds the previous command is held, the miss counted, and the
 plant steps anyway. Commands carry no stamp, so a late answer counts for the next state.
-``realtime``: step every control_period on the wall clock holding the latest command (a
+``realtime``: once the same peers are matched (or start_timeout passed), step every
+control_period on the wall clock holding the latest command (a
 late tick is not caught up: sim time then runs slower than wall time); a command older
 than command_timeout gives zero effort (throttled warning).
 
@@ -53,10 +54,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+
+from vsa_shared.signals import StopFlag
 
 from .config import WorldConfig
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
@@ -117,12 +121,11 @@ class PlantNode(Node):
         self._published_at = 0.0
         self._started_at = self._now()
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        # both modes start once the loop's peers are matched: a realtime clock started before
+        # the controller listens would run the arm uncommanded
+        self._start_timer = self.create_timer(0.01, self._try_start, clock=self._steady)
         if self.mode == 'lockstep':
-            self._start_timer = self.create_timer(0.01, self._try_start, clock=self._steady)
             self.create_timer(0.005, self._watchdog, clock=self._steady)
-        else:
-            self._publish_state()
-            self.create_timer(self.world.control_period, self._realtime_tick, clock=self._steady)
         self.get_logger().info(
             f'{self.mode} plant: {self.world.n} joints {self.joints}, T = {self.world.control_period} s, '
             f'{self.world.config.physics_steps_per_control} physics steps, '
@@ -162,8 +165,10 @@ class PlantNode(Node):
         self._start_timer.cancel()
         if not peers:
             self.get_logger().warning(f'the loop peers (the controller and {self.observers:g} observers) '
-                                      f'were not all matched after {self.start_timeout} s; starting lockstep anyway')
+                                      f'were not all matched after {self.start_timeout} s; starting {self.mode} anyway')
         self._publish_state()
+        if self.mode == 'realtime':
+            self.create_timer(self.world.control_period, self._realtime_tick, clock=self._steady)
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         u = np.asarray(msg.data, dtype=float)
@@ -240,8 +245,8 @@ class PlantNode(Node):
         self._cmd = np.zeros(self.world.n)
         self._cmd_time = -math.inf
         self.done = False
-        if self.mode == 'lockstep' and not self._start_timer.is_canceled():
-            response.success, response.message = True, 'reset to t = 0 (lockstep not started yet)'
+        if not self._start_timer.is_canceled():
+            response.success, response.message = True, f'reset to t = 0 ({self.mode} loop not started yet)'
             return response
         self._publish_state()
         response.success, response.message = True, 'reset to t = 0; state 0 published'
@@ -264,19 +269,17 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point: run the plant until duration, SIGINT or shutdown; 0 on a clean end."""
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = PlantNode()
-        executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
+        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
+            node = PlantNode()
+            executor = rclpy.executors.SingleThreadedExecutor()
+            executor.add_node(node)
+            while rclpy.ok() and not node.done and not stop:
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
-        if rclpy.ok():   # a real error; else SIGINT shut the context down mid-take (an rclpy race)
-            raise
     except ValueError as e:
         print(f'vsa_plant_sim: {e}', file=sys.stderr)
         return 1

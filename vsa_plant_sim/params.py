@@ -76,7 +76,7 @@ NODE_PARAMS: tuple[PlantParam, ...] = (
     PlantParam('command_timeout', 0.05, 'wall seconds > 0 after which a realtime command is stale '
                'and replaced by zero effort', read_only=False, dynamic=True),
     PlantParam('start_timeout', 30.0, 'wall seconds >= 0 to wait for the loop peers before '
-               'the first lockstep step', dynamic=True),
+               'the first step (lockstep and realtime)', dynamic=True),
     PlantParam('duration', 0.0, 'sim seconds >= 0 to run, then exit 0 (0 = forever)', dynamic=True),
     PlantParam('wait_for_observers', 0.0, 'lockstep: before the first step also wait (up to start_timeout) '
                'for this many observers (e.g. 1 recorder) subscribed to joint_states and ~/ground_truth '
