@@ -51,7 +51,8 @@ def test_launcher_runs_one_second_and_records_every_step(tmp_path):
 
 
 @pytest.mark.ros
-def test_ctrl_c_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['ctrl-c', 'sigterm'])
+def test_ctrl_c_or_sigterm_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path, signum):
     p = launcher('--params', 'paper_case2', '--mode', 'lockstep', '--record', str(tmp_path / 'r.npz'),
                  '--timeout', '60')
     try:
@@ -63,13 +64,13 @@ def test_ctrl_c_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path):
         ps = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True, text=True)
         pids = [int(x) for x in ps.stdout.split()]
         assert len(pids) == 3, ps.stdout
-        os.kill(p.pid, signal.SIGINT)
+        os.kill(p.pid, signum)
         out, _ = p.communicate(timeout=30)
     finally:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
             p.wait(timeout=30)
-    assert p.returncode == 130 and 'interrupted' in out, out
+    assert p.returncode == 128 + signum and 'interrupted' in out, out
     assert "'vsa_plant_sim': 0" in out and "'vsa_controller': 0" in out and "'vsa_recorder': 0" in out, out
     from vsa_tools.recording import Recording
     assert len(Recording.load(tmp_path / 'r.npz')) > 10

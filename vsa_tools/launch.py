@@ -42,7 +42,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 @dataclass
 class LaunchResult:
     """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 130
-    interrupted (Ctrl-C); exit_codes per node (None: killed); log_dir; recording path
+    interrupted by Ctrl-C (143 by SIGTERM); exit_codes per node (None: killed); log_dir; recording path
     (None without --record); wall_time [s]; message: what happened, in words."""
 
     returncode: int
@@ -208,8 +208,11 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
     a failed node). ``mode``/``duration``/``gui`` override the plant's params-file values."""
     t0 = time.monotonic()
     launch = Launch(params, mode, duration, record, gui, domain_id, output_dir)
-    interrupted = []
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+    interrupted: list[int] = []
+    # Ctrl-C and SIGTERM (a supervisor, `timeout`) both stop the nodes: they run in their own
+    # sessions and would otherwise outlive the launcher
+    previous = {s: signal.signal(s, lambda signum, _: interrupted.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
             launch.start()
@@ -219,7 +222,7 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
         why = ''
         while not why:
             if interrupted:
-                why = 'interrupted (Ctrl-C): nodes stopped'
+                why = f'interrupted ({signal.Signals(interrupted[0]).name}): nodes stopped'
             elif plant.poll() is not None:
                 why = f'plant ended with {plant.returncode}'
             elif launch.failed():
@@ -230,9 +233,10 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
                 time.sleep(0.05)
         codes = launch.stop()
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     bad = {n: c for n, c in codes.items() if c != 0}
-    rc = 130 if interrupted else (1 if bad or why.startswith('timeout') else 0)
+    rc = 128 + interrupted[0] if interrupted else (1 if bad or why.startswith('timeout') else 0)
     if bad:
         why += '; failed: ' + ', '.join(f'{n} ({"killed" if c is None else c})' for n, c in bad.items())
     recording = launch.record if launch.record and launch.record.exists() else None
