@@ -201,3 +201,29 @@ def test_missing_wrench_uses_the_last_one_frozen_then_holds(rig):
     np.testing.assert_array_equal(tau, ctrl.hold_torque(Q, QD, rig.node._value('hold_damping')))
     assert st['wrench_stale'] == 1 and st['hold'] == 1 and np.isnan(st['e_f0'])
     np.testing.assert_array_equal(rig.node._state.beta_hat, beta_1)
+
+
+def test_wrenches_running_ahead_still_match_and_a_step_back_in_time_is_a_reset(rig):
+    """A backlog delivers wrenches ahead of their joint states: each state must still find
+    its own wrench (this used to be taken for a plant reset and clear the buffer). A joint
+    state earlier than the previous one is a reset: later-stamped wrenches are dropped."""
+    F2 = np.array([0.0, 9.0, 0.0])
+    rig.wrench(0.0025)
+    rig.wrench(0.005, force=F2)
+    rig.spin(lambda: False, 0.05)
+    rig.js(0.0025)
+    first = rig.next_command()
+    rig.js(0.005)
+    second = rig.next_command()
+    assert first is not None and second is not None
+    assert first[1]['wrench_stale'] == 0.0 and second[1]['wrench_stale'] == 0.0
+    ctrl, _ = core()
+    assert first[1]['f_n0'] == pytest.approx(ctrl.force_from_wrench(Q, F, 0.0025)[0], abs=1e-12)
+    assert second[1]['f_n0'] == pytest.approx(ctrl.force_from_wrench(Q, F2, 0.005)[0], abs=1e-12)
+    # reset: back to t = 0; the old wrench of t = 0.005 must not serve a new state stamped 0.005
+    rig.wrench(0.0)
+    rig.js(0.0)
+    assert rig.next_command() is not None
+    rig.js(0.005)
+    stale = rig.next_command()
+    assert stale is not None and stale[1]['wrench_stale'] == 1.0
