@@ -109,11 +109,14 @@ def joint_order(world_joints: list[str], ctrl_joints: list[str]) -> np.ndarray:
 
 def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: float,
                  overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                 progress: Progress | None = None, name: str | None = None) -> Recording:
+                 progress: Progress | None = None, name: str | None = None,
+                 command_delay: int = 0) -> Recording:
     """Run one scenario for ``duration`` [s] and return its Recording (one row per step).
 
     Rows k = 0 .. N-1, N = round(duration / T), T the plant's control period: the
-    observation at t_k, the command tau_k computed from it and held to t_k+1, the
+    observation at t_k, the command tau_k computed from it and held to t_k+1 (with
+    ``command_delay`` = d > 0: applied from t_k+d to t_k+d+1, zero effort before, as the
+    realtime plant applies the answer to state k during period k+1 for d = 1), the
     diagnostics of that step, ``beta_hat`` as used in that step (k_f_hat of Fig. 5), and
     the plant's ground truth at t_k. progress(k, N) is called every step when given.
     """
@@ -128,10 +131,12 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                          f'{cfg.control_period!r} s; lockstep needs them equal')
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f'duration: {duration!r} must be > 0')
+    if int(command_delay) != command_delay or command_delay < 0:
+        raise ValueError(f'command_delay: {command_delay!r} must be a whole number of periods >= 0')
     steps = int(round(duration / cfg.control_period))
     label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
                      else 'scenario')
-    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration,
+    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration, 'command_delay': command_delay,
                             'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused,
                             'controller_params_not_in_core': node_only})
     world = World(cfg)
@@ -139,6 +144,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
         idx = joint_order(world.joint_names, ctrl_joints)
         state = ctrl.initial_state(gains)
         tau_world = np.zeros(world.n)
+        in_flight = [np.zeros(world.n) for _ in range(int(command_delay))]
         for k in range(steps):
             obs = world.observe()
             t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
@@ -150,7 +156,8 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                        contact_lost=d.contact_lost, truth_r_f=tr.r_f, truth_r_p=tr.r_p, truth_f_n=tr.f_n,
                        truth_f_t=tr.f_t, truth_phi=tr.phi)
             state = res.state
-            tau_world[idx] = res.tau
+            in_flight.append(res.tau)
+            tau_world[idx] = in_flight.pop(0)
             world.step(tau_world)
             if progress is not None:
                 progress(k + 1, steps)
@@ -174,10 +181,11 @@ def console_progress(label: str, every: float = 0.25) -> Progress:
 
 def timed_run(params: str | Path | Mapping[str, Any], duration: float,
               overrides: Mapping[str, Mapping[str, Any]] | None = None, label: str = 'run',
-              quiet: bool = False) -> tuple[Recording, float]:
+              quiet: bool = False, command_delay: int = 0) -> tuple[Recording, float]:
     """run_scenario with console progress; returns the Recording and the wall time [s]."""
     t0 = time.perf_counter()
-    rec = run_scenario(params, duration, overrides, None if quiet else console_progress(label), name=label)
+    rec = run_scenario(params, duration, overrides, None if quiet else console_progress(label), name=label,
+                       command_delay=command_delay)
     wall = time.perf_counter() - t0
     rec.meta['wall_time'] = wall
     return rec, wall
@@ -192,12 +200,14 @@ def _parse_sweep(text: str) -> tuple[str, list[Any]]:
     return name.strip(), [yaml.safe_load(v) for v in parts]
 
 
-def sweep(params: str | Path, duration: float, name: str, values: list[Any]) -> list[dict[str, Any]]:
+def sweep(params: str | Path, duration: float, name: str, values: list[Any],
+          command_delay: int = 0) -> list[dict[str, Any]]:
     """One fast run per value of the controller parameter ``name``; the report's metrics of each."""
     from .report import metrics
     rows = []
     for v in values:
-        rec, wall = timed_run(params, duration, {CONTROLLER: {name: v}}, label=f'{name}={v}', quiet=True)
+        rec, wall = timed_run(params, duration, {CONTROLLER: {name: v}}, label=f'{name}={v}', quiet=True,
+                              command_delay=command_delay)
         rows.append({name: v, **metrics(rec), 'wall_time': wall})
     return rows
 
@@ -212,10 +222,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--sweep', metavar='NAME=V1,V2,...',
                     help="sweep a controller parameter and print a table, e.g. Gamma=0.001,0.01,0.1 "
                          "or 'Delta=[0.005,0.0075];[0.01,0.015];[0.02,0.03]'")
+    ap.add_argument('--delay', type=int, default=0, metavar='D',
+                    help='apply each command D periods late (1 = what the realtime plant does; default 0 = lockstep)')
     args = ap.parse_args(argv)
     if args.sweep:
         name, values = _parse_sweep(args.sweep)
-        rows = sweep(args.params, args.duration, name, values)
+        rows = sweep(args.params, args.duration, name, values, args.delay)
         print(f'| {name} | rms e_p [mm] | rms e_f [N] | max e_f [N] | k_f_hat end [m/N] | TV tau [N m/s] |')
         print('|---|---|---|---|---|---|')
         for r in rows:
@@ -230,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         if not sep or not dot:
             ap.error(f'--set {item!r}: expected NODE.NAME=VALUE')
         overrides.setdefault(node, {})[pname] = yaml.safe_load(value)
-    rec, wall = timed_run(args.params, args.duration, overrides, label=Path(args.params).stem)
+    rec, wall = timed_run(args.params, args.duration, overrides, label=Path(args.params).stem,
+                          command_delay=args.delay)
     sim = len(rec) * rec.meta['sample_time']
     print(f'{len(rec)} steps, {sim:.3f} s simulated in {wall:.2f} s wall: {sim / wall:.1f}x real time')
     if args.out:
