@@ -63,7 +63,7 @@ class ComplianceParameterization:
 
     def K_f(self, beta: np.ndarray) -> np.ndarray:
         """K_f(beta) (m, m)."""
-        return self.K_f0 + np.tensordot(beta, self.basis, axes=1)
+        return self.K_f0 + (np.asarray(beta) @ self.basis.reshape(self.k, -1)).reshape(self.m, self.m)
 
     def Y_1(self, f_dot: np.ndarray) -> np.ndarray:
         """Y_1(f') (m, k) of (15)."""

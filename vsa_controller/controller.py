@@ -125,13 +125,14 @@ class VSAController:
     def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray:
         """f_n (m,) [N] from the force F the tool exerts on the environment, in the tool frame.
 
-        F_world = R_tool F; the normal components solve N f_n = F (least squares: (9) with the
-        friction part orthogonal to the normals). f_n <= 0 while pressing.
+        F_world = R_tool F; the normal components solve N f_n = F in least squares, (9) with the
+        friction part orthogonal to the normals: N^T N f_n = N^T F (N has independent unit
+        columns). f_n <= 0 while pressing.
         """
         x, R = self.model.tool_pose(q)
         F = self.model.workspace_part(R @ np.asarray(force_tool, dtype=float))
         N = self.surface.evaluate(x, np.zeros(self.model.d), t).N
-        return np.linalg.lstsq(N, F, rcond=None)[0]
+        return np.linalg.solve(N.T @ N, N.T @ F)
 
     def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
         """A safe command when the force loop cannot run (no valid wrench): estimated
