@@ -60,8 +60,9 @@ class Probe:
         self.ex.add_node(self.client)
 
     def start(self, launched, duration: float):
-        """The controller first; the plant once this probe hears the controller, so no step is missed."""
-        launch = launched('paper_case1', duration=duration, plant=False)
+        """The controller first; the plant once this probe hears the controller, so no step is
+        missed; the probe's recorder is an observer the plant waits for too."""
+        launch = launched('paper_case1', duration=duration, plant=False, observers=1)
         topics = ('/vsa_controller/state', '/effort_controller/commands')
         assert self.spin(lambda: all(self.rec.count_publishers(t) for t in topics), 20.0)
         launch.start_plant()

@@ -76,7 +76,7 @@ class Launch:
     def __init__(self, params: str | os.PathLike, mode: str | None = None, duration: float | None = None,
                  record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
                  output_dir: str | os.PathLike | None = None, ready_timeout: float = 60.0,
-                 stop_timeout: float = 10.0, plant: bool = True) -> None:
+                 stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None) -> None:
         if mode is not None and mode not in MODES:
             raise ValueError(f'mode: {mode!r} must be one of {", ".join(MODES)}')
         if duration is not None and not (duration > 0 and duration < float('inf')):
@@ -84,6 +84,8 @@ class Launch:
         self.params = params_path(params)
         self.mode, self.duration, self.gui, self.plant = mode, duration, gui, plant
         self.record = Path(record).resolve().with_suffix('.npz') if record else None
+        # subscribers besides the controller that the lockstep plant waits for (the recorder)
+        self.observers = (1 if self.record else 0) if observers is None else int(observers)
         stamp = time.strftime('%Y%m%d-%H%M%S')
         default_dir = (self.record.parent / f'{self.record.stem}_logs' if self.record
                        else Path.cwd() / 'vsa_runs' / f'{self.params.stem}_{stamp}')
@@ -98,8 +100,8 @@ class Launch:
         if node == 'vsa_controller' and self.record:
             cmd += ['-p', 'wait_for_state_subscribers:=1.0']
         if node == 'vsa_plant_sim':
-            if self.record:
-                cmd += ['-p', 'wait_for_observers:=1.0']
+            if self.observers:
+                cmd += ['-p', f'wait_for_observers:={float(self.observers)!r}']
             for name, value in (('mode', self.mode), ('duration', self.duration),
                                 ('gui', 'true' if self.gui else None)):
                 if value is not None:

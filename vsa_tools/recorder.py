@@ -79,13 +79,14 @@ class RecorderNode(Node):
                   ('/vsa_controller/errors', JointState, self._on_errors),
                   ('/vsa_controller/state', JointState, self._on_state),
                   ('/vsa_plant_sim/ground_truth', JointState, self._on_truth))
-        for topic, kind, cb in topics:
-            self.create_subscription(kind, topic, cb, QOS)
+        self._subs = {topic: self.create_subscription(kind, topic, cb, QOS) for topic, kind, cb in topics}
         self._plant_timer = self.create_timer(0.02, self._check_plant)
         self.get_logger().info(f'{READY}: recording to {self.output or "(memory)"}')
 
     def _check_plant(self) -> None:
-        if all(self.count_publishers(t) for t in ('/joint_states', '/vsa_plant_sim/ground_truth')):
+        # matched on OUR readers' side (a graph query only says the writer is known; samples
+        # reach a reader only once it has matched the writer itself)
+        if all(self._subs[t].get_publisher_count() for t in ('/joint_states', '/vsa_plant_sim/ground_truth')):
             self._plant_timer.cancel()
             self.get_logger().info(HEARS_PLANT)
 
