@@ -227,3 +227,15 @@ def test_wrenches_running_ahead_still_match_and_a_step_back_in_time_is_a_reset(r
     rig.js(0.005)
     stale = rig.next_command()
     assert stale is not None and stale[1]['wrench_stale'] == 1.0
+
+
+def test_a_stall_past_wrench_wait_still_uses_the_wrench_already_queued(rig):
+    """The process is descheduled between taking a joint state and its wrench, longer than
+    wrench_wait: the expired deadline must not pre-empt the wrench waiting in the queue
+    (lockstep stays deterministic on a loaded machine)."""
+    rig.js(0.0025)
+    assert rig.spin(lambda: rig.node._pending is not None, 5.0)
+    rig.wrench(0.0025)
+    time.sleep(0.2)                        # > wrench_wait (0.05 s): the deadline passes unseen
+    cmd = rig.next_command()
+    assert cmd is not None and cmd[1]['wrench_stale'] == 0.0

@@ -61,9 +61,15 @@ NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
                                    '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
 }
+GRACE_NS = 1_000_000
+"""When wrench_wait expires, one more millisecond in which a wrench already queued (the
+process was descheduled past the deadline) is taken before the stale policy applies."""
 STAMP_BUFFER = 32
 """Wrenches kept for matching by stamp (a few periods of reordering in realtime mode)."""
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+"""Reliable with a deep history on both sides: a momentarily slow reader (a recorder on a
+loaded machine) still gets every sample we write, and a burst from a second, broken
+/joint_states publisher cannot push the plant's real state out of our reader queue."""
 _BIG = sys.float_info.max
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
           bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
@@ -132,6 +138,7 @@ class VSAControllerNode(Node):
         self.tool_frame: str = structural['tool_frame']
         self._state = self._ctrl.initial_state(self._gains)
         self._pending: _Pending | None = None
+        self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
         self._last_state_t = -np.inf   # joint states come in order from one writer: a step back is a reset
@@ -197,8 +204,7 @@ class VSAControllerNode(Node):
         if any(p.name in GAIN_NAMES for p in params):
             self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
-        if any(p.name == 'wrench_wait' for p in params):
-            self._wait_timer.timer_period_ns = int(self._value('wrench_wait') * 1e9)
+        # (a new wrench_wait applies from the next joint state on: _arm_wait reads it)
 
     def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._state = self._ctrl.initial_state(self._gains)
@@ -249,7 +255,12 @@ class VSAControllerNode(Node):
         if new.key in self._wrenches:
             self._answer(self._wrenches[new.key][1], stale=False)
         else:
-            self._wait_timer.reset()
+            self._arm_wait()
+
+    def _arm_wait(self) -> None:
+        self._grace = False
+        self._wait_timer.timer_period_ns = int(self._value('wrench_wait') * 1e9)
+        self._wait_timer.reset()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
@@ -266,6 +277,13 @@ class VSAControllerNode(Node):
             self._answer(force, stale=False)
 
     def _on_wait_expired(self) -> None:
+        if self._pending is not None and not self._grace:
+            # A deadline seen late (the process was descheduled) may find the wrench already
+            # queued behind this timer: let the executor take it first.
+            self._grace = True
+            self._wait_timer.timer_period_ns = GRACE_NS
+            self._wait_timer.reset()
+            return
         self._wait_timer.cancel()
         if self._pending is not None:
             self._answer_stale()

@@ -66,7 +66,9 @@ from .config import WorldConfig
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
 
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+"""Reliable, with a deep history: a momentarily slow subscriber (a recorder on a loaded
+machine) gets every sample instead of losing the ones a 10-deep writer history drops."""
 THROTTLE_S = 1.0
 """[s] at most one repeated warning or error per second."""
 
