@@ -52,21 +52,31 @@ def test_launcher_runs_one_second_and_records_every_step(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['ctrl-c', 'sigterm'])
-def test_ctrl_c_or_sigterm_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path, signum):
+def test_ctrl_c_or_sigterm_stops_every_node_cleanly_and_the_recording_is_flushed(tmp_path, signum, ros_context):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    now = [-1.0]
+    clock_node = rclpy.create_node('test_clock', context=ros_context)
+    clock_node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
+                                   10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(clock_node)
     p = launcher('--params', 'paper_case2', '--mode', 'lockstep', '--record', str(tmp_path / 'r.npz'),
                  '--timeout', '60')
     try:
-        log = tmp_path / 'r_logs' / 'vsa_controller.log'
         end = time.monotonic() + 60
-        while time.monotonic() < end and 'vsa_controller ready' not in (log.read_text() if log.exists() else ''):
-            time.sleep(0.1)
-        time.sleep(1.5)                                  # let the loop run
+        while time.monotonic() < end and now[0] < 0.5:  # let the loop run a while (sim time)
+            executor.spin_once(timeout_sec=0.05)
+        assert now[0] >= 0.5, 'the loop did not run'
         ps = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True, text=True)
         pids = [int(x) for x in ps.stdout.split()]
         assert len(pids) == 3, ps.stdout
         os.kill(p.pid, signum)
         out, _ = p.communicate(timeout=30)
     finally:
+        executor.shutdown()
+        clock_node.destroy_node()
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
             p.wait(timeout=30)
