@@ -23,7 +23,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>pinocchio</exec_depend>
-  <exec_depend>python3-pybullet-pip</exec_depend>
+  <!-- PyBullet has no rosdep key we can rely on: pip installs it (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 
