@@ -149,23 +149,14 @@ class RobotModel:
     def _mat_from_pin(self, A: np.ndarray) -> np.ndarray:
         return A.copy() if self._identity_order else A[self._ix]
 
-    def _symmetric_from_upper(self, M: np.ndarray) -> np.ndarray:
-        """crba fills the upper triangle (in Pinocchio's order): mirror it, in place."""
-        M[self._lower] = M.T[self._lower]
-        return M
-
-    def _symmetric_from_pin(self, M_ours: np.ndarray) -> np.ndarray:
-        """As _symmetric_from_upper, for a matrix already permuted to our joint order."""
-        up = np.triu(np.ones((self.n, self.n), dtype=bool))[self._ix]  # where Pinocchio's upper part landed
-        return np.where(up, M_ours, M_ours.T)
-
     def body_terms(self, q: np.ndarray, qd: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """(M_b, C_b, G_b) of each body alone at (q, q'), in our joint order."""
         qp, vp = self._to_pin(q), self._to_pin(qd)
         out = []
         for mb, db in zip(self._models, self._datas):
-            Mb = self._mat_from_pin(pin.crba(mb, db, qp))
-            Mb = self._symmetric_from_upper(Mb) if self._identity_order else self._symmetric_from_pin(Mb)
+            Mb = pin.crba(mb, db, qp).copy()
+            Mb[self._lower] = Mb.T[self._lower]       # crba fills the upper triangle: mirror it
+            Mb = Mb if self._identity_order else Mb[self._ix]
             Cb = self._mat_from_pin(pin.computeCoriolisMatrix(mb, db, qp, vp))
             Gb = pin.computeGeneralizedGravity(mb, db, qp)[self._perm]
             out.append((Mb, Cb, Gb))
