@@ -72,7 +72,9 @@ class Peer:
         self.truth: list[JointState] = []
         self.clock: list[Clock] = []
         self.answer = answer
+        self.answer_stamped: Callable[[JointState], list[float] | None] | None = None
         self.pub = self.node.create_publisher(Float64MultiArray, 'effort_controller/commands', STATE_QOS)
+        self.pub_stamped = self.node.create_publisher(JointState, 'effort_controller/commands_stamped', STATE_QOS)
         self.wrench: list[WrenchStamped] = []
         self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
         self.node.create_subscription(WrenchStamped, 'ft_sensor/wrench', self.wrench.append, STATE_QOS)
@@ -85,9 +87,19 @@ class Peer:
             u = self.answer(msg)
             if u is not None:
                 self.send(u)
+        if self.answer_stamped is not None:
+            u = self.answer_stamped(msg)
+            if u is not None:
+                self.send_stamped(u, msg)
 
     def send(self, u: list[float]) -> None:
         self.pub.publish(Float64MultiArray(data=[float(v) for v in u]))
+
+    def send_stamped(self, u: list[float], answers: JointState, names: list[str] | None = None) -> None:
+        """A stamped command answering the joint state ``answers`` (its stamp and, by default, its names)."""
+        msg = JointState(name=list(names or answers.name), effort=[float(v) for v in u])
+        msg.header.stamp = answers.header.stamp
+        self.pub_stamped.publish(msg)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float = 5.0) -> bool:
         deadline = time.monotonic() + timeout

@@ -12,6 +12,7 @@ import numpy as np
 import rclpy.parameter
 import pytest
 from numpy.testing import assert_allclose
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from plant_ros import Peer, ros_context, running_plant, stamp
@@ -53,7 +54,7 @@ def test_lockstep_one_command_advances_exactly_one_period(context, peer):
             assert_allclose(peer.states[-1].effort, u)
         assert plant.counters['lockstep_misses'] == 0
         assert peer.states[0].name == ['joint1', 'joint2']
-        assert peer.truth[-1].name == ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y']
+        assert peer.truth[-1].name == ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y', 'cmd_delay']
     # and it is the same run as the ROS-free world's, step for step
     with World(WorldConfig()) as w:
         for u in commands:
@@ -61,27 +62,72 @@ def test_lockstep_one_command_advances_exactly_one_period(context, peer):
         assert_allclose(peer.states[-1].position, w.observe().q, rtol=0, atol=0)
 
 
-def test_missing_command_times_out_holds_the_previous_and_is_counted(context, peer):
+def test_lockstep_waits_for_the_answer_and_says_so_once(context, peer):
     with running_plant(context, lockstep_timeout=0.05) as plant:
         assert peer.spin_until(lambda: len(peer.states) == 1)
         peer.send([3.0, 1.0])
-        assert peer.spin_until(lambda: len(peer.states) >= 4)
-        assert plant.counters['lockstep_misses'] >= 2
-        for msg in peer.states[1:4]:
-            assert_allclose(msg.effort, [3.0, 1.0])                      # held
-        assert_allclose(np.diff([stamp(m) for m in peer.states[:4]]), T, atol=1e-9)
+        assert peer.spin_until(lambda: len(peer.states) == 2)
+        peer.spin_for(0.4)
+        assert len(peer.states) == 2                                     # no answer: no step
+        assert plant.counters['lockstep_misses'] == 1                    # one warning per wait
+        peer.send([2.0, 0.0])
+        assert peer.spin_until(lambda: len(peer.states) == 3)
+        assert_allclose(peer.states[2].effort, [2.0, 0.0])
+        assert_allclose(np.diff([stamp(m) for m in peer.states]), T, atol=1e-9)
+
+
+def test_lockstep_stamped_answers_only_their_own_state(context, peer):
+    """A late answer to an older state is dropped and counted, never taken for the newer one,
+    so a stalled controller's backlog cannot shift the loop (issue: lockstep stall)."""
+    with running_plant(context, lockstep_timeout=LONG) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        s0 = peer.states[0]
+        peer.send_stamped([1.0, 2.0], s0)
+        assert peer.spin_until(lambda: len(peer.states) == 2)
+        peer.send_stamped([9.0, 9.0], s0)                                # late: answers state 0 again
+        peer.spin_for(0.2)
+        assert len(peer.states) == 2 and plant.counters['late_commands'] == 1
+        peer.send_stamped([0.5, -0.5], peer.states[1], names=['joint2', 'joint1'])
+        assert peer.spin_until(lambda: len(peer.states) == 3)
+        assert_allclose(peer.states[2].effort, [-0.5, 0.5])              # by name, not by position
+        assert peer.spin_until(lambda: len(peer.truth) == 3)
+        assert peer.truth[2].name[-1] == 'cmd_delay' and peer.truth[2].position[-1] == 0.0
+        future = JointState(name=['joint1', 'joint2'], effort=[0.0, 0.0])
+        future.header.stamp.sec = 100
+        peer.pub_stamped.publish(future)
+        peer.spin_for(0.2)
+        assert len(peer.states) == 3 and plant.counters['rejected_commands'] == 1
+        assert plant.counters['lockstep_misses'] == 0
+
+
+def test_realtime_applies_the_newest_stamped_command_with_its_delay(context, peer):
+    """Answering every state at once gives delay 1 (the next period boundary); answers that
+    are more than max_command_delay periods old are never applied (zero effort)."""
+    peer.answer_stamped = lambda msg: [5.0, 1.0]
+    with running_plant(context, mode='realtime', max_command_delay=2.0) as plant:
+        assert peer.spin_until(lambda: len(peer.truth) > 40)
+        delays = [m.position[-1] for m in peer.truth[5:]]
+        assert min(delays) >= 1.0 and np.median(delays) == 1.0
+        assert list(peer.states[-1].effort) == [5.0, 1.0]
+        peer.answer_stamped = None
+        n = len(peer.states)
+        assert peer.spin_until(lambda: len(peer.states) > n + 5 and list(peer.states[-1].effort) == [0.0, 0.0])
+        assert plant.counters['stale_steps'] >= 1
+        assert np.isnan(peer.truth[-1].position[-1])
 
 
 def test_reset_returns_the_initial_state(context, peer):
-    with running_plant(context, lockstep_timeout=0.02) as plant:
+    with running_plant(context, lockstep_timeout=LONG) as plant:
         assert peer.spin_until(lambda: len(peer.states) == 1)
         initial = peer.states[0]
+        peer.answer = lambda msg: [20.0, 10.0]
         peer.send([20.0, 10.0])
         assert peer.spin_until(lambda: len(peer.states) >= 30)
         assert np.max(np.abs(np.subtract(peer.states[-1].position, initial.position))) > 1e-4
         client = peer.node.create_client(Trigger, 'vsa_plant_sim/reset')
         assert client.wait_for_service(timeout_sec=5.0)
         future = client.call_async(Trigger.Request())
+        peer.answer = None
         assert peer.spin_until(future.done) and future.result().success
         assert peer.spin_until(lambda: stamp(peer.states[-1]) < 10 * T)
         after = next(m for m in reversed(peer.states) if stamp(m) == 0.0)
@@ -91,19 +137,20 @@ def test_reset_returns_the_initial_state(context, peer):
         assert plant.world.t < 10 * T
 
 
-def test_malformed_command_is_rejected_and_lockstep_holds_the_last_good(context, peer):
-    with running_plant(context, lockstep_timeout=0.3) as plant:
+def test_malformed_command_is_rejected_and_is_not_an_answer(context, peer):
+    with running_plant(context, lockstep_timeout=0.1) as plant:
         assert peer.spin_until(lambda: len(peer.states) == 1)
         peer.send([4.0, -2.0])
         assert peer.spin_until(lambda: len(peer.states) == 2)
         peer.send([1.0, 2.0, 3.0])
         peer.send([float('nan'), 0.0])
-        peer.spin_for(0.15)
-        assert len(peer.states) == 2                                    # not an answer
-        assert peer.spin_until(lambda: len(peer.states) == 3)           # the timeout steps
-        assert_allclose(peer.states[2].effort, [4.0, -2.0])
+        peer.spin_for(0.3)
+        assert len(peer.states) == 2                                    # not an answer: still waiting
         assert plant.counters['rejected_commands'] == 2
         assert plant.counters['lockstep_misses'] == 1
+        peer.send([1.0, 1.0])
+        assert peer.spin_until(lambda: len(peer.states) == 3)
+        assert_allclose(peer.states[2].effort, [1.0, 1.0])
 
 
 def test_realtime_stale_or_malformed_command_goes_to_zero_effort(context, peer):
@@ -153,16 +200,16 @@ def test_process_runs_a_params_file_for_its_duration_and_exits_0(tmp_path):
     params.write_text(textwrap.dedent('''\
         vsa_plant_sim:
           ros__parameters:
+            mode: realtime
             duration: 0.01
             start_timeout: 0.2
-            lockstep_timeout: 0.01
             surface.k_e: 2500
             contact_model: pybullet
         '''))
     done = run_node('--params-file', str(params))
     assert done.returncode == 0, done.stderr
     assert 'duration 0.01 s reached' in done.stderr + done.stdout
-    assert 'lockstep_misses 4' in done.stderr + done.stdout   # 0.01 s = 4 steps, nobody answered
+    assert 'steps 4,' in done.stderr + done.stdout   # 0.01 s = 4 steps, zero effort: nobody answered
     bad = run_node('-p', 'contact_model:=magic')
     assert bad.returncode == 1 and 'contact_model' in bad.stderr
 

@@ -2,40 +2,55 @@
 
 Publishes, each control period, stamped with the simulated time t_k (in this order):
 
-- ``/clock`` (rosgraph_msgs/Clock): t_k; the plant owns time, other nodes use_sim_time.
+- ``/clock`` (rosgraph_msgs/Clock): t_k (every ``clock_decimation`` periods); the plant
+  owns time, other nodes use_sim_time.
 - ``ft_sensor/wrench`` (geometry_msgs/WrenchStamped, frame_id = tool_frame): the force
   and moment the end effector exerts ON the surface, in the tool frame (see
   :mod:`vsa_plant_sim.world`: f_n = n_hat . F_world <= 0 in contact).
 - ``~/ground_truth`` (sensor_msgs/JointState used as a stamped named float array, for
   evaluation only): name = ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y'] (+ 'z' for a
-  spatial arm), position = their values [m, N, rad], velocity and effort empty.
+  spatial arm) + ['cmd_delay'], position = their values [m, N, rad, periods]; cmd_delay is
+  the delay d [periods] of the command that acted over the period ending at t_k (it
+  answered the state of t_{k-1-d}; see "Timing"), NaN when none acted (zero effort) or it
+  carried no stamp.
 - ``joint_states`` (sensor_msgs/JointState): names in ``joints`` order, position q [rad],
   velocity q' as measured [rad/s], effort = the effort applied over the period that ended
   at t_k, after the URDF limits [N m] (zero at t = 0). Published last, so the wrench of
   the same stamp is already out when a controller wakes on it.
-- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz): steps, lockstep misses,
-  rejected and stale commands, saturated steps.
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz, stamped with sim time): the
+  counters, and the command delays, late ticks and stale periods of the last second, with
+  the level computed over that second.
 
-Subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, one effort per
-joint in ``joints`` order, the ros2_control JointGroupEffortController convention).
-Serves ``~/reset`` (std_srvs/Trigger): back to the initial state, t = 0, zero effort.
+Subscribes ``effort_controller/commands_stamped`` (sensor_msgs/JointState: header.stamp
+= the stamp of the joint state the command answers, name = joint names, effort [N m]) and
+``effort_controller/commands`` (std_msgs/Float64MultiArray, one effort per joint in
+``joints`` order, unstamped: the ros2_control JointGroupEffortController convention);
+``command_input`` picks which. Serves ``~/reset`` (std_srvs/Trigger): back to the initial
+state, t = 0, zero effort.
 
-Modes. ``lockstep``: once the controller is matched (a subscriber on the wrench and on
-joint_states, a publisher on the command topic) and ``wait_for_observers`` more subscribers
-on joint_states and ground_truth (a recorder), or start_timeout passed, publish state 0; the first valid command
-received after publishing state k is its answer and steps to t_k+1. If none arrives within
-lockstep_timeout wall seconds the previous command is held, the miss counted, and the
-plant steps anyway. Commands carry no stamp, so a late answer counts for the next state.
-``realtime``: once the same peers are matched (or start_timeout passed), step every
-control_period on the wall clock holding the latest command (a
-late tick is not caught up: sim time then runs slower than wall time); a command older
-than command_timeout gives zero effort (throttled warning).
+Timing (docs/architecture.md). ``lockstep``: once the controller is matched (a subscriber
+on the wrench and on joint_states, a publisher on a command topic) and
+``wait_for_observers`` more subscribers on joint_states and ground_truth (a recorder), or
+start_timeout passed, publish state 0; the command that answers the published state steps
+to t_k+1 (stamped: the one whose stamp is t_k; a late answer to an older state is dropped
+and counted, never taken for the newer one; unstamped: the first valid one after the
+state went out). The plant waits as long as it takes (after lockstep_timeout it says so,
+once per wait), so a run is deterministic even across a stalled controller.
+``realtime``: every control_period on the wall clock the plant publishes the state of that
+instant, then latches the newest command received so far and integrates one period with
+it (zero-order hold on the plant's own period boundaries: a command that arrives
+mid-period acts from the next boundary). A stamped command answering the state of t_s
+that acts from t_j has delay d = (t_j - t_s) / T >= 1 periods (lockstep: d = 0); it is applied only while
+d <= max_command_delay, else zero effort (stale, counted). An unstamped command is stale
+command_timeout wall seconds after it arrived. A tick later than half a period is
+counted late; one more than a period late starts a new schedule (sim time then lags wall
+time; counted as an overrun), it is not caught up.
 
-A command of the wrong length or with non-finite values is rejected (throttled error) and
-never applied: in lockstep it is not an answer (the state waits, then times out and holds
-the last good command); in realtime the last good command ages and goes stale. All names
-are relative (except /clock and /diagnostics) and remappable. Timers run on the steady
-clock, so the node works whatever use_sim_time says.
+A command of the wrong length, with unknown joints or non-finite values is rejected
+(throttled error) and never applied. All names are relative (except /clock and
+/diagnostics) and remappable. Timers run on the steady clock, so the node works whatever
+use_sim_time says. ``main`` spins the command subscriptions and the period timer with
+:class:`vsa_shared.ros_loop.LeanLoop`.
 """
 from __future__ import annotations
 
@@ -60,6 +75,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.signals import StopFlag
 
 from .config import WorldConfig
@@ -99,9 +115,13 @@ class PlantNode(Node):
             raise ValueError(f'joints must be a permutation of {self.world.joint_names}, got {joints!r}')
         self.joints = list(joints)
         self._perm = np.array([self.world.joint_names.index(j) for j in self.joints])
-        self._timeouts = {n: float(values[n]) for n in ('lockstep_timeout', 'command_timeout')}
+        self._live = {n: float(values[n]) for n in ('lockstep_timeout', 'command_timeout', 'max_command_delay')}
         self.start_timeout, self.duration = float(values['start_timeout']), float(values['duration'])
         self.observers = float(values['wait_for_observers'])
+        self.command_input = values['command_input']
+        self._clock_every = int(values['clock_decimation'])
+        self.T = self.world.control_period
+        self._T_ns = round(self.T * 1e9)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -110,28 +130,42 @@ class PlantNode(Node):
         self._pub_truth = self.create_publisher(JointState, '~/ground_truth', STATE_QOS)
         self._pub_js = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                             self._on_command, STATE_QOS)
+        self.hot_subscriptions = []
+        if self.command_input in ('auto', 'stamped'):
+            self.hot_subscriptions.append(self.create_subscription(
+                JointState, 'effort_controller/commands_stamped', self._on_stamped_command, STATE_QOS))
+        if self.command_input in ('auto', 'array'):
+            self.hot_subscriptions.append(self.create_subscription(
+                Float64MultiArray, 'effort_controller/commands', self._on_command, STATE_QOS))
+        self.hot_timers: list[Any] = []
         self.create_service(Trigger, '~/reset', self._on_reset)
 
-        self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, stale_steps=0,
-                             saturated_steps=0)
+        self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, late_commands=0, stale_steps=0,
+                             saturated_steps=0, late_ticks=0, overruns=0)
+        self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
-        self._cmd = np.zeros(self.world.n)      # last good command, world joint order
-        self._cmd_time = -math.inf               # its wall arrival time [s]
+        self._cmd = np.zeros(self.world.n)      # the effort latched for the current period, world order
+        self._cmd_delay = math.nan               # its delay [periods] (NaN: none / unstamped)
+        self._array: tuple[float, np.ndarray] | None = None      # newest unstamped command: wall arrival, u
+        self._stamped: tuple[int, np.ndarray] | None = None      # newest stamped command: answered ns, u
+        self._seen_stamped = False
         self._awaiting = False                   # lockstep: a published state awaits its answer
+        self._warned_wait = False
+        self._published_ns = -1
         self._published_at = 0.0
+        self._due = 0.0
         self._started_at = self._now()
+        self._msgs = self._messages()
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         # both modes start once the loop's peers are matched: a realtime clock started before
         # the controller listens would run the arm uncommanded
         self._start_timer = self.create_timer(0.01, self._try_start, clock=self._steady)
         if self.mode == 'lockstep':
-            self.create_timer(0.005, self._watchdog, clock=self._steady)
+            self.create_timer(0.05, self._watchdog, clock=self._steady)
         self.get_logger().info(
-            f'{self.mode} plant: {self.world.n} joints {self.joints}, T = {self.world.control_period} s, '
+            f'{self.mode} plant: {self.world.n} joints {self.joints}, T = {self.T} s, '
             f'{self.world.config.physics_steps_per_control} physics steps, '
-            f'{self.world.config.contact_model} contact')
+            f'{self.world.config.contact_model} contact, commands: {self.command_input}')
 
     def _declare(self, name: str, default: Any, description: str, read_only: bool, dynamic: bool) -> Any:
         descriptor = ParameterDescriptor(description=description, read_only=read_only,
@@ -140,18 +174,26 @@ class PlantNode(Node):
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         for p in params:
-            if p.name in self._timeouts:
+            if p.name in self._live:
                 try:
                     check_node_value(p.name, p.value)
                 except ValueError as e:
                     return SetParametersResult(successful=False, reason=str(e))
         for p in params:
-            if p.name in self._timeouts:
-                self._timeouts[p.name] = float(p.value)
+            if p.name in self._live:
+                self._live[p.name] = float(p.value)
         return SetParametersResult(successful=True)
 
     def _now(self) -> float:
         return time.monotonic()
+
+    def _messages(self) -> dict[str, Any]:
+        """The outgoing messages, built once and refilled every period (publish copies them)."""
+        w = WrenchStamped()
+        w.header.frame_id = self.world.config.tool_frame
+        obs = self.world.observe()
+        return dict(clock=ClockMsg(), wrench=w, truth=JointState(name=obs.truth.names() + ['cmd_delay']),
+                    js=JointState(name=list(self.joints)))
 
     # --- loop ------------------------------------------------------------------------
     def _try_start(self) -> None:
@@ -160,7 +202,7 @@ class PlantNode(Node):
         peers = (self._pub_wrench.get_subscription_count() > 0
                  and self._pub_js.get_subscription_count() >= 1 + self.observers
                  and self._pub_truth.get_subscription_count() >= self.observers
-                 and self.count_publishers(self._sub.topic_name) > 0)
+                 and any(self.count_publishers(s.topic_name) > 0 for s in self.hot_subscriptions))
         waited = self._now() - self._started_at
         if not peers and waited < self.start_timeout:
             return
@@ -168,43 +210,116 @@ class PlantNode(Node):
         if not peers:
             self.get_logger().warning(f'the loop peers (the controller and {self.observers:g} observers) '
                                       f'were not all matched after {self.start_timeout} s; starting {self.mode} anyway')
-        self._publish_state()
         if self.mode == 'realtime':
-            self.create_timer(self.world.control_period, self._realtime_tick, clock=self._steady)
+            self._due = self._now()
+            self.hot_timers.append(self.create_timer(self.T, self._realtime_tick, clock=self._steady))
+            self._realtime_tick()
+        else:
+            self._publish_state()
+
+    def _reject(self, why: str) -> None:
+        self.counters['rejected_commands'] += 1
+        self._window['rejected'] += 1
+        self.get_logger().error(f'rejected command: {why}', throttle_duration_sec=THROTTLE_S)
+
+    def _check_effort(self, u: np.ndarray, what: str) -> np.ndarray | None:
+        if u.shape != (self.world.n,) or not np.all(np.isfinite(u)):
+            self._reject(f'{what} {u.tolist()!r}: need {self.world.n} finite efforts for {self.joints}')
+            return None
+        return u
 
     def _on_command(self, msg: Float64MultiArray) -> None:
-        u = np.asarray(msg.data, dtype=float)
-        if u.shape != (self.world.n,) or not np.all(np.isfinite(u)):
-            self.counters['rejected_commands'] += 1
-            self.get_logger().error(f'rejected command {list(msg.data)!r}: need {self.world.n} finite '
-                                    f'efforts for {self.joints}', throttle_duration_sec=THROTTLE_S)
+        u = self._check_effort(np.asarray(msg.data, dtype=float), 'efforts')
+        if u is None or (self.command_input == 'auto' and self._seen_stamped):
             return
-        self._cmd = np.empty(self.world.n)
-        self._cmd[self._perm] = u
-        self._cmd_time = self._now()
-        if self.mode == 'lockstep' and self._awaiting:
-            self._advance()
+        cmd = np.empty(self.world.n)
+        cmd[self._perm] = u
+        if self.mode == 'lockstep':
+            if self._awaiting:
+                self._cmd, self._cmd_delay = cmd, math.nan
+                self._advance()
+        else:
+            self._array = (self._now(), cmd)
+
+    def _on_stamped_command(self, msg: JointState) -> None:
+        names = list(msg.name)
+        if len(msg.effort) != len(names) or sorted(names) != sorted(self.world.joint_names):
+            self._reject(f'stamped command names {names} with {len(msg.effort)} efforts: need each of '
+                         f'{self.world.joint_names} once')
+            return
+        u = self._check_effort(np.asarray(msg.effort, dtype=float), 'stamped efforts')
+        if u is None:
+            return
+        cmd = np.empty(self.world.n)
+        cmd[[self.world.joint_names.index(j) for j in names]] = u
+        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        self._seen_stamped = True
+        if self.mode == 'lockstep':
+            if self._awaiting and ns == self._published_ns:
+                self._cmd, self._cmd_delay = cmd, 0.0
+                self._advance()
+            elif ns <= self._published_ns:
+                self.counters['late_commands'] += 1     # the answer to an older state: never a newer one's
+                self._window['late_commands'] += 1
+            else:
+                self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
+            return
+        if ns > self._published_ns:
+            self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
+        elif self._stamped is None or ns > self._stamped[0]:
+            self._stamped = (ns, cmd)
+        else:
+            self.counters['late_commands'] += 1         # older than the one held: superseded
+            self._window['late_commands'] += 1
 
     def _watchdog(self) -> None:
-        if self._awaiting and self._now() - self._published_at > self._timeouts['lockstep_timeout']:
+        if self._awaiting and not self._warned_wait and \
+                self._now() - self._published_at > self._live['lockstep_timeout']:
+            self._warned_wait = True
             self.counters['lockstep_misses'] += 1
-            self.get_logger().warning(f"lockstep miss at t = {self.world.t:.4f} s: holding the previous "
-                                      f"command ({self.counters['lockstep_misses']} misses)",
-                                      throttle_duration_sec=THROTTLE_S)
-            self._advance()
+            self.get_logger().warning(f'lockstep: no answer to the state of t = {self.world.t:.4f} s for '
+                                      f"{self._live['lockstep_timeout']} s; waiting for the controller")
 
     def _realtime_tick(self) -> None:
+        """Publish the state of now, latch the newest command, integrate one period (docstring)."""
         if self.done:
             return
-        if self._now() - self._cmd_time > self._timeouts['command_timeout']:
-            if self.world.t > 0.0 or np.any(self._cmd):
-                self.get_logger().warning('no fresh command: zero effort', throttle_duration_sec=THROTTLE_S)
-            self.counters['stale_steps'] += 1
-            self._cmd = np.zeros(self.world.n)
+        now = self._now()
+        late = now - self._due
+        if late > self.T:
+            self.counters['overruns'] += 1
+            self._window['overruns'] += 1
+            self._due = now
+        elif late > 0.5 * self.T:
+            self.counters['late_ticks'] += 1
+            self._window['late_ticks'] += 1
+        self._due += self.T
+        self._publish_state()
+        self._latch()
         self._advance()
 
+    def _latch(self) -> None:
+        """Realtime: the effort for the period that starts now (t_k = the state just published)."""
+        d = math.nan
+        if self._stamped is not None:
+            d = (self._published_ns - self._stamped[0]) / self._T_ns
+            cmd = self._stamped[1] if d <= self._live['max_command_delay'] else None
+        elif self._array is not None and self._now() - self._array[0] <= self._live['command_timeout']:
+            cmd = self._array[1]
+        else:
+            cmd = None
+        if cmd is None:
+            if self.world.t > 0.0 or self._stamped is not None or self._array is not None:
+                self.counters['stale_steps'] += 1
+                self._window['stale'] += 1
+                self.get_logger().warning('no fresh command: zero effort', throttle_duration_sec=THROTTLE_S)
+            cmd, d = np.zeros(self.world.n), math.nan
+        else:
+            self._window['delays'].append(d)
+        self._cmd, self._cmd_delay = cmd, d
+
     def _advance(self) -> None:
-        """One control period with the held command, then the next state (or the end)."""
+        """One control period with the latched command, then (lockstep) the next state or the end."""
         self._awaiting = False
         info = self.world.step(self._cmd)
         self.counters['steps'] += 1
@@ -212,27 +327,37 @@ class PlantNode(Node):
         if self.duration > 0.0 and self.world.t >= self.duration - 0.5 * self.world.config.physics_step:
             self._finish()
             return
-        self._publish_state()
+        if self.mode == 'lockstep':
+            self._publish_state()
 
     def _publish_state(self) -> None:
         obs = self.world.observe()
         ns = round(obs.t * 1e9)
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        self._pub_clock.publish(ClockMsg(clock=stamp))
-        w = WrenchStamped()
-        w.header.stamp, w.header.frame_id = stamp, self.world.config.tool_frame
-        (w.wrench.force.x, w.wrench.force.y, w.wrench.force.z) = (float(v) for v in obs.force)
-        (w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z) = (float(v) for v in obs.torque)
+        m = self._msgs
+        if (ns // self._T_ns) % self._clock_every == 0:
+            m['clock'].clock = stamp
+            self._pub_clock.publish(m['clock'])
+        w = m['wrench']
+        w.header.stamp = stamp
+        f, tq = w.wrench.force, w.wrench.torque
+        f.x, f.y, f.z = float(obs.force[0]), float(obs.force[1]), float(obs.force[2])
+        tq.x, tq.y, tq.z = float(obs.torque[0]), float(obs.torque[1]), float(obs.torque[2])
         self._pub_wrench.publish(w)
-        gt = JointState(name=obs.truth.names(), position=obs.truth.values())
+        gt = m['truth']
         gt.header.stamp = stamp
+        gt.position = obs.truth.values() + [float(self._cmd_delay) if self.world.t > 0.0 else math.nan]
         self._pub_truth.publish(gt)
-        js = JointState(name=self.joints, position=obs.q[self._perm].tolist(),
-                        velocity=obs.qd[self._perm].tolist(), effort=self.world.tau[self._perm].tolist())
+        js = m['js']
         js.header.stamp = stamp
+        js.position = obs.q[self._perm].tolist()
+        js.velocity = obs.qd[self._perm].tolist()
+        js.effort = self.world.tau[self._perm].tolist()
         self._pub_js.publish(js)
+        self._published_ns = ns
         self._published_at = self._now()
         self._awaiting = self.mode == 'lockstep'
+        self._warned_wait = False
 
     def _finish(self) -> None:
         self.done = True
@@ -244,23 +369,38 @@ class PlantNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.world.reset()
-        self._cmd = np.zeros(self.world.n)
-        self._cmd_time = -math.inf
+        self._cmd, self._cmd_delay = np.zeros(self.world.n), math.nan
+        self._array = self._stamped = None
+        self._published_ns = -1
         self.done = False
         if not self._start_timer.is_canceled():
             response.success, response.message = True, f'reset to t = 0 ({self.mode} loop not started yet)'
             return response
-        self._publish_state()
-        response.success, response.message = True, 'reset to t = 0; state 0 published'
+        if self.mode == 'lockstep':
+            self._publish_state()
+            response.success, response.message = True, 'reset to t = 0; state 0 published'
+        else:
+            response.success, response.message = True, 'reset to t = 0; state 0 goes out at the next period'
         return response
 
     def _publish_diagnostics(self) -> None:
+        """Counters since the start, and the last second's delays and events with the level
+        they give (WARN: late or stale periods, rejected or late commands; OK otherwise)."""
+        win, self._window = self._window, dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0,
+                                               late_commands=0)
         status = DiagnosticStatus(name='vsa_plant_sim: loop', hardware_id='pybullet')
-        status.level = DiagnosticStatus.WARN if self.counters['lockstep_misses'] else DiagnosticStatus.OK
-        status.message = f'{self.mode}, t = {self.world.t:.3f} s'
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in self.counters.items()]
+        events = win['stale'] + win['late_ticks'] + win['overruns'] + win['rejected']
+        waiting = self._awaiting and self._warned_wait
+        status.level = DiagnosticStatus.WARN if events or waiting else DiagnosticStatus.OK
+        status.message = f'{self.mode}, t = {self.world.t:.3f} s' + (', waiting for the controller' if waiting else '')
+        d = np.asarray(win['delays'])
+        window = {'delay_median_periods': float(np.median(d)) if d.size else math.nan,
+                  'delay_max_periods': float(d.max()) if d.size else math.nan,
+                  **{f'{k}_last_s': v for k, v in win.items() if k != 'delays'}}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in {**self.counters, **window}.items()]
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
+        ns = round(self.world.t * 1e9)
+        msg.header.stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         self._pub_diag.publish(msg)
 
     def destroy_node(self) -> None:
@@ -278,8 +418,9 @@ def main(args: list[str] | None = None) -> int:
             node = PlantNode()
             executor = rclpy.executors.SingleThreadedExecutor()
             executor.add_node(node)
+            loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers)
             while rclpy.ok() and not node.done and not stop:
-                executor.spin_once(timeout_sec=0.1)
+                loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as e:

@@ -14,6 +14,7 @@ from typing import Any
 from .config import WorldConfig
 
 MODES = ('lockstep', 'realtime')
+COMMAND_INPUTS = ('auto', 'stamped', 'array')
 
 
 @dataclass(frozen=True)
@@ -71,10 +72,18 @@ if set(_DEFAULTS) != set(_WORLD_DOCS):  # a WorldConfig field without its parame
 
 NODE_PARAMS: tuple[PlantParam, ...] = (
     PlantParam('mode', 'lockstep', "'lockstep' (step when the command answers) or 'realtime' (wall clock)"),
-    PlantParam('lockstep_timeout', 0.5, 'wall seconds > 0 to wait for a command before holding the '
-               'previous one (a lockstep miss)', read_only=False, dynamic=True),
-    PlantParam('command_timeout', 0.05, 'wall seconds > 0 after which a realtime command is stale '
-               'and replaced by zero effort', read_only=False, dynamic=True),
+    PlantParam('lockstep_timeout', 0.5, 'wall seconds > 0 after which a lockstep plant still waiting for the '
+               'answer to its state says so (once per wait; it keeps waiting, so lockstep stays deterministic)',
+               read_only=False, dynamic=True),
+    PlantParam('command_timeout', 0.05, 'wall seconds > 0 after which an UNSTAMPED realtime command '
+               '(effort_controller/commands) is stale and replaced by zero effort', read_only=False, dynamic=True),
+    PlantParam('max_command_delay', 4.0, 'realtime: periods > 0; a stamped command answering a state more than '
+               'this many periods before the period it would act in is stale and never applied (zero effort)',
+               read_only=False, dynamic=True),
+    PlantParam('command_input', 'auto', "'stamped' (effort_controller/commands_stamped, sensor_msgs/JointState "
+               "stamped with the state it answers), 'array' (effort_controller/commands, Float64MultiArray, "
+               "unstamped), or 'auto' (both; once a stamped command came, unstamped ones are ignored)"),
+    PlantParam('clock_decimation', 1.0, 'publish /clock every this many periods (integer >= 1)', dynamic=True),
     PlantParam('start_timeout', 30.0, 'wall seconds >= 0 to wait for the loop peers before '
                'the first step (lockstep and realtime)', dynamic=True),
     PlantParam('duration', 0.0, 'sim seconds >= 0 to run, then exit 0 (0 = forever)', dynamic=True),
@@ -91,8 +100,16 @@ def check_node_value(name: str, value: Any) -> None:
         if value not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {value!r}')
         return
+    if name == 'command_input':
+        if value not in COMMAND_INPUTS:
+            raise ValueError(f'command_input must be one of {COMMAND_INPUTS}, got {value!r}')
+        return
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f'{name} must be a number, got {value!r}')
-    strict = name in ('lockstep_timeout', 'command_timeout')
+    strict = name in ('lockstep_timeout', 'command_timeout', 'max_command_delay')
     if not value == value or value < 0 or (strict and value == 0) or value == float('inf'):
         raise ValueError(f"{name} must be {'> 0' if strict else '>= 0'} and finite, got {value!r}")
+    if name == 'clock_decimation' and (value < 1 or value != int(value)):
+        raise ValueError(f'clock_decimation must be a whole number >= 1, got {value!r}')
+    if name in ('lockstep_timeout', 'command_timeout', 'start_timeout') and value > 1e6:
+        raise ValueError(f'{name} must be at most 1e6 s (a timer period), got {value!r}')

@@ -1,0 +1,88 @@
+"""A lean spin loop for a node's hot path (both nodes' ``main`` use it).
+
+rclpy's executors rebuild a wait set of *every* entity of a node at each wake: with the
+parameter services (six per node), the sim-time clock and a few timers that costs a few
+hundred microseconds of Python per wake on this project's machines, which at 400 Hz is a
+large part of a core by itself. ``LeanLoop`` waits on a private wait set that holds only
+the hot subscriptions and timers (the joint states and wrench of the controller, the
+commands and the period timer of the plant), takes their messages directly and calls
+their callbacks, and serves everything else (parameter services, slow timers, the
+sim-time clock) with a non-blocking ``spin_once`` of the ordinary executor every
+``service_period``. The node's callbacks are the same either way: a node spun by a plain
+executor (as the tests do) behaves identically, only more slowly.
+
+The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);
+where it is missing the loop falls back to the executor alone.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+try:
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+except ImportError:  # pragma: no cover - an rclpy without the wait set binding
+    _rclpy = None
+
+
+class LeanLoop:
+    """Spin ``node``'s hot ``subscriptions`` and ``timers`` directly, the rest via ``executor``.
+
+    subscriptions, timers: sequences the loop reads at every turn (a node may append to
+    them later); subscriptions are served in the order given (e.g. the wrench before the
+    joint state, so a pair that arrived together is matched at once), every queued message
+    is taken.
+    service_period [s]: how often the executor gets a non-blocking turn.
+    """
+
+    def __init__(self, executor: Any, subscriptions: Sequence[Any], timers: Sequence[Any] = (),
+                 service_period: float = 0.01) -> None:
+        self.executor = executor
+        self.subscriptions = subscriptions
+        self.timers = timers
+        self.service_period = float(service_period)
+        self._next_service = 0.0
+        self._context = executor.context
+        self._wait_set: Any = None
+        self._sizes = (-1, -1)
+
+    def _prepare(self) -> Any:
+        """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer)."""
+        sizes = (len(self.subscriptions), len(self.timers))
+        if _rclpy is not None and sizes != self._sizes:
+            self._sizes = sizes
+            self._wait_set = _rclpy.WaitSet(sizes[0], 0, sizes[1], 0, 0, 0, self._context.handle) if any(sizes) \
+                else None
+        return self._wait_set
+
+    def spin_once(self, timeout_sec: float) -> None:
+        """Wait at most ``timeout_sec`` for hot work, do it, and give the executor its turn when due."""
+        now = time.monotonic()
+        if now >= self._next_service or self._prepare() is None:
+            self._next_service = now + self.service_period
+            self.executor.spin_once(timeout_sec=0.0 if self._prepare() is not None else timeout_sec)
+        ws = self._prepare()      # (a callback may have added a hot entity)
+        if ws is None:
+            return
+        wait = max(0.0, min(timeout_sec, self._next_service - time.monotonic()))
+        ws.clear_entities()
+        for sub in self.subscriptions:
+            ws.add_subscription(sub.handle)
+        for tmr in self.timers:
+            ws.add_timer(tmr.handle)
+        ws.wait(int(wait * 1e9))
+        if self.timers:
+            ready = ws.get_ready_entities('timer')
+            for tmr in self.timers:
+                if tmr.handle.pointer in ready and tmr.handle.is_timer_ready():
+                    tmr.handle.call_timer()
+                    tmr.callback()
+        ready = ws.get_ready_entities('subscription')
+        for sub in self.subscriptions:
+            if sub.handle.pointer in ready:
+                while True:
+                    info = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if info is None:
+                        break
+                    sub.callback(info[0])
