@@ -1,10 +1,11 @@
-# The paper's case 1 (Section 4) for a REALTIME loop over DDS: the plant steps on the wall
-# clock holding the latest command, so the answer to state k acts from period k+1 on, or
-# from k+2 when the controller's compute plus the two DDS hops exceed a period (common on
-# a loaded machine; lockstep has no such delay). The paper's boundary layer
-# Delta = [0.01, 0.015] tolerates one period of delay but loses contact with two; Delta =
-# [0.04, 0.06] tolerates two, at a somewhat larger force error (test/test_delay_margin.py
-# checks both ROS-free). Everything else is case 1.
+# The paper's case 1 (Section 4) in a REALTIME loop over DDS, with the paper's own gains
+# and boundary layer Delta = [0.01, 0.015]. The plant publishes the state of each instant
+# on the wall clock and latches the newest stamped command at its period boundaries, so
+# the answer to the state of t_k acts from t_k+1 (delay d = 1 period), or later when the
+# answer took longer than a period; the controller answers the newest state (mode:
+# realtime) and predicts the state loop_delay periods ahead with its own model
+# (docs/architecture.md, "Time"). /clock goes out at 100 Hz (clock_decimation 4): nothing
+# in the loop computes with it. Everything else is case 1.
 vsa_plant_sim:
   ros__parameters:
     use_sim_time: false
@@ -12,6 +13,8 @@ vsa_plant_sim:
     joints: [joint1, joint2]
     tool_frame: tool
     mode: realtime
+    command_input: stamped
+    clock_decimation: 4
     control_period: 0.0025
     physics_steps_per_control: 5
     gravity: [0.0, 0.0, -9.81]
@@ -46,6 +49,7 @@ vsa_plant_sim:
 vsa_controller:
   ros__parameters:
     use_sim_time: true
+    mode: realtime
     robot_description_file: package://vsa_control/urdf/two_link_arm.urdf
     joints: [joint1, joint2]
     tool_frame: tool
@@ -77,7 +81,7 @@ vsa_controller:
     D_f: [0.02]
     D_p: [20.0]
     Gamma: [0.01]
-    Delta: [0.04, 0.06]
+    Delta: [0.01, 0.015]
     switching: sat
     adaptation: adaptive
     beta_hat_0: [0.002]

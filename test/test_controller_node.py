@@ -134,7 +134,8 @@ def test_state_topic_layout():
     assert node._state_names() == [
         'q0', 'q1', 'qd0', 'qd1', 'f_n0', 'e_p0', 'e_f0', 'r0', 'r1', 'r_dot0', 'r_dot1', 's0', 's1', 'z0', 'z1',
         'delta_r0', 'delta_r1', 'T_r0', 'T_r1', 'tau_raw0', 'tau_raw1', 'tau0', 'tau1', 'beta_hat0',
-        'saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time']
+        'saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time', 'dropped_states',
+        'delay_estimate']
 
 
 def test_extra_joints_are_ignored_and_order_is_by_name(rig):

@@ -35,7 +35,7 @@ def test_params_file_gain_keys_are_the_gain_table(case):
     _, ctrl = sections(case)
     gains = {k: v for k, v in ctrl.items() if k in GAIN_NAMES}
     assert set(gains) == set(GAIN_NAMES), f'missing {set(GAIN_NAMES) - set(gains)}'
-    unknown = set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - {'use_sim_time'}
+    unknown = set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - {'use_sim_time', 'mode'}
     assert not unknown, f'keys the controller does not declare: {unknown}'
     assert ctrl['use_sim_time'] is True
     make_gains(gains, Dims(2, 1, 1))

@@ -1,10 +1,20 @@
 """ROS 2 node around the VSA core (Yao, Chan and Wang, Automatica 30(9), 1994).
 
-One control step of the core per joint state: ``/joint_states`` + ``/ft_sensor/wrench``
-(matched by stamp; whichever of the pair arrives second triggers the step) in,
-``/effort_controller/commands`` (ordered by ``joints``) out, computed at t = the stamp of
-the answered joint state, never the node's own clock. ``~/errors`` and ``~/state`` carry
-e_p, e_f and the step's diagnostics (layout: docs/topics.md).
+One control step of the core per answered joint state: ``joint_states`` +
+``ft_sensor/wrench`` (matched by stamp) in; ``effort_controller/commands_stamped``
+(sensor_msgs/JointState: header.stamp = the answered joint state's stamp, name = ``joints``,
+effort [N m]) and ``effort_controller/commands`` (std_msgs/Float64MultiArray ordered by
+``joints``, the ros2_control JointGroupEffortController convention) out, computed at t = the
+stamp of the answered joint state, never the node's own clock. ``~/errors`` and ``~/state``
+carry e_p, e_f and the step's diagnostics (layout: docs/topics.md). All names relative.
+
+Loop modes (``mode``, docs/architecture.md "Time"). ``lockstep``: every joint state is
+answered, in order, from reliable deep queues; a joint state whose wrench is not there
+waits up to ``wrench_wait`` wall seconds for it. ``realtime``: the node reads sensor-data
+QoS (best effort, depth 1) and answers the newest joint state at once; states it never saw
+are counted (``dropped_states``, from the stamps), never silently lost; a joint state
+whose wrench of the same stamp is not there uses the newest wrench at most
+``wrench_timeout`` old with the adaptation frozen.
 
 Parameters: every gain of ``gains.GAIN_TABLE`` under its paper symbol (live; validated
 with ``make_gains`` on the merged values, refused with the ValueError text), every
@@ -14,10 +24,10 @@ structural key of ``config.STRUCTURAL_DEFAULTS`` (read-only) and the node's own
 Input policy: a JointState must name every joint of ``joints`` exactly once, with as many
 positions and velocities as names and finite values for our joints; extra joints (e.g. a
 gripper) are ignored. Anything else is rejected (throttled error) and answered with
-nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench after
-``wrench_wait`` wall seconds (or when the next joint state comes first) the step uses the
-last wrench if it is at most ``wrench_timeout`` sim seconds old, with the adaptation
-frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench the step
+uses the last wrench if it is at most ``wrench_timeout`` sim seconds old, with the
+adaptation frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+``main`` spins the two sensor subscriptions with :class:`vsa_shared.ros_loop.LeanLoop`.
 """
 from __future__ import annotations
 
@@ -41,6 +51,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.signals import StopFlag
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
@@ -51,6 +62,7 @@ NODE_NAME = 'vsa_controller'
 READY = 'vsa_controller ready'
 """Logged once the node listens (the launcher waits for it)."""
 
+MODES = ('lockstep', 'realtime')
 #: The node's own parameters: default, meaning, lower bound.
 NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'wrench_timeout': (0.05, 'oldest wrench used (adaptation frozen) when the matching one is missing [sim s]; '
@@ -60,6 +72,8 @@ NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
     'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
                                    '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
+    'state_decimation': (1.0, 'publish ~/state every this many steps (integer >= 1; ~/errors and the '
+                         'commands go out every step)', 1.0),
 }
 GRACE_NS = 1_000_000
 """When wrench_wait expires, one more millisecond in which a wrench already queued (the
@@ -69,7 +83,10 @@ STAMP_BUFFER = 32
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable with a deep history on both sides: a momentarily slow reader (a recorder on a
 loaded machine) still gets every sample we write, and a burst from a second, broken
-/joint_states publisher cannot push the plant's real state out of our reader queue."""
+joint_states publisher cannot push the plant's real state out of our reader queue."""
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""Realtime inputs (REP 2003 sensor data): only the newest sample matters; a late one is
+worth less than the next."""
 _BIG = sys.float_info.max
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
           bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
@@ -81,6 +98,8 @@ class _Pending(NamedTuple):
     q: np.ndarray
     qd: np.ndarray
     stamp: Any
+    sent_ns: int = 0        # the joint state's source timestamp (the plant's wall clock) [ns]
+    received_ns: int = 0    # when our middleware received it [ns]
 
 
 def stamp_key(stamp: Any) -> tuple[int, int]:
@@ -136,19 +155,31 @@ class VSAControllerNode(Node):
         self.dims = self._ctrl.dims
         self.joints: list[str] = list(structural['joints'])
         self.tool_frame: str = structural['tool_frame']
+        self.mode: str = self._value('mode')
+        if self.mode not in MODES:
+            raise ValueError(f'mode: {self.mode!r} must be one of {", ".join(MODES)}')
+        self._T_ns = round(self._ctrl.T * 1e9)
         self._state = self._ctrl.initial_state(self._gains)
         self._pending: _Pending | None = None
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
         self._last_state_t = -np.inf   # joint states come in order from one writer: a step back is a reset
+        self._last_state_ns: int | None = None
+        self.counters = dict(steps=0, dropped_states=0, rejected_joint_states=0, rejected_wrenches=0,
+                             stale_wrench_steps=0, hold_steps=0)
+        self._steps = 0
+        self._age_ns = 0               # realtime: how old the answered state was when we published [ns]
         self.step_times: list[float] = []
+        self.answer_times: list[float] = []
         self._names_state = self._state_names()
         n, m = self.dims.n, self.dims.m
         self._names_errors = indexed('e_p', n - m, True) + indexed('e_f', m, True)
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self._sensor_qos = QOS if self.mode == 'lockstep' else SENSOR_QOS
+        self.hot_subscriptions: list[Any] = []
         self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
         self._pub_state = self.create_publisher(JointState, '~/state', QOS)
         self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
@@ -165,11 +196,16 @@ class VSAControllerNode(Node):
         self._gate.cancel()
         if hasattr(self, '_pub_cmd'):
             return
-        self._pub_cmd = self.create_publisher(Float64MultiArray, '/effort_controller/commands', QOS)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_state, QOS)
-        self.create_subscription(WrenchStamped, '/ft_sensor/wrench', self._on_wrench, QOS)
-        self.get_logger().info(f'{READY}: joints {self.joints}, n={self.dims.n} m={self.dims.m} k={self.dims.k}, '
-                               f'switching {self._gains.switching}, adaptation {self._gains.adaptation}')
+        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
+        self._msg_cmd = JointState(name=list(self.joints))
+        # the wrench first: a pair that arrived together is matched in one turn of the loop
+        self.hot_subscriptions += [
+            self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench, self._sensor_qos),
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
+        self.get_logger().info(f'{READY}: {self.mode}, joints {self.joints}, n={self.dims.n} m={self.dims.m} '
+                               f'k={self.dims.k}, switching {self._gains.switching}, '
+                               f'adaptation {self._gains.adaptation}')
 
     # --- parameters ------------------------------------------------------------------
     def _declare(self) -> None:
@@ -182,6 +218,10 @@ class VSAControllerNode(Node):
             decl.append((name, default, ParameterDescriptor(
                 description=meaning, type=ParameterType.PARAMETER_DOUBLE,
                 floating_point_range=[FloatingPointRange(from_value=low, to_value=_BIG, step=0.0)])))
+        decl.append(('mode', 'lockstep', ParameterDescriptor(
+            description="the plant's loop: 'lockstep' (answer every state, in order) or 'realtime' (answer "
+                        'the newest state, count the dropped ones)', type=ParameterType.PARAMETER_STRING,
+            read_only=True, additional_constraints='one of: ' + ', '.join(MODES))))
         self.declare_parameters('', decl)
 
     def _value(self, name: str) -> Any:
@@ -238,10 +278,16 @@ class VSAControllerNode(Node):
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, msg: JointState, info: dict[str, int]) -> None:
         new = self._parse_joint_state(msg)
         if new is None:
+            self.counters['rejected_joint_states'] += 1
             return
+        new = new._replace(sent_ns=int(info.get('source_timestamp', 0)), received_ns=int(info.get('received_timestamp', 0)))
+        ns = new.key[0] * 1_000_000_000 + new.key[1]
+        if self.mode == 'realtime' and self._last_state_ns is not None and ns > self._last_state_ns:
+            self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)
+        self._last_state_ns = ns
         if self._pending is not None:  # its wrench did not come within a whole period
             self._answer_stale()
         if new.t < self._last_state_t - 1e-12:
@@ -254,6 +300,8 @@ class VSAControllerNode(Node):
         self._pending = new
         if new.key in self._wrenches:
             self._answer(self._wrenches[new.key][1], stale=False)
+        elif self.mode == 'realtime':
+            self._answer_stale()       # realtime answers at once: a later answer is worth less
         else:
             self._arm_wait()
 
@@ -266,6 +314,7 @@ class VSAControllerNode(Node):
         f = msg.wrench.force
         force = np.array([f.x, f.y, f.z], dtype=float)
         if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
+            self.counters['rejected_wrenches'] += 1
             self.get_logger().error(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
                                     f'force {force.tolist()}', throttle_duration_sec=self._throttle)
             return
@@ -291,11 +340,13 @@ class VSAControllerNode(Node):
     def _answer_stale(self) -> None:
         t = self._pending.t
         last = self._last_wrench
+        self.counters['stale_wrench_steps'] += 1
         if last is not None and 0.0 <= t - last[0] <= self._value('wrench_timeout'):
             self.get_logger().warning(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
                                       'adaptation frozen', throttle_duration_sec=self._throttle)
             self._answer(last[1], stale=True)
         else:
+            self.counters['hold_steps'] += 1
             self.get_logger().error(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)',
                                     throttle_duration_sec=self._throttle)
             self._answer(None, stale=True)
@@ -314,8 +365,18 @@ class VSAControllerNode(Node):
             res = self._ctrl.step(self._gains, self._state, Measurement(p.t, p.q, p.qd, f_n), freeze_adaptation=stale)
             tau, diag, self._state = res.tau, res.diagnostics, res.state
         compute = time.perf_counter() - c0
+        tau_list = tau.tolist()
+        cmd = self._msg_cmd
+        cmd.header.stamp = p.stamp
+        cmd.effort = tau_list
+        self._pub_cmd_stamped.publish(cmd)
+        self._pub_cmd.publish(Float64MultiArray(data=tau_list))
+        now_ns = time.time_ns()
+        self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
-        self._pub_cmd.publish(Float64MultiArray(data=[float(v) for v in tau]))
+        self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
+        self._steps += 1
+        self.counters['steps'] = self._steps
         self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute)
 
     def _state_names(self) -> list[str]:
@@ -323,7 +384,16 @@ class VSAControllerNode(Node):
         sizes = [('q', n), ('qd', n), ('f_n', m), ('e_p', n - m), ('e_f', m), ('r', n), ('r_dot', n), ('s', n),
                  ('z', n), ('delta_r', n), ('T_r', n), ('tau_raw', n), ('tau', n), ('beta_hat', k)]
         return ([name for prefix, size in sizes for name in indexed(prefix, size)]
-                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time'])
+                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time',
+                   'dropped_states', 'delay_estimate'])
+
+    def delay_estimate(self) -> float:
+        """The loop delay d [periods] this node measures: lockstep 0; realtime the number of
+        period boundaries the answered state had already passed when the answer left (the
+        plant latches commands at its boundaries, so the answer acts from the next one)."""
+        if self.mode == 'lockstep':
+            return 0.0
+        return float(max(0, self._age_ns) // self._T_ns + 1)
 
     def _publish_diagnostics(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
                              beta: np.ndarray, stale: bool, compute: float) -> None:
@@ -335,10 +405,13 @@ class VSAControllerNode(Node):
         f = f_n if f_n is not None else np.full(m, np.nan)
         flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
         flags += [stale, d is None, bool(d.fault) if d is not None else False]
-        values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute]])
-        self._pub_state.publish(JointState(header=self._header(p), name=self._names_state, position=values.tolist()))
         self._pub_err.publish(JointState(header=self._header(p), name=self._names_errors,
                                          position=np.concatenate(law[:2]).tolist()))
+        if self._steps % max(1, int(self._value('state_decimation'))) == 0:
+            values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
+                                     [self.counters['dropped_states'], self.delay_estimate()]])
+            self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
+                                               position=values.tolist()))
         if d is not None and d.fault:
             self.get_logger().error(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)',
                                     throttle_duration_sec=self._throttle)
@@ -355,13 +428,18 @@ class VSAControllerNode(Node):
         return msg.header
 
 
-def step_time_summary(times: list[float]) -> str:
-    """Median, p99 and max of the per-step compute times [s], in words."""
+def step_time_summary(times: list[float], answers: list[float] | None = None) -> str:
+    """Median, p99 and max of the per-step compute times [s] and of the whole answer (from
+    the joint state's arrival in our middleware: wake, take, step, commands out), in words."""
     if not times:
         return 'no control step computed'
-    ms = 1e3 * np.asarray(times)
-    return (f'{ms.size} steps, compute time per step: median {np.median(ms):.3f} ms, '
-            f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms')
+    out = []
+    for label, values in (('compute time per step', times), ('answer (arrival to commands out)', answers or [])):
+        if values:
+            ms = 1e3 * np.asarray(values)
+            out.append(f'{label}: median {np.median(ms):.3f} ms, p99 {np.percentile(ms, 99):.3f} ms, '
+                       f'max {ms.max():.3f} ms')
+    return f'{len(times)} steps, ' + '; '.join(out)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -373,8 +451,9 @@ def main(args: list[str] | None = None) -> int:
             node = VSAControllerNode()
             executor = SingleThreadedExecutor()
             executor.add_node(node)
+            loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer])
             while not stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
+                loop.spin_once(0.05)   # (the sensor subscriptions exist once the node listens)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, FileNotFoundError) as err:
@@ -382,7 +461,8 @@ def main(args: list[str] | None = None) -> int:
         return 1
     finally:
         if node is not None:
-            summary = step_time_summary(node.step_times)
+            summary = step_time_summary(node.step_times, node.answer_times) + '; ' + ', '.join(
+                f'{k} {v}' for k, v in node.counters.items())
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()

@@ -85,4 +85,7 @@ class LeanLoop:
                     info = sub.handle.take_message(sub.msg_type, sub.raw)
                     if info is None:
                         break
-                    sub.callback(info[0])
+                    if sub._callback_type is sub.CallbackType.MessageOnly:
+                        sub.callback(info[0])
+                    else:   # the callback takes the message info too, as with the executor
+                        sub.callback(*info)

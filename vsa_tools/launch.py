@@ -99,6 +99,8 @@ class Launch:
         cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self.params)]
         if node == 'vsa_controller' and self.record:
             cmd += ['-p', 'wait_for_state_subscribers:=1.0']
+        if node == 'vsa_controller' and self.mode is not None:
+            cmd += ['-p', f'mode:={self.mode}']
         if node == 'vsa_plant_sim':
             if self.observers:
                 cmd += ['-p', f'wait_for_observers:={float(self.observers)!r}']

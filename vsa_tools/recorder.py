@@ -39,9 +39,13 @@ starts the controller, and with it the loop, only then: DDS discovery packets lo
 burst of a running loop can delay a match by seconds)."""
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
 TRUTH = ('r_f', 'r_p', 'f_n', 'f_t', 'phi')
+OPTIONAL_TRUTH = ('cmd_delay',)
+"""Ground-truth names recorded when the plant publishes them (NaN otherwise)."""
 #: Recording series taken from the controller's state topic: (series, state-name prefix).
 FROM_STATE = ('q', 'qd', 'f_n', 'tau', 'e_p', 'e_f', 's', 'delta_r', 'beta_hat')
 FLAGS = ('saturated', 'contact_lost', 'wrench_stale')
+OPTIONAL_STATE = ('hold', 'fault', 'compute_time', 'dropped_states', 'delay_estimate', 'safe_mode')
+"""Scalar state names recorded when the controller publishes them (NaN otherwise)."""
 DRAIN_IDLE = 0.3
 """Seconds without a message after which the queues count as drained at shutdown."""
 DRAIN_MAX = 5.0
@@ -122,8 +126,9 @@ class RecorderNode(Node):
             if missing:
                 self.get_logger().error(f'ground truth lacks {missing} (has {names}); message dropped')
                 return
-            self._truth_idx = [names.index(n) for n in TRUTH]
-        self._truth[_key(msg)] = np.asarray(msg.position, dtype=float)[self._truth_idx]
+            self._truth_idx = [names.index(n) if n in names else -1 for n in TRUTH + OPTIONAL_TRUTH]
+        values = np.append(np.asarray(msg.position, dtype=float), np.nan)   # index -1: NaN
+        self._truth[_key(msg)] = values[self._truth_idx]
 
     @property
     def rows(self) -> int:
@@ -137,9 +142,10 @@ class RecorderNode(Node):
         stamps = sorted(self._state)
         if not stamps:
             raise ValueError(f'recording: no step (state messages 0, ground truth messages {len(self._truth)})')
-        no_truth = np.full(len(TRUTH), np.nan)
+        no_truth = np.full(len(TRUTH + OPTIONAL_TRUTH), np.nan)
         cols = {s: _columns(names, s) for s in FROM_STATE}
         flags = {f: names.index(f) for f in FLAGS}
+        extra = {f: names.index(f) for f in OPTIONAL_STATE if f in names}
         taus = np.array([self._state[k][cols['tau']] for k in sorted(self._state)])
         cmds = self._commands
         same = min(len(cmds), len(taus))
@@ -154,8 +160,8 @@ class RecorderNode(Node):
         for k in stamps:
             v, tr = self._state[k], self._truth.get(k, no_truth)
             b.append(t=k[0] + 1e-9 * k[1], **{s: v[c] for s, c in cols.items()},
-                     **{f: v[i] for f, i in flags.items()},
-                     **{f'truth_{n}': tr[i] for i, n in enumerate(TRUTH)})
+                     **{f: v[i] for f, i in flags.items()}, **{f: v[i] for f, i in extra.items()},
+                     **{f'truth_{n}': tr[i] for i, n in enumerate(TRUTH + OPTIONAL_TRUTH)})
         rec = b.build()
         rec.check()
         return rec

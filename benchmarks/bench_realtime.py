@@ -1,0 +1,275 @@
+"""Realtime runs of the paper's case 1 through both nodes over DDS, many times, side by side.
+
+For each of ``--runs`` realtime runs (plant on the wall clock, controller answering the
+newest state, the recorder recording every step; optionally a ``~/errors`` subscriber
+printing every message, as a user's ``ros2 topic echo`` would) this prints: contact kept,
+rms e_f against the lockstep run of the same case (the ROS-free runner, equal to lockstep
+step for step), max |e_p|, the state-to-applied-command delay in periods (median, p99 and
+max, from the plant's ground truth), late ticks and overruns of the plant's period,
+stale periods, states the controller dropped, supervisor trips, and the CPU share of a core
+of each node, beside a bare rclpy round trip between two processes measured in the same
+run. Then the distribution over the runs. No asserts: the machines are shared and noisy.
+
+    .venv/bin/python benchmarks/bench_realtime.py --runs 20 --duration 20 [--echo] [--rate 1000]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from vsa_tools.fast_run import load_params, run_scenario  # noqa: E402
+from vsa_tools.launch import Launch  # noqa: E402
+from vsa_tools.recording import Recording  # noqa: E402
+
+CLK_TCK = os.sysconf('SC_CLK_TCK')
+STARTUP = 0.05
+"""[s] of sim time excluded from the contact check (the first samples of the approach)."""
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """utime + stime [s] of a process (None once it is gone)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+# --- child modes -----------------------------------------------------------------------
+def serve_echo(count: int) -> None:
+    """Round-trip partner: republish every 'vsa_bench/ping' on 'vsa_bench/pong'."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+    rclpy.init()
+    node = rclpy.create_node('vsa_bench_echo')
+    pub = node.create_publisher(Float64MultiArray, 'vsa_bench/pong', 10)
+    seen = [0]
+
+    def back(msg):
+        pub.publish(msg)
+        seen[0] += 1
+    node.create_subscription(Float64MultiArray, 'vsa_bench/ping', back, 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    end = time.monotonic() + 60.0
+    while seen[0] < count and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.1)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def print_errors(topic: str) -> None:
+    """A user's `ros2 topic echo <topic>`: print every message until SIGINT."""
+    import signal
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('vsa_bench_topic_echo')
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    node.create_subscription(JointState, topic, lambda m: print(m, flush=True), 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    while not stop:
+        ex.spin_once(timeout_sec=0.1)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def round_trip(count: int = 400) -> np.ndarray:
+    """Bare rclpy round trips [s] to a partner process (publish -> its callback -> back)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+    partner = subprocess.Popen([sys.executable, __file__, '--serve-echo', str(count)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('vsa_bench_ping', context=ctx)
+    got: list[float] = []
+    node.create_subscription(Float64MultiArray, 'vsa_bench/pong', lambda m: got.append(time.perf_counter()), 10)
+    pub = node.create_publisher(Float64MultiArray, 'vsa_bench/ping', 10)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        end = time.monotonic() + 30.0
+        while (pub.get_subscription_count() == 0 or node.count_publishers('vsa_bench/pong') == 0) \
+                and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        out = []
+        for _ in range(count):
+            n = len(got)
+            t0 = time.perf_counter()
+            pub.publish(Float64MultiArray(data=[t0]))
+            deadline = time.monotonic() + 1.0
+            while len(got) == n and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.01)
+            if len(got) > n:
+                out.append(got[-1] - t0)
+            time.sleep(0.0025)
+        return np.array(out)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        partner.wait(timeout=10)
+
+
+# --- one run ---------------------------------------------------------------------------
+def variant(params: Path, rate: int, out: Path) -> Path:
+    """The params file for the given control rate (400 Hz: as shipped; 1000 Hz: T = 1 ms,
+    2 physics steps of 0.5 ms) written to ``out``."""
+    if rate == 400:
+        return params
+    doc = yaml.safe_load(params.read_text())
+    T = 1.0 / rate
+    doc['vsa_plant_sim']['ros__parameters']['control_period'] = T
+    doc['vsa_plant_sim']['ros__parameters']['physics_steps_per_control'] = max(1, round(T / 0.0005))
+    doc['vsa_controller']['ros__parameters']['sample_time'] = T
+    path = out / f'{params.stem}_{rate}hz.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def summary_value(log: str, key: str) -> float:
+    m = re.findall(rf'{key} (\d+)', log)
+    return float(m[-1]) if m else float('nan')
+
+
+def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int) -> dict:
+    rec_path = out / 'rec.npz'
+    launch = Launch(params, 'realtime', duration, rec_path, domain_id=domain_id, output_dir=out,
+                    ready_timeout=90.0, stop_timeout=20.0)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    echo_proc = None
+    if echo:
+        echo_proc = subprocess.Popen([sys.executable, __file__, '--print-errors', 'vsa_controller/errors'],
+                                     stdout=open(out / 'echo.txt', 'w'), stderr=subprocess.STDOUT, env=env)
+    launch.start()
+    pids = {n: p.pid for n, p in launch.procs.items()}
+    first = {n: cpu_seconds(pid) for n, pid in pids.items()}
+    t_first = time.monotonic()
+    last, t_last = dict(first), dict.fromkeys(pids, t_first)
+    plant = launch.procs['vsa_plant_sim']
+    end = time.monotonic() + 10 * duration + 60
+    while plant.poll() is None and time.monotonic() < end:
+        time.sleep(0.2)
+        for n, pid in pids.items():
+            c = cpu_seconds(pid)
+            if c is not None and launch.procs[n].poll() is None:
+                last[n], t_last[n] = c, time.monotonic()
+    codes = launch.stop()
+    if echo_proc is not None:
+        echo_proc.terminate()
+        echo_proc.wait(timeout=10)
+    cpu = {n: (last[n] - first[n]) / max(1e-9, t_last[n] - t_first) if first[n] is not None else float('nan')
+           for n in pids}
+    logs = {n: launch.log(n) for n in pids}
+    row = dict(codes=codes, cpu=cpu, logs=logs)
+    if not rec_path.exists():
+        row['error'] = 'no recording'
+        return row
+    rec = Recording.load(rec_path)
+    t = rec['t']
+    after = t >= STARTUP
+    row.update(rec=rec, steps=len(rec), contact=bool(np.all(rec['truth_f_n'][after] < 0)),
+               rms_e_f=float(np.sqrt(np.nanmean(rec['e_f'] ** 2))),
+               max_e_p=float(np.nanmax(np.abs(rec['e_p']))))
+    d = rec.series.get('truth_cmd_delay', np.full(len(rec), np.nan))
+    d = d[np.isfinite(d)]
+    row['delay'] = (float(np.median(d)), float(np.percentile(d, 99)), float(d.max())) if d.size else (np.nan,) * 3
+    plant_log, ctrl_log = logs.get('vsa_plant_sim', ''), logs.get('vsa_controller', '')
+    for key in ('late_ticks', 'overruns', 'stale_steps', 'steps'):
+        row[f'plant_{key}'] = summary_value(plant_log, key)
+    row['dropped'] = summary_value(ctrl_log, 'dropped_states')
+    row['trips'] = len(re.findall(r'SAFE MODE', ctrl_log))
+    m = re.search(r'answer \(arrival to commands out\): median ([\d.]+) ms, p99 ([\d.]+) ms', ctrl_log)
+    row['answer_ms'] = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--runs', type=int, default=5)
+    ap.add_argument('--duration', type=float, default=10.0, help='sim seconds per run')
+    ap.add_argument('--params', type=Path, default=ROOT / 'config' / 'realtime_case1.yaml')
+    ap.add_argument('--rate', type=int, default=400, choices=(400, 1000), help='control rate [Hz]')
+    ap.add_argument('--echo', action='store_true', help='a ~/errors subscriber printing every message beside each run')
+    ap.add_argument('--keep', type=Path, help='keep the runs (logs, recordings) here')
+    ap.add_argument('--serve-echo', type=int, help=argparse.SUPPRESS)
+    ap.add_argument('--print-errors', help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.serve_echo:
+        serve_echo(a.serve_echo)
+        return 0
+    if a.print_errors:
+        print_errors(a.print_errors)
+        return 0
+    base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix='vsa_bench_rt_'))
+    base.mkdir(parents=True, exist_ok=True)
+    params = variant(a.params.resolve(), a.rate, base)
+    domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    rt = round_trip()
+    print(f'bare rclpy round trip between two processes: median {1e3 * np.median(rt):.3f} ms, '
+          f'p99 {1e3 * np.percentile(rt, 99):.3f} ms ({rt.size} trips)')
+    ref_params = load_params(params, {'vsa_plant_sim': {'mode': 'lockstep'},
+                                      'vsa_controller': {'mode': 'lockstep', 'loop_delay': 0}})
+    t0 = time.perf_counter()
+    ref = run_scenario(ref_params, a.duration, name='lockstep reference')
+    ref_rms = float(np.sqrt(np.mean(ref['e_f'] ** 2)))
+    print(f'lockstep reference (ROS-free, equal to lockstep step for step): rms e_f {ref_rms:.4f} N, '
+          f'max |e_p| {1e3 * np.max(np.abs(ref["e_p"])):.3f} mm ({time.perf_counter() - t0:.1f} s)')
+    print(f'{a.runs} realtime runs of {a.duration:g} s at {a.rate} Hz{" with a ~/errors echo" if a.echo else ""}, '
+          f'recorder on; params {params.name}')
+    head = (f'{"run":>3} {"contact":>7} {"rms e_f":>8} {"x lock":>6} {"max e_p":>8} {"delay med/p99/max":>17} '
+            f'{"late":>5} {"ovr":>4} {"stale":>5} {"drop":>5} {"trip":>4} {"answer ms":>11} '
+            f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} exit')
+    print(head)
+    rows = []
+    for i in range(a.runs):
+        out = base / f'run{i:02d}'
+        out.mkdir(exist_ok=True)
+        r = one_run(params, a.duration, out, a.echo, domain)
+        rows.append(r)
+        if 'error' in r:
+            print(f'{i:3d} {r["error"]}: exit codes {r["codes"]}, logs in {out}')
+            continue
+        cpu = r['cpu']
+        print(f'{i:3d} {"yes" if r["contact"] else "NO":>7} {r["rms_e_f"]:8.4f} {r["rms_e_f"] / ref_rms:6.2f} '
+              f'{1e3 * r["max_e_p"]:6.3f}mm {r["delay"][0]:5.1f}/{r["delay"][1]:4.1f}/{r["delay"][2]:4.1f}   '
+              f'{r["plant_late_ticks"]:5.0f} {r["plant_overruns"]:4.0f} {r["plant_stale_steps"]:5.0f} '
+              f'{r["dropped"]:5.0f} {r["trips"]:4d} {r["answer_ms"][0]:5.3f}/{r["answer_ms"][1]:5.3f} '
+              f'{100 * cpu.get("vsa_plant_sim", np.nan):8.0f}% {100 * cpu.get("vsa_controller", np.nan):7.0f}% '
+              f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {r["codes"]}', flush=True)
+    ok = [r for r in rows if 'error' not in r]
+    if ok:
+        held = [r for r in ok if r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3]
+        rms = np.array([r['rms_e_f'] for r in ok])
+        print(f'held (contact kept, rms e_f <= 1.5x lockstep, max |e_p| <= 1 mm): {len(held)} of {a.runs}; '
+              f'contact kept in {sum(r["contact"] for r in ok)} of {a.runs}')
+        print(f'rms e_f over the runs: median {np.median(rms):.4f} N ({np.median(rms) / ref_rms:.2f}x lockstep), '
+              f'max {rms.max():.4f} N ({rms.max() / ref_rms:.2f}x)')
+        for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder'):
+            c = np.array([r['cpu'].get(n, np.nan) for r in ok])
+            print(f'cpu {n}: median {100 * np.nanmedian(c):.0f} % of a core, max {100 * np.nanmax(c):.0f} %')
+    print(f'runs kept in {base}' if a.keep else '')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
