@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from vsa_shared.param_check import TIMER_MAX_S
+
 from .config import WorldConfig
 
 MODES = ('lockstep', 'realtime')
@@ -96,3 +98,10 @@ def check_node_value(name: str, value: Any) -> None:
     strict = name in ('lockstep_timeout', 'command_timeout')
     if not value == value or value < 0 or (strict and value == 0) or value == float('inf'):
         raise ValueError(f"{name} must be {'> 0' if strict else '>= 0'} and finite, got {value!r}")
+    if name in _TIMED and value > TIMER_MAX_S:  # wall times become deadlines: keep int64 ns far away
+        raise ValueError(f'{name} must be <= {TIMER_MAX_S:g} s, got {value!r}')
+    if name == 'wait_for_observers' and value > 1000:
+        raise ValueError(f'{name} must be <= 1000, got {value!r}')
+
+
+_TIMED = ('lockstep_timeout', 'command_timeout', 'start_timeout')
