@@ -12,6 +12,11 @@ burst of a running loop delay a match by seconds, so every match is made before 
 When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
 after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
 child (children run in their own session, so a terminal's Ctrl-C reaches them once).
+No orphans: on Linux every child asks the kernel for SIGTERM when the launcher dies
+(``prctl(PR_SET_PDEATHSIG)``, set between fork and exec; it survives the rclpy wheels'
+re-exec of Python, an ``execve`` in the same process), so even a SIGKILL of the launcher
+stops the nodes, and the recorder writes what it has. The signal follows the *thread* that
+started the child: start a Launch from a thread that outlives it (the main thread).
 Each node's output goes to ``<output_dir>/<node>.log``.
 
     vsa_launch --params paper_case1 --duration 4 --record runs/case1.npz
@@ -20,6 +25,7 @@ Each node's output goes to ``<output_dir>/<node>.log``.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import signal
 import subprocess
@@ -37,6 +43,7 @@ READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller
 """Log lines that say a node listens (the nodes' READY constants; a test keeps them equal)."""
 MODES = ('lockstep', 'realtime')
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+PR_SET_PDEATHSIG = 1
 
 
 @dataclass
@@ -63,6 +70,31 @@ def params_path(params: str | os.PathLike) -> Path:
         return resolve(name if '/' in name else f'config/{name}')
     except FileNotFoundError as err:
         raise ValueError(f'params: {text!r} is neither a file nor a shipped params name ({err})') from None
+
+
+def _libc_prctl():
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith('linux') else None
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _libc_prctl()  # resolved here: the child between fork and exec only calls it
+
+
+def die_with_parent(signum: int = signal.SIGTERM):
+    """A ``preexec_fn`` that makes the child get ``signum`` when the process starting it
+    dies (Linux; elsewhere None: no such guarantee). A parent already gone by the time the
+    child runs it (the race between fork and prctl) ends the child at once."""
+    if _PRCTL is None:
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        _PRCTL(PR_SET_PDEATHSIG, int(signum), 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(128 + int(signum))
+    return preexec
 
 
 def _yaml_str(text: str) -> str:
@@ -123,7 +155,8 @@ class Launch:
         log = open(self.log_dir / f'{node}.log', 'w')
         self._logs[node] = log
         self.procs[node] = subprocess.Popen(self.command(node), stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True)
+                                            stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True,
+                                            preexec_fn=die_with_parent(signal.SIGTERM))
 
     def log(self, node: str) -> str:
         """The node's output so far."""

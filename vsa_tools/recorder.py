@@ -7,11 +7,13 @@ tau, e_p, e_f, s, delta_r, beta_hat as used in the step, flags; docs/topics.md),
 values as the fast runner's row k. ``/joint_states``, ``/effort_controller/commands`` and
 ``/vsa_controller/errors`` are counted (``meta``): joint states the controller never
 answered, commands received, commands that differ from the state's tau. Reliable QoS,
-deep queues; SIGINT/SIGTERM stop spinning only after the queues are drained, then the
-recording is written (``output`` parameter, .npz + .csv).
+deep queues; SIGINT/SIGTERM, or the parent process going away (a launcher killed with
+SIGKILL: the launcher also asks the kernel for a SIGTERM then), stop spinning; the queues are
+drained, then the recording is written (``output`` parameter, .npz + .csv).
 """
 from __future__ import annotations
 
+import os
 import re
 import sys
 import time
@@ -184,9 +186,10 @@ def main(args: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     try:
         with StopFlag() as stop:   # SIGINT / SIGTERM end the loop, then the queues are drained
+            parent = os.getppid()
             node = RecorderNode()
             executor.add_node(node)
-            while not stop and rclpy.ok():
+            while not stop and rclpy.ok() and os.getppid() == parent:   # an orphan writes and ends
                 executor.spin_once(timeout_sec=0.1)
             drain(executor, node)
         if node.output:
