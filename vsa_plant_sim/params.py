@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from vsa_shared.param_check import TIMER_MAX_S
+
 from .config import WorldConfig
 
 MODES = ('lockstep', 'realtime')
@@ -111,5 +113,10 @@ def check_node_value(name: str, value: Any) -> None:
         raise ValueError(f"{name} must be {'> 0' if strict else '>= 0'} and finite, got {value!r}")
     if name == 'clock_decimation' and (value < 1 or value != int(value)):
         raise ValueError(f'clock_decimation must be a whole number >= 1, got {value!r}')
-    if name in ('lockstep_timeout', 'command_timeout', 'start_timeout') and value > 1e6:
-        raise ValueError(f'{name} must be at most 1e6 s (a timer period), got {value!r}')
+    if name in _TIMED and value > TIMER_MAX_S:  # wall times become deadlines: keep int64 ns far away
+        raise ValueError(f'{name} must be <= {TIMER_MAX_S:g} s, got {value!r}')
+    if name in ('wait_for_observers', 'max_command_delay') and value > 1000:
+        raise ValueError(f'{name} must be <= 1000, got {value!r}')
+
+
+_TIMED = ('lockstep_timeout', 'command_timeout', 'start_timeout')
