@@ -53,6 +53,7 @@ from std_srvs.srv import Trigger
 
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.signals import StopFlag
+from vsa_shared.throttle import Throttle
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
@@ -160,6 +161,7 @@ class VSAControllerNode(Node):
             raise ValueError(f'mode: {self.mode!r} must be one of {", ".join(MODES)}')
         self._T_ns = round(self._ctrl.T * 1e9)
         self._state = self._ctrl.initial_state(self._gains)
+        self._throttler = Throttle(self._value('log_throttle'))
         self._pending: _Pending | None = None
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
@@ -244,6 +246,9 @@ class VSAControllerNode(Node):
         if any(p.name in GAIN_NAMES for p in params):
             self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
+        for p in params:
+            if p.name == 'log_throttle':
+                self._throttler.period = float(p.value)
         # (a new wrench_wait applies from the next joint state on: _arm_wait reads it)
 
     def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
@@ -253,27 +258,33 @@ class VSAControllerNode(Node):
         return resp
 
     # --- input -----------------------------------------------------------------------
-    @property
-    def _throttle(self) -> float:
-        return self._value('log_throttle')
+    def _log(self, level: str, key: str, text: str) -> None:
+        """A warning or error at most once per ``log_throttle`` seconds per key (our own
+        throttle: rclpy's per-call-site filter cannot change its period and inspects the
+        caller's frame on every call, suppressed or not)."""
+        if self._throttler.ready(key, time.monotonic()):
+            n = self._throttler.suppressed(key)
+            text += f' (and {n} more since the last)' if n else ''
+            if level == 'error':     # one call site per severity: rclpy refuses a site that changes it
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     def _parse_joint_state(self, msg: JointState) -> _Pending | None:
         names = list(msg.name)
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            self.get_logger().error(f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
-                                    f'{len(msg.velocity)} velocities', throttle_duration_sec=self._throttle)
+            self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
+                                    f'{len(msg.velocity)} velocities')
             return None
         bad = [j for j in self.joints if names.count(j) != 1]
         if bad:
-            self.get_logger().error(f'joint state rejected: joints {bad} missing or repeated in {names}',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'js_names', f'joint state rejected: joints {bad} missing or repeated in {names}')
             return None
         idx = [names.index(j) for j in self.joints]
         q = np.array([msg.position[i] for i in idx], dtype=float)
         qd = np.array([msg.velocity[i] for i in idx], dtype=float)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            self.get_logger().error(f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'js_nonfinite', f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}')
             return None
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
@@ -315,8 +326,8 @@ class VSAControllerNode(Node):
         force = np.array([f.x, f.y, f.z], dtype=float)
         if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
             self.counters['rejected_wrenches'] += 1
-            self.get_logger().error(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
-                                    f'force {force.tolist()}', throttle_duration_sec=self._throttle)
+            self._log('error', 'wrench_rejected', f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
+                                    f'force {force.tolist()}')
             return
         key = stamp_key(msg.header.stamp)
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
@@ -342,13 +353,12 @@ class VSAControllerNode(Node):
         last = self._last_wrench
         self.counters['stale_wrench_steps'] += 1
         if last is not None and 0.0 <= t - last[0] <= self._value('wrench_timeout'):
-            self.get_logger().warning(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
-                                      'adaptation frozen', throttle_duration_sec=self._throttle)
+            self._log('warning', 'wrench_stale', f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
+                                      'adaptation frozen')
             self._answer(last[1], stale=True)
         else:
             self.counters['hold_steps'] += 1
-            self.get_logger().error(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'wrench_hold', f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)')
             self._answer(None, stale=True)
 
     # --- the step --------------------------------------------------------------------
@@ -413,14 +423,11 @@ class VSAControllerNode(Node):
             self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
                                                position=values.tolist()))
         if d is not None and d.fault:
-            self.get_logger().error(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'fault', f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)')
         if d is not None and d.contact_lost:
-            self.get_logger().warning(f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N',
-                                      throttle_duration_sec=self._throttle)
+            self._log('warning', 'contact_lost', f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N')
         if d is not None and d.saturated:
-            self.get_logger().warning(f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m',
-                                      throttle_duration_sec=self._throttle)
+            self._log('warning', 'saturated', f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
 
     def _header(self, p: _Pending) -> Any:
         msg = JointState()

@@ -77,6 +77,7 @@ from std_srvs.srv import Trigger
 
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.signals import StopFlag
+from vsa_shared.throttle import Throttle
 
 from .config import WorldConfig
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
@@ -125,6 +126,7 @@ class PlantNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._throttle = Throttle(THROTTLE_S)
         self._pub_clock = self.create_publisher(ClockMsg, '/clock', STATE_QOS)
         self._pub_wrench = self.create_publisher(WrenchStamped, 'ft_sensor/wrench', STATE_QOS)
         self._pub_truth = self.create_publisher(JointState, '~/ground_truth', STATE_QOS)
@@ -187,6 +189,17 @@ class PlantNode(Node):
     def _now(self) -> float:
         return time.monotonic()
 
+    def _log(self, level: str, key: str, text: str) -> None:
+        """At most one message per key per THROTTLE_S (our throttle: rclpy's inspects the
+        caller's frame on every call, suppressed or not, which costs more than a period's physics)."""
+        if self._throttle.ready(key, time.monotonic()):
+            n = self._throttle.suppressed(key)
+            text += f' (and {n} more since the last)' if n else ''
+            if level == 'error':     # one call site per severity: rclpy refuses a site that changes it
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
+
     def _messages(self) -> dict[str, Any]:
         """The outgoing messages, built once and refilled every period (publish copies them)."""
         w = WrenchStamped()
@@ -220,7 +233,7 @@ class PlantNode(Node):
     def _reject(self, why: str) -> None:
         self.counters['rejected_commands'] += 1
         self._window['rejected'] += 1
-        self.get_logger().error(f'rejected command: {why}', throttle_duration_sec=THROTTLE_S)
+        self._log('error', 'rejected', f'rejected command: {why}')
 
     def _check_effort(self, u: np.ndarray, what: str) -> np.ndarray | None:
         if u.shape != (self.world.n,) or not np.all(np.isfinite(u)):
@@ -312,7 +325,7 @@ class PlantNode(Node):
             if self.world.t > 0.0 or self._stamped is not None or self._array is not None:
                 self.counters['stale_steps'] += 1
                 self._window['stale'] += 1
-                self.get_logger().warning('no fresh command: zero effort', throttle_duration_sec=THROTTLE_S)
+                self._log('warning', 'stale', 'no fresh command: zero effort')
             cmd, d = np.zeros(self.world.n), math.nan
         else:
             self._window['delays'].append(d)

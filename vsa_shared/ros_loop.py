@@ -37,7 +37,7 @@ class LeanLoop:
     """
 
     def __init__(self, executor: Any, subscriptions: Sequence[Any], timers: Sequence[Any] = (),
-                 service_period: float = 0.01) -> None:
+                 service_period: float = 0.02) -> None:
         self.executor = executor
         self.subscriptions = subscriptions
         self.timers = timers
