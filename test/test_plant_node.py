@@ -115,7 +115,9 @@ def test_realtime_applies_the_newest_stamped_command_with_its_delay(context, pee
         n = len(peer.states)
         assert peer.spin_until(lambda: len(peer.states) > n + 5 and list(peer.states[-1].effort) == [0.0, 0.0])
         assert plant.counters['stale_steps'] >= 1
-        assert np.isnan(peer.truth[-1].position[-1])
+        zero = stamp(peer.states[-1])
+        assert peer.spin_until(lambda: any(stamp(m) == zero for m in peer.truth))
+        assert np.isnan(next(m for m in peer.truth if stamp(m) == zero).position[-1])   # no command acted
 
 
 def test_reset_returns_the_initial_state(context, peer):
