@@ -10,11 +10,13 @@ carry e_p, e_f and the step's diagnostics (layout: docs/topics.md). All names re
 
 Loop modes (``mode``, docs/architecture.md "Time"). ``lockstep``: every joint state is
 answered, in order, from reliable deep queues; a joint state whose wrench is not there
-waits up to ``wrench_wait`` wall seconds for it. ``realtime``: the node reads sensor-data
-QoS (best effort, depth 1) and answers the newest joint state at once; states it never saw
-are counted (``dropped_states``, from the stamps), never silently lost; a joint state
-whose wrench of the same stamp is not there uses the newest wrench at most
-``wrench_timeout`` old with the adaptation frozen.
+waits up to ``wrench_wait`` wall seconds for it (plus a 1 ms grace for a wrench already
+queued behind the deadline). ``realtime``: the node reads sensor-data QoS (best effort,
+depth 1) and answers the newest joint state; states it never saw are counted
+(``dropped_states``, from the stamps), never silently lost; a joint state whose wrench of
+the same stamp is not there within ``wrench_wait`` (realtime params: 0.5 ms, as the plant
+sends the pair back to back) uses the newest wrench at most ``wrench_timeout`` old with the
+adaptation frozen.
 
 Parameters: every gain of ``gains.GAIN_TABLE`` under its paper symbol (live; validated
 with ``make_gains`` on the merged values, refused with the ValueError text), every
@@ -311,8 +313,6 @@ class VSAControllerNode(Node):
         self._pending = new
         if new.key in self._wrenches:
             self._answer(self._wrenches[new.key][1], stale=False)
-        elif self.mode == 'realtime':
-            self._answer_stale()       # realtime answers at once: a later answer is worth less
         else:
             self._arm_wait()
 
@@ -337,7 +337,7 @@ class VSAControllerNode(Node):
             self._answer(force, stale=False)
 
     def _on_wait_expired(self) -> None:
-        if self._pending is not None and not self._grace:
+        if self._pending is not None and not self._grace and self.mode == 'lockstep':
             # A deadline seen late (the process was descheduled) may find the wrench already
             # queued behind this timer: let the executor take it first.
             self._grace = True
