@@ -20,7 +20,7 @@ import copy
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -28,6 +28,9 @@ import yaml
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.controller import Measurement
+from vsa_controller.delay import DelayCompensator, check_loop_delay, measured_errors
+from vsa_controller.supervisor import initial_supervisor_state, input_from_step, make_limits, safe_torque
+from vsa_controller.supervisor import supervise as supervise_step
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
 from vsa_shared.paths import resolve
@@ -110,7 +113,7 @@ def joint_order(world_joints: list[str], ctrl_joints: list[str]) -> np.ndarray:
 def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: float,
                  overrides: Mapping[str, Mapping[str, Any]] | None = None,
                  progress: Progress | None = None, name: str | None = None,
-                 command_delay: int = 0) -> Recording:
+                 command_delay: int | Sequence[int] = 0, supervise: bool = False) -> Recording:
     """Run one scenario for ``duration`` [s] and return its Recording (one row per step).
 
     Rows k = 0 .. N-1, N = round(duration / T), T the plant's control period: the
@@ -119,6 +122,16 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     realtime plant applies the answer to state k during period k+1 for d = 1), the
     diagnostics of that step, ``beta_hat`` as used in that step (k_f_hat of Fig. 5), and
     the plant's ground truth at t_k. progress(k, N) is called every step when given.
+
+    command_delay may also be a sequence a_k (>= N entries, each >= 0): command k arrives
+    a_k periods late, and each period j applies the newest arrived command (k + a_k <= j)
+    that is at most max(a) periods old, else zero effort, as the realtime plant does
+    (``jittered_delays`` draws one). The controller parameter ``loop_delay`` L > 0
+    computes each step for the measurement predicted L periods ahead from its last L
+    commands (vsa_controller.delay); e_p, e_f are then recorded at the measurement (the
+    step's own are at t_k + L T) and the delay each period applied as ``cmd_delay``
+    (-1: zero effort). supervise: run the safety supervisor (limits from the controller's
+    ``supervisor.*`` parameters) and, once it trips, command its safe hold (``tripped``).
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
@@ -131,12 +144,18 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                          f'{cfg.control_period!r} s; lockstep needs them equal')
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f'duration: {duration!r} must be > 0')
-    if int(command_delay) != command_delay or command_delay < 0:
-        raise ValueError(f'command_delay: {command_delay!r} must be a whole number of periods >= 0')
     steps = int(round(duration / cfg.control_period))
+    arrival = _arrival_delays(command_delay, steps)
+    stale_after = int(arrival.max(initial=0))
+    loop_delay = check_loop_delay(params[CONTROLLER].get('loop_delay', 0))
+    compensator = DelayCompensator(ctrl) if loop_delay else None
+    limits = make_limits({k: v for k, v in params[CONTROLLER].items() if k.startswith('supervisor.')})
+    sup = initial_supervisor_state()
     label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
                      else 'scenario')
-    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration, 'command_delay': command_delay,
+    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration,
+                            'command_delay': command_delay if isinstance(command_delay, int) else arrival.tolist(),
+                            'loop_delay': loop_delay, 'supervise': supervise,
                             'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused,
                             'controller_params_not_in_core': node_only})
     world = World(cfg)
@@ -144,20 +163,42 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
         idx = joint_order(world.joint_names, ctrl_joints)
         state = ctrl.initial_state(gains)
         tau_world = np.zeros(world.n)
-        in_flight = [np.zeros(world.n) for _ in range(int(command_delay))]
+        commands: list[np.ndarray] = []                 # tau_k of every step so far
+        f_n_prev = qd_prev = w_hat = None
+        zero = np.zeros(ctrl.dims.n)
         for k in range(steps):
             obs = world.observe()
             t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
             f_n = ctrl.force_from_wrench(q, obs.force, t)
-            res = ctrl.step(gains, state, Measurement(t, q, qd, f_n))
+            meas = Measurement(t, q, qd, f_n)
+            if compensator is None:
+                res = ctrl.step(gains, state, meas)
+                e_p, e_f = res.diagnostics.e_p, res.diagnostics.e_f
+            else:
+                # what the controller knows: its own commands, the last L acting over [t_k, t_k+L),
+                # the one before over [t_k-1, t_k) (zero before the first)
+                sent = [commands[j] if j >= 0 else zero for j in range(k - loop_delay - 1, k)]
+                w_hat = compensator.observe(meas, qd_prev, sent[0] if k else None, f_n_prev, w_hat)
+                res = compensator.step(gains, state, meas, sent[1:], f_n_prev, w_hat)
+                e_p, e_f = measured_errors(ctrl, meas)
             d, tr = res.diagnostics, obs.truth
-            rec.append(t=t, q=q, qd=qd, f_n=f_n, tau=res.tau, e_p=d.e_p, e_f=d.e_f, s=d.s,
+            tau = res.tau
+            if supervise:
+                sup = supervise_step(limits, sup, input_from_step(
+                    t, d, f_n, ctrl.f_nd(t)[0], gains.Delta if gains.switching == 'sat' else None, e_p=e_p, e_f=e_f))
+                if sup.tripped:
+                    tau = safe_torque(ctrl, q, qd, t, limits)
+            extra = {'tripped': sup.tripped} if supervise else {}
+            applied = _applied_command(k, arrival, stale_after)
+            if arrival.any():
+                extra['cmd_delay'] = -1 if applied is None else k - applied
+            rec.append(t=t, q=q, qd=qd, f_n=f_n, tau=tau, e_p=e_p, e_f=e_f, s=d.s,
                        delta_r=d.delta_r, beta_hat=state.beta_hat, saturated=d.saturated,
                        contact_lost=d.contact_lost, truth_r_f=tr.r_f, truth_r_p=tr.r_p, truth_f_n=tr.f_n,
-                       truth_f_t=tr.f_t, truth_phi=tr.phi)
-            state = res.state
-            in_flight.append(res.tau)
-            tau_world[idx] = in_flight.pop(0)
+                       truth_f_t=tr.f_t, truth_phi=tr.phi, **extra)
+            state, f_n_prev, qd_prev = res.state, f_n, qd
+            commands.append(tau)
+            tau_world[idx] = 0.0 if applied is None else commands[applied]
             world.step(tau_world)
             if progress is not None:
                 progress(k + 1, steps)
@@ -166,6 +207,46 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     out = rec.build()
     out.check()
     return out
+
+
+def summary(rec: Recording) -> str:
+    """One line: rms e_f, max |e_p|, contact-lost and saturated steps, trips and applied delays."""
+    e_f, e_p = np.asarray(rec['e_f']), np.asarray(rec['e_p'])
+    text = (f"rms e_f {np.sqrt(np.mean(e_f ** 2)):.4f} N, max |e_p| {1e3 * np.max(np.abs(e_p)):.3f} mm, "
+            f"contact lost {int(np.sum(rec['contact_lost']))} steps, saturated {int(np.sum(rec['saturated']))} steps")
+    if 'tripped' in rec.series:
+        tripped = np.flatnonzero(rec['tripped'])
+        text += f", supervisor tripped at t = {rec['t'][tripped[0]]:.4f} s" if tripped.size else ', no trip'
+    if 'cmd_delay' in rec.series:
+        dl = np.asarray(rec['cmd_delay'])
+        text += ', applied delay ' + ', '.join(f'{int(v)}: {int(np.sum(dl == v))}' for v in np.unique(dl))
+    return text
+
+
+def jittered_delays(steps: int, choices: Sequence[int] = (1, 2), seed: int = 0) -> np.ndarray:
+    """steps arrival delays drawn uniformly from ``choices`` [periods] (seeded): realtime's
+    1 or 2 periods when compute plus transport sometimes exceed one."""
+    return np.random.default_rng(seed).choice(np.asarray(choices, dtype=int), size=int(steps))
+
+
+def _arrival_delays(command_delay: int | Sequence[int], steps: int) -> np.ndarray:
+    """Per-command arrival delays a_k (steps,) from an int or a sequence; ValueError if bad."""
+    if np.ndim(command_delay) == 0:
+        if isinstance(command_delay, bool) or int(command_delay) != command_delay or command_delay < 0:
+            raise ValueError(f'command_delay: {command_delay!r} must be a whole number of periods >= 0')
+        return np.full(steps, int(command_delay))
+    a = np.asarray(command_delay)
+    if a.ndim != 1 or a.size < steps or not np.all(a == np.round(a)) or np.any(a < 0):
+        raise ValueError(f'command_delay: need {steps} whole numbers of periods >= 0, got {a.size} values')
+    return a[:steps].astype(int)
+
+
+def _applied_command(j: int, arrival: np.ndarray, stale_after: int) -> int | None:
+    """The command k held over period j: the newest with k + a_k <= j and j - k <= stale_after."""
+    for k in range(j, max(j - stale_after, 0) - 1, -1):
+        if k + arrival[k] <= j:
+            return k
+    return None
 
 
 def console_progress(label: str, every: float = 0.25) -> Progress:
@@ -181,11 +262,12 @@ def console_progress(label: str, every: float = 0.25) -> Progress:
 
 def timed_run(params: str | Path | Mapping[str, Any], duration: float,
               overrides: Mapping[str, Mapping[str, Any]] | None = None, label: str = 'run',
-              quiet: bool = False, command_delay: int = 0) -> tuple[Recording, float]:
+              quiet: bool = False, command_delay: int | Sequence[int] = 0,
+              supervise: bool = False) -> tuple[Recording, float]:
     """run_scenario with console progress; returns the Recording and the wall time [s]."""
     t0 = time.perf_counter()
     rec = run_scenario(params, duration, overrides, None if quiet else console_progress(label), name=label,
-                       command_delay=command_delay)
+                       command_delay=command_delay, supervise=supervise)
     wall = time.perf_counter() - t0
     rec.meta['wall_time'] = wall
     return rec, wall
@@ -224,7 +306,21 @@ def main(argv: list[str] | None = None) -> int:
                          "or 'Delta=[0.005,0.0075];[0.01,0.015];[0.02,0.03]'")
     ap.add_argument('--delay', type=int, default=0, metavar='D',
                     help='apply each command D periods late (1 = what the realtime plant does; default 0 = lockstep)')
+    ap.add_argument('--jitter', metavar='A,B,...',
+                    help='instead of --delay: each command arrives a randomly drawn (--seed) one of these many '
+                         'periods late, e.g. 1,2 (the realtime plant applies the newest arrived)')
+    ap.add_argument('--seed', type=int, default=0, help='seed of --jitter (default 0)')
+    ap.add_argument('--loop-delay', type=int, metavar='L',
+                    help='the controller parameter loop_delay: compensate L periods of delay by prediction')
+    ap.add_argument('--supervise', action='store_true',
+                    help='run the safety supervisor (supervisor.* parameters) and hold safe once it trips')
     args = ap.parse_args(argv)
+    if args.jitter:
+        choices = [int(v) for v in args.jitter.split(',')]
+        period = float(load_params(args.params)[PLANT].get('control_period', WorldConfig().control_period))
+        args.delay = jittered_delays(int(round(args.duration / period)), choices, args.seed)
+    if args.loop_delay is not None:
+        args.set.append(f'{CONTROLLER}.loop_delay={args.loop_delay}')
     if args.sweep:
         name, values = _parse_sweep(args.sweep)
         rows = sweep(args.params, args.duration, name, values, args.delay)
@@ -243,9 +339,10 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f'--set {item!r}: expected NODE.NAME=VALUE')
         overrides.setdefault(node, {})[pname] = yaml.safe_load(value)
     rec, wall = timed_run(args.params, args.duration, overrides, label=Path(args.params).stem,
-                          command_delay=args.delay)
+                          command_delay=args.delay, supervise=args.supervise)
     sim = len(rec) * rec.meta['sample_time']
     print(f'{len(rec)} steps, {sim:.3f} s simulated in {wall:.2f} s wall: {sim / wall:.1f}x real time')
+    print(summary(rec))
     if args.out:
         print(f'saved {rec.save(args.out)}')
     return 0

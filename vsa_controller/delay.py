@@ -1,0 +1,287 @@
+"""Loop delay compensation: the step is computed for the measurement predicted d T ahead.
+
+Yao, Chan and Wang, Automatica 30(9), 1994. The law (23)-(25) with the boundary layer of
+Remark 2 is designed for a torque that acts at the sample it was computed from. A
+realtime loop applies the answer to the state at t_k only over [t_{k+d}, t_{k+d+1})
+(d = 1 nominally, 2 when compute and transport exceed a period). This module predicts,
+with the controller's own estimated model, the measurement at t_k + d T from the one at
+t_k and the d commands already sent that act over [t_k, t_k + d T); the step is then
+computed at t_k + d T for the predicted measurement, so its torque acts at the state it
+was computed for.
+
+Why the paper's Delta then holds with delay. Inside the layer, |s_i| <= Delta_i,
+sat(s/Delta) = s/Delta and (23) with (6) gives
+
+    H s' = -K_L s + w,   K_L = K_s + diag((eps + delta_r) / Delta),   |w_i| <= (delta_r)_i   (25)
+
+(w the model error that delta_r bounds). Held over a sample T, per mode of H^-1 K_L with
+a = T lambda(H^-1 K_L) (the in-layer loop gain T H^-1 (K_s + (eps + delta_r)/Delta) of the
+README's "The paper's arm"), the torque from s_{k-d} gives
+
+    s_{k+1} = s_k - a s_{k-d},   characteristic polynomial  z^{d+1} - z^d + a,
+
+stable iff 0 < a < 2 sin(pi / (2 (2d + 1))): a < 2 for d = 0, a < 1 for d = 1, a < 0.618
+for d = 2, a < 0.445 for d = 3. Remark 2's layer is thin when a is close to the d = 0
+limit; on the paper's arm with Delta = [0.01, 0.015] it holds d = 1 and loses d = 2
+(test/test_delay_margin.py). With prediction, the command from step k is computed from
+s^_k, the model's prediction of s_{k+d}: with ^a = T lambda(^H^-1 K_L) the model's gain,
+s^_k = s_k - ^a (s^_{k-1} + ... + s^_{k-d}), and the loop becomes
+
+    (z - 1)(z^d + ^a (z^{d-1} + ... + 1)) + a = 0,   i.e.   z^{d+1} - (1 - ^a) z^d + (a - ^a) = 0.
+
+With an exact model (a = ^a) its roots are 1 - ^a and d at 0: the delay-free loop (d = 0,
+stable for a < 2) whatever d, which is why the paper's Delta holds. With the model's
+error (H within ^H +- delta_H of (10), so a / ^a within a few tens of per cent) the d extra
+roots move to |a - ^a|^(1/d)-ish, far inside the unit circle for the in-layer gains of the
+paper's arm (test/test_delay_compensation.py checks the roots over the bounds).
+
+What the prediction does not know enters the bounds as follows. The prediction uses ^M,
+^C, ^G (RobotModel.dynamics, here one Pinocchio model with the estimated inertias), no
+joint friction or disturbance (f~ is only bounded, (10)), and for the interaction force
+F = N f_n (9) with N the unit normals at t_k; friction (bounded by delta_Lr |f_n|) is
+left out like in (23). Over the horizon d T the unmodelled part of the acceleration is
+the same w that (25) bounds, so the predicted r', and with it s, is off by at most about
+d T |H^-1| delta_r; it acts through K_L as a further disturbance of size |K_L (s^ - s)|
+and widens the layer by about |s^ - s| (<= a few per cent of Delta on the paper's arm,
+measured by the tests), exactly as a model error of that size would in Remark 2.
+
+The normal force. K_e is unknown (the controller's ^K_e = 500 N/m against a true 5000
+N/m in Section 4), so the stiffness route f_n + ^K_e (r^_f - r_f) would mispredict the force
+change by (K_e - ^K_e) dr_f, bounded by delta_Ke d T |r_f'|, the bound delta_z2 of (22)
+integrated over the horizon. The measured trend carries the true K_e: with f_n_prev (the
+previous sample's f_n) the force is extrapolated linearly,
+f_n(t + tau) = f_n + tau (f_n - f_n_prev) / T, with error of order (d T)^2 |f_n''| / 2
+(plus (1 + 2d) times the force noise); without f_n_prev it falls back to the stiffness
+route with the law's own ^K_e of (21) (K_e_hat, or ^K_f^-1 for K_e_hat_mode 'from_K_f').
+Either error reaches s through z_f (16) as D_f |f_n^ - f_n| and T_r through ^L_r f_n.
+
+Integration: the zero-order-held torque of each period, ``substeps`` constant-acceleration
+sub-steps per period (q+ = q + h q' + h^2/2 q'', q'+ = q' + h q''; forward dynamics by
+Pinocchio's ABA on the estimated model, the force term J^T N f_n re-evaluated per
+sub-step). Cost about 10-20 us for d = 1 (benchmark in the README).
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .controller import ControllerState, Measurement, StepResult, VSAController
+from .gains import Gains
+from .robot_model import RobotModel, _split_bodies
+from .surfaces import RotatingPlane, StaticPlanes
+
+#: Parameters of the controller node for the delay compensation: default, meaning, lower bound.
+DELAY_PARAMS: dict[str, tuple[Any, str, int]] = {
+    'loop_delay': (0, 'command delay d [control periods] the design compensates: each step is computed for the '
+                   'measurement predicted d T ahead by the estimated model from the last d commands sent '
+                   '(vsa_controller.delay); 0 = off, the paper\'s law unchanged', 0),
+}
+DISTURBANCE_GAIN = 0.2
+"""Per-sample gain g of the lumped-torque filter (time constant T / g = 12.5 ms at T = 2.5 ms)."""
+MAX_LOOP_DELAY = 20
+"""Largest loop_delay accepted [periods]: 50 ms at the paper's T, far past any loop that works."""
+
+
+def check_loop_delay(value: Any) -> int:
+    """loop_delay as an int in [0, MAX_LOOP_DELAY]; ValueError naming the field otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or int(value) != value \
+            or not 0 <= value <= MAX_LOOP_DELAY:
+        raise ValueError(f'loop_delay: {value!r} must be a whole number of periods in [0, {MAX_LOOP_DELAY}]')
+    return int(value)
+
+
+def estimated_pinocchio_model(model: RobotModel, scale: np.ndarray | None = None
+                              ) -> tuple[pin.Model, np.ndarray, int]:
+    """One Pinocchio model whose inertias are sum_b scale_b (body b) of robot_model's
+    docstring (default scale: the estimate s_b, so that its M, C, G are ^M, ^C, ^G of
+    RobotModel.dynamics; scale = s_b + rho_b gives the heaviest arm the bounds admit).
+
+    Returns (model, perm, tool frame id): perm[i] is the Pinocchio index of our joint i.
+    """
+    full = model._kin                                  # the nominal model with the configured gravity
+    est = full.copy() if hasattr(full, 'copy') else pin.Model(full)
+    bodies = _split_bodies(full)
+    scale = dict(zip(model.body_names, model.s if scale is None else np.asarray(scale, dtype=float)))
+    params = {j: np.zeros(10) for j in range(1, full.njoints)}
+    for name, joint_id, p in bodies:
+        params[joint_id] = params[joint_id] + scale[name] * p
+    for j, p in params.items():
+        est.inertias[j] = pin.Inertia.FromDynamicParameters(p)
+    idx_q = {full.names[i]: full.joints[i].idx_q for i in range(1, full.njoints)}
+    perm = np.array([idx_q[j] for j in model.joint_names])
+    return est, perm, full.getFrameId(model.tool_frame)
+
+
+class DelayCompensator:
+    """Predicts the measurement d periods ahead with the controller's estimated model.
+
+    ctrl: the controller whose model (^M, ^C, ^G, kinematics), surface and sample time T
+    are used. substeps: constant-acceleration sub-steps per period (>= 1).
+    """
+
+    def __init__(self, ctrl: VSAController, substeps: int = 2, inertia: str = 'upper',
+                 disturbance_gain: float = DISTURBANCE_GAIN):
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f'substeps: {substeps!r} must be a whole number >= 1')
+        if inertia not in ('upper', 'estimate'):
+            raise ValueError(f"inertia: {inertia!r} must be 'upper' or 'estimate'")
+        if not 0.0 <= disturbance_gain <= 1.0:
+            raise ValueError(f'disturbance_gain: {disturbance_gain!r} must be in [0, 1]')
+        self.ctrl = ctrl
+        self.substeps = int(substeps)
+        self.inertia = inertia
+        self.disturbance_gain = float(disturbance_gain)
+        s, rho = ctrl.model.s, ctrl.model.rho
+        self._model, self._perm, self._tool = estimated_pinocchio_model(ctrl.model, s + rho if inertia == 'upper'
+                                                                       else s)
+        self._data = self._model.createData()
+        # ^G of the estimate (the upper model's own gravity would double its error)
+        self._g_model = estimated_pinocchio_model(ctrl.model)[0] if inertia == 'upper' else None
+        self._g_data = self._g_model.createData() if self._g_model is not None else None
+        self._identity = bool(np.all(self._perm == np.arange(ctrl.dims.n)))
+        self._rows = np.array(['xyz'.index(a) for a in ctrl.model.workspace_axes])
+        if isinstance(ctrl.surface, StaticPlanes):
+            self._static_N = ctrl.surface.J_r[:ctrl.surface.m].T.copy()
+
+    def _normals(self, x: np.ndarray, t: float) -> np.ndarray:
+        """N (d, m), the unit normals at (x, t); closed forms for the shipped surfaces (cheap)."""
+        surf = self.ctrl.surface
+        if isinstance(surf, RotatingPlane):
+            phi = surf.phi(t)[0]
+            return np.array([[-np.sin(phi)], [np.cos(phi)]])      # row r_f of J_r (34)
+        if isinstance(surf, StaticPlanes):
+            return self._static_N
+        return surf.evaluate(x, np.zeros(self.ctrl.model.d), t).N
+
+    def _pin(self, v: np.ndarray) -> np.ndarray:
+        if self._identity:
+            return v
+        out = np.empty_like(v)
+        out[self._perm] = v
+        return out
+
+    def _force_map(self, q_pin: np.ndarray, N: np.ndarray) -> np.ndarray:
+        """J(q)^T N (n, m) in Pinocchio's joint order: the joint torque of F = N f_n (9)."""
+        J6 = pin.computeFrameJacobian(self._model, self._data, q_pin, self._tool,
+                                      pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return J6[self._rows].T @ N
+
+    def force_rate(self, gains: Gains, meas: Measurement, f_n_prev: np.ndarray | None,
+                   state: ControllerState | None = None) -> np.ndarray:
+        """f_n' (m,) [N/s] used over the horizon: (f_n - f_n_prev) / T when f_n_prev is given,
+        else ^K_e r_f' of (21) (^K_e = K_e_hat, or ^K_f(beta_hat)^-1 with K_e_hat_mode
+        'from_K_f' and a state given)."""
+        f_n = np.asarray(meas.f_n, dtype=float)
+        if f_n_prev is not None:
+            return (f_n - np.asarray(f_n_prev, dtype=float)) / self.ctrl.T
+        K_e_hat = gains.K_e_hat
+        if gains.K_e_hat_mode == 'from_K_f' and state is not None:
+            K_f = self.ctrl.parameterization.K_f(state.beta_hat)
+            if np.linalg.eigvalsh(0.5 * (K_f + K_f.T)).min() > 0:
+                K_e_hat = np.linalg.inv(K_f)
+        x, J = self.ctrl.model.kinematics(meas.q, meas.qd)[:2]
+        geo = self.ctrl.surface.evaluate(x, J @ meas.qd, float(meas.t))
+        return K_e_hat @ (geo.J_r @ (J @ meas.qd) + geo.v_t)[:self.ctrl.dims.m]
+
+    def predict(self, gains: Gains, meas: Measurement, sent: Sequence[np.ndarray], d: int,
+                f_n_prev: np.ndarray | None = None, state: ControllerState | None = None,
+                w_hat: np.ndarray | None = None) -> Measurement:
+        """The measurement predicted at t + d T (module docstring).
+
+        meas: the measurement at t; sent: the d commands (n,) [N m] acting over [t, t + d T),
+        oldest first, each held for one period; f_n_prev: f_n (m,) [N] of the previous
+        sample (the measured force trend), or None for ^K_e r_f'; state: the controller
+        state (only for K_e_hat_mode 'from_K_f' without f_n_prev); w_hat (n,) [N m]: the
+        lumped unmodelled joint torque from ``observe`` (None: only the gravity correction
+        of the 'upper' inertia). d = 0 returns meas. Non-finite input gives non-finite
+        output (the step then faults as usual).
+        """
+        d = check_loop_delay(d)
+        if len(sent) != d:
+            raise ValueError(f'sent: {len(sent)} commands given, loop delay d = {d} needs the last {d}')
+        if d == 0:
+            return meas
+        n, T = self.ctrl.dims.n, self.ctrl.T
+        f_n = np.asarray(meas.f_n, dtype=float)
+        f_rate = self.force_rate(gains, meas, f_n_prev, state)
+        q = self._pin(np.array(meas.q, dtype=float))
+        qd = self._pin(np.array(meas.qd, dtype=float))
+        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        x = self._data.oMf[self._tool].translation[self._rows]
+        # the normals at mid-horizon: N turns with phi(t) (33), by under 0.01 rad over 5 ms
+        N = self._normals(x, float(meas.t) + 0.5 * d * T)
+        B = J6[self._rows].T @ N
+        w = self._pin(np.asarray(w_hat, dtype=float)) if w_hat is not None else self._gravity_correction(q)
+        h = T / self.substeps
+        tau_i = 0.0
+        for tau in sent:
+            tau_p = self._pin(np.asarray(tau, dtype=float).reshape(n)) - w
+            for i in range(self.substeps):
+                if i or tau_i:
+                    B = self._force_map(q, N)
+                f = f_n + (tau_i + 0.5 * h) * f_rate          # the force at mid-sub-step
+                u = tau_p - B @ f                               # (1): M q'' + C q' + G = tau - J^T F - w
+                qdd = pin.aba(self._model, self._data, q, qd, u)
+                q = q + h * qd + (0.5 * h * h) * qdd
+                qd = qd + h * qdd
+                tau_i += h
+        if not self._identity:
+            q, qd = q[self._perm], qd[self._perm]
+        return Measurement(t=float(meas.t) + d * T, q=q, qd=qd, f_n=f_n + d * T * f_rate)
+
+    def _gravity_correction(self, q_pin: np.ndarray) -> np.ndarray:
+        """G_u - ^G moved to the right of (1): the 'upper' model keeps the estimate's gravity."""
+        if self._g_model is None:
+            return np.zeros(self.ctrl.dims.n)
+        zero = np.zeros(self.ctrl.dims.n)
+        return (pin.rnea(self._model, self._data, q_pin, zero, zero)
+                - pin.rnea(self._g_model, self._g_data, q_pin, zero, zero))
+
+    def observe(self, meas: Measurement, qd_prev: np.ndarray | None, tau_prev: np.ndarray | None,
+                f_n_prev: np.ndarray | None, w_hat: np.ndarray | None) -> np.ndarray | None:
+        """The next lumped unmodelled torque estimate w_hat (n,) [N m] (or None: not yet known).
+
+        What (1) with the prediction's model misses over the last period [t - T, t]:
+        w = tau_prev - J^T N f_bar - (M q''_bar + C q' + G),  q''_bar = (q'(t) - q'(t - T)) / T,
+        f_bar the mean f_n of the period; filtered w_hat+ = w_hat + g (w - w_hat) with
+        g = disturbance_gain (g = 0: always None). qd_prev: q' (n,) [rad/s] of the previous
+        sample; tau_prev (n,) [N m]: the command that acted over [t - T, t) (the caller's
+        belief; a wrong one under jitter is filtered like any other disturbance);
+        f_n_prev: the previous f_n (m,) [N]. Non-finite results keep the old estimate.
+        """
+        if self.disturbance_gain == 0.0 or qd_prev is None or tau_prev is None:
+            return w_hat
+        f_n = np.asarray(meas.f_n, dtype=float)
+        f_bar = f_n if f_n_prev is None else 0.5 * (f_n + np.asarray(f_n_prev, dtype=float))
+        q = self._pin(np.array(meas.q, dtype=float))
+        qd = self._pin(np.array(meas.qd, dtype=float))
+        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        N = self._normals(self._data.oMf[self._tool].translation[self._rows], float(meas.t) - 0.5 * self.ctrl.T)
+        B = J6[self._rows].T @ N
+        qdd_bar = (qd - self._pin(np.asarray(qd_prev, dtype=float))) / self.ctrl.T
+        w = self._pin(np.asarray(tau_prev, dtype=float)) - B @ f_bar - pin.rnea(self._model, self._data, q, qd,
+                                                                                 qdd_bar)
+        if not self._identity:
+            w = w[self._perm]
+        if not np.all(np.isfinite(w)):
+            return w_hat
+        return w if w_hat is None else w_hat + self.disturbance_gain * (w - w_hat)
+
+    def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
+             f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,
+             freeze_adaptation: bool = False) -> StepResult:
+        """The controller's step for the measurement predicted len(sent) periods ahead."""
+        pred = self.predict(gains, meas, sent, len(sent), f_n_prev, state, w_hat)
+        return self.ctrl.step(gains, state, pred, freeze_adaptation)
+
+
+def measured_errors(ctrl: VSAController, meas: Measurement) -> tuple[np.ndarray, np.ndarray]:
+    """e_p (n-m,) [m] and e_f (m,) [N] at the measurement itself (a compensated step's
+    diagnostics hold them at the predicted t + d T)."""
+    m = ctrl.dims.m
+    x = ctrl.model.tool_pose(meas.q)[0]
+    r = ctrl.surface.evaluate(x, np.zeros(ctrl.model.d), float(meas.t)).r
+    t = float(meas.t)
+    return r[m:] - ctrl.r_pd(t)[0], np.asarray(meas.f_n, dtype=float) - ctrl.f_nd(t)[0]
