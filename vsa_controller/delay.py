@@ -4,8 +4,8 @@ Yao, Chan and Wang, Automatica 30(9), 1994. The law (23)-(25) with the boundary 
 Remark 2 is designed for a torque that acts at the sample it was computed from. A
 realtime loop applies the answer to the state at t_k only over [t_{k+d}, t_{k+d+1})
 (d = 1 nominally, 2 when compute and transport exceed a period). This module predicts,
-with the controller's own estimated model, the measurement at t_k + d T from the one at
-t_k and the d commands already sent that act over [t_k, t_k + d T); the step is then
+with the controller's own model of the arm (its inertia bounds, see below), the
+measurement at t_k + d T from the one at t_k and the d commands already sent that act over [t_k, t_k + d T); the step is then
 computed at t_k + d T for the predicted measurement, so its torque acts at the state it
 was computed for.
 
@@ -24,45 +24,64 @@ stable iff 0 < a < 2 sin(pi / (2 (2d + 1))): a < 2 for d = 0, a < 1 for d = 1, a
 for d = 2, a < 0.445 for d = 3. Remark 2's layer is thin when a is close to the d = 0
 limit; on the paper's arm with Delta = [0.01, 0.015] it holds d = 1 and loses d = 2
 (test/test_delay_margin.py). With prediction, the command from step k is computed from
-s^_k, the model's prediction of s_{k+d}: with ^a = T lambda(^H^-1 K_L) the model's gain,
-s^_k = s_k - ^a (s^_{k-1} + ... + s^_{k-d}), and the loop becomes
+s^_k, the prediction of s_{k+d}: with ^a = T lambda(H_p^-1 K_L) the gain of the model H_p
+the prediction integrates, s^_k = s_k - ^a (s^_{k-1} + ... + s^_{k-d}), and the loop becomes
 
     (z - 1)(z^d + ^a (z^{d-1} + ... + 1)) + a = 0,   i.e.   z^{d+1} - (1 - ^a) z^d + (a - ^a) = 0.
 
 With an exact model (a = ^a) its roots are 1 - ^a and d at 0: the delay-free loop (d = 0,
-stable for a < 2) whatever d, which is why the paper's Delta holds. With the model's
-error (H within ^H +- delta_H of (10), so a / ^a within a few tens of per cent) the d extra
-roots move to |a - ^a|^(1/d)-ish, far inside the unit circle for the in-layer gains of the
-paper's arm (test/test_delay_compensation.py checks the roots over the bounds).
+stable for a < 2) whatever d, which is why the paper's Delta holds. The model matters:
+for d = 1 the loop is stable iff |a - ^a| < 1 and ^a < 1 + a / 2 (Jury), so a prediction
+model *lighter* than the arm (^a > a) can break it. The controller's estimate ^M is
+exactly that in Section 4's spirit (links 20 % light, tool left out): along the paper's
+case 1, a = 0.16 .. 0.96 and ^a / a = 1.34 .. 1.66 with ^M, and d = 1 loses contact. The
+prediction therefore integrates the *heaviest* arm the bounds (10) admit, M_u = sum_b
+(s_b + rho_b) M_b (robot_model's docstring; C_u with it, gravity kept at ^G), so that
+^a <= a for every arm inside the bounds: for d = 1 the loop is then stable for every a <
+2 and every a / ^a the bounds allow (down to ^a / a = min(s - rho) / max(s + rho)); for
+d = 2, 3 the roots stay inside the unit circle over the paper's range of a (the tests
+compute them).
 
-What the prediction does not know enters the bounds as follows. The prediction uses ^M,
-^C, ^G (RobotModel.dynamics, here one Pinocchio model with the estimated inertias), no
-joint friction or disturbance (f~ is only bounded, (10)), and for the interaction force
-F = N f_n (9) with N the unit normals at t_k; friction (bounded by delta_Lr |f_n|) is
-left out like in (23). Over the horizon d T the unmodelled part of the acceleration is
-the same w that (25) bounds, so the predicted r', and with it s, is off by at most about
-d T |H^-1| delta_r; it acts through K_L as a further disturbance of size |K_L (s^ - s)|
-and widens the layer by about |s^ - s| (<= a few per cent of Delta on the paper's arm,
-measured by the tests), exactly as a model error of that size would in Remark 2.
+What the prediction does not know. Unmodelled joint and surface friction, the
+disturbance f~ and the inertia error leave an acceleration error; on the paper's arm
+the surface friction (mu |f_n| = 2 N at the tool, bounded by delta_Lr |f_n| in (10)) is
+the largest, about 0.5 N m, several rad/s^2 through the light distal inertia. A lumped
+torque w (n,) is therefore estimated from the last period (``observe``: what (1) with the
+prediction model misses between the last two samples) and low-pass filtered with gain
+DISTURBANCE_GAIN per sample (an unfiltered estimate differentiates q' and, under
+jittered delay, the wrong belief about which command acted, and destabilises the loop);
+w is held over the horizon. The rest, the change of w over d T plus the filter lag,
+bounded by the rate of the terms delta_r of (25) bounds, leaves s^ off by about
+d T |H^-1| |dw|; it acts through K_L as a further disturbance of size |K_L (s^ - s)| and
+widens the layer by about |s^ - s|, exactly as a model error of that size would in
+Remark 2 (a few per cent of Delta on the paper's arm, measured by the tests).
 
 The normal force. K_e is unknown (the controller's ^K_e = 500 N/m against a true 5000
 N/m in Section 4), so the stiffness route f_n + ^K_e (r^_f - r_f) would mispredict the force
 change by (K_e - ^K_e) dr_f, bounded by delta_Ke d T |r_f'|, the bound delta_z2 of (22)
 integrated over the horizon. The measured trend carries the true K_e: with f_n_prev (the
 previous sample's f_n) the force is extrapolated linearly,
-f_n(t + tau) = f_n + tau (f_n - f_n_prev) / T, with error of order (d T)^2 |f_n''| / 2
+f_n(t + tau) = min(0, f_n + tau (f_n - f_n_prev) / T) (the contact only pushes, (8)), with error of order (d T)^2 |f_n''| / 2
 (plus (1 + 2d) times the force noise); without f_n_prev it falls back to the stiffness
 route with the law's own ^K_e of (21) (K_e_hat, or ^K_f^-1 for K_e_hat_mode 'from_K_f').
 Either error reaches s through z_f (16) as D_f |f_n^ - f_n| and T_r through ^L_r f_n.
 
 Integration: the zero-order-held torque of each period, ``substeps`` constant-acceleration
 sub-steps per period (q+ = q + h q' + h^2/2 q'', q'+ = q' + h q''; forward dynamics by
-Pinocchio's ABA on the estimated model, the force term J^T N f_n re-evaluated per
-sub-step). Cost about 10-20 us for d = 1 (benchmark in the README).
+Pinocchio's ABA on one Pinocchio model of the prediction inertia, the force term
+J^T N f_n re-evaluated per sub-step). Cost, measured on the paper's arm: about 25 us per
+predict for d = 1 and 2 sub-steps, plus about 10 us for ``observe`` (README).
+
+Use per control step k (what the node and vsa_tools.fast_run do), with the controller's
+own last d + 1 commands tau_{k-d-1} .. tau_{k-1} (zeros before the first):
+
+    w_hat = comp.observe(meas_k, qd_{k-1}, tau_{k-d-1}, f_n_{k-1}, w_hat)
+    result = comp.step(gains, state, meas_k, [tau_{k-d} .. tau_{k-1}], f_n_{k-1}, w_hat)
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -74,9 +93,9 @@ from .surfaces import RotatingPlane, StaticPlanes
 
 #: Parameters of the controller node for the delay compensation: default, meaning, lower bound.
 DELAY_PARAMS: dict[str, tuple[Any, str, int]] = {
-    'loop_delay': (0, 'command delay d [control periods] the design compensates: each step is computed for the '
-                   'measurement predicted d T ahead by the estimated model from the last d commands sent '
-                   '(vsa_controller.delay); 0 = off, the paper\'s law unchanged', 0),
+    'loop_delay': (0, ('command delay d [control periods] the design compensates: each step is computed for the '
+                       'measurement predicted d T ahead by the model from the last d commands sent '
+                       "(vsa_controller.delay); 0 = off, the paper's law unchanged"), 0),
 }
 DISTURBANCE_GAIN = 0.2
 """Per-sample gain g of the lumped-torque filter (time constant T / g = 12.5 ms at T = 2.5 ms)."""
@@ -172,7 +191,7 @@ class DelayCompensator:
                    state: ControllerState | None = None) -> np.ndarray:
         """f_n' (m,) [N/s] used over the horizon: (f_n - f_n_prev) / T when f_n_prev is given,
         else ^K_e r_f' of (21) (^K_e = K_e_hat, or ^K_f(beta_hat)^-1 with K_e_hat_mode
-        'from_K_f' and a state given)."""
+        'from_K_f' and a state given) where in contact (f_n < 0), 0 elsewhere."""
         f_n = np.asarray(meas.f_n, dtype=float)
         if f_n_prev is not None:
             return (f_n - np.asarray(f_n_prev, dtype=float)) / self.ctrl.T
@@ -183,7 +202,8 @@ class DelayCompensator:
                 K_e_hat = np.linalg.inv(K_f)
         x, J = self.ctrl.model.kinematics(meas.q, meas.qd)[:2]
         geo = self.ctrl.surface.evaluate(x, J @ meas.qd, float(meas.t))
-        return K_e_hat @ (geo.J_r @ (J @ meas.qd) + geo.v_t)[:self.ctrl.dims.m]
+        rate = K_e_hat @ (geo.J_r @ (J @ meas.qd) + geo.v_t)[:self.ctrl.dims.m]
+        return np.where(f_n < 0, rate, 0.0)                # no stiffness to go by out of contact
 
     def predict(self, gains: Gains, meas: Measurement, sent: Sequence[np.ndarray], d: int,
                 f_n_prev: np.ndarray | None = None, state: ControllerState | None = None,
@@ -221,7 +241,7 @@ class DelayCompensator:
             for i in range(self.substeps):
                 if i or tau_i:
                     B = self._force_map(q, N)
-                f = f_n + (tau_i + 0.5 * h) * f_rate          # the force at mid-sub-step
+                f = np.minimum(f_n + (tau_i + 0.5 * h) * f_rate, 0.0)   # mid-sub-step; contact only pushes (8)
                 u = tau_p - B @ f                               # (1): M q'' + C q' + G = tau - J^T F - w
                 qdd = pin.aba(self._model, self._data, q, qd, u)
                 q = q + h * qd + (0.5 * h * h) * qdd
@@ -229,7 +249,7 @@ class DelayCompensator:
                 tau_i += h
         if not self._identity:
             q, qd = q[self._perm], qd[self._perm]
-        return Measurement(t=float(meas.t) + d * T, q=q, qd=qd, f_n=f_n + d * T * f_rate)
+        return Measurement(t=float(meas.t) + d * T, q=q, qd=qd, f_n=np.minimum(f_n + d * T * f_rate, 0.0))
 
     def _gravity_correction(self, q_pin: np.ndarray) -> np.ndarray:
         """G_u - ^G moved to the right of (1): the 'upper' model keeps the estimate's gravity."""
