@@ -99,6 +99,7 @@ vsa_controller:
     contact_threshold: 0.2
     wrench_timeout: 0.05
     wrench_wait: 0.0005
+    loop_delay: 1
     hold_damping: 2.0
     log_throttle: 1.0
     wait_for_state_subscribers: 0.0

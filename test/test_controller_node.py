@@ -83,7 +83,8 @@ class Rig:
 
 @pytest.fixture
 def rig(ros_context):
-    r = Rig(ros_context, wrench_wait=0.02)
+    # the fake plant's states are far from the task: the supervisor would trip (tested apart)
+    r = Rig(ros_context, wrench_wait=0.02, **{'supervisor.enabled': False})
     try:
         yield r
     finally:
@@ -135,7 +136,7 @@ def test_state_topic_layout():
         'q0', 'q1', 'qd0', 'qd1', 'f_n0', 'e_p0', 'e_f0', 'r0', 'r1', 'r_dot0', 'r_dot1', 's0', 's1', 'z0', 'z1',
         'delta_r0', 'delta_r1', 'T_r0', 'T_r1', 'tau_raw0', 'tau_raw1', 'tau0', 'tau1', 'beta_hat0',
         'saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time', 'dropped_states',
-        'delay_estimate']
+        'delay_estimate', 'safe_mode']
 
 
 def test_extra_joints_are_ignored_and_order_is_by_name(rig):
@@ -240,3 +241,35 @@ def test_a_stall_past_wrench_wait_still_uses_the_wrench_already_queued(rig):
     time.sleep(0.2)                        # > wrench_wait (0.05 s): the deadline passes unseen
     cmd = rig.next_command()
     assert cmd is not None and cmd[1]['wrench_stale'] == 0.0
+
+
+def test_supervisor_trips_once_latches_the_safe_hold_and_resets_by_service(ros_context):
+    """A tracking error beyond supervisor.max_e_p trips it: the command becomes the safe hold
+    (finite, within the limits), ~/state says safe_mode, /diagnostics says ERROR, the log says
+    so once; it stays tripped on good input until ~/reset_supervisor."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from std_srvs.srv import Trigger
+    from vsa_controller.supervisor import make_limits, safe_torque
+    rig = Rig(ros_context, wrench_wait=0.02, **{'supervisor.max_e_p': 0.001})
+    try:
+        diags = []
+        rig.peer.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        ctrl, _ = core()
+        for k in range(3):
+            t = 0.0025 * (k + 1)
+            rig.js(t)
+            rig.wrench(t)
+            tau, st = rig.next_command()
+            assert st['safe_mode'] == 1.0
+            np.testing.assert_allclose(tau, safe_torque(ctrl, Q, QD, t, make_limits({'max_e_p': 0.001})),
+                                       rtol=1e-9, atol=1e-9)
+            assert np.all(np.abs(tau) <= ctrl.effort_limits)
+        assert rig.spin(lambda: any(d.status and d.status[0].level == DiagnosticStatus.ERROR for d in diags), 3.0)
+        assert len(rig.node.trips) == 1 and 'e_p' in rig.node.trips[0]
+        client = rig.peer.create_client(Trigger, 'vsa_controller/reset_supervisor')
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert rig.spin(future.done, 5.0) and future.result().success
+        assert not rig.node._sup.tripped
+    finally:
+        rig.close()

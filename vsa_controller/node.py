@@ -35,12 +35,13 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
 import rclpy.logging
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -59,7 +60,10 @@ from vsa_shared.throttle import Throttle
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
+from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
+from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
+                         make_limits, safe_torque, supervise)
 
 NODE_NAME = 'vsa_controller'
 READY = 'vsa_controller ready'
@@ -78,6 +82,8 @@ NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'state_decimation': (1.0, 'publish ~/state every this many steps (integer >= 1; ~/errors and the '
                          'commands go out every step)', 1.0),
 }
+EXIT_SAFE_MODE = 3
+"""Exit status of a controller that ended in the supervisor's safe mode (the launcher reports it)."""
 GRACE_NS = 1_000_000
 """When wrench_wait expires, one more millisecond in which a wrench already queued (the
 process was descheduled past the deadline) is taken before the stale policy applies."""
@@ -163,6 +169,14 @@ class VSAControllerNode(Node):
             raise ValueError(f'mode: {self.mode!r} must be one of {", ".join(MODES)}')
         self._T_ns = round(self._ctrl.T * 1e9)
         self._state = self._ctrl.initial_state(self._gains)
+        self.loop_delay = check_loop_delay(self._value('loop_delay'))
+        self._comp: DelayCompensator | None = None
+        self._history: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)  # (state index, tau)
+        self._prev: tuple[int, np.ndarray, np.ndarray] | None = None   # last answered: index, f_n, q'
+        self._w_hat: np.ndarray | None = None
+        self._limits = make_limits(self._supervisor_values())
+        self._sup = initial_supervisor_state()
+        self.trips: list[str] = []
         self._throttler = Throttle(self._value('log_throttle'))
         self._pending: _Pending | None = None
         self._grace = False
@@ -187,7 +201,12 @@ class VSAControllerNode(Node):
         self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
         self._pub_state = self.create_publisher(JointState, '~/state', QOS)
         self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
+        self.create_service(Trigger, '~/reset_supervisor', self._reset_supervisor)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._last_t = 0.0
+        self._window = dict(steps=0, dropped=0, stale=0, hold=0, saturated=0, contact_lost=0, fault=0)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_status, clock=steady)
         self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
                                              autostart=False)
         self._gate = self.create_timer(0.02, self._listen, clock=steady)
@@ -222,6 +241,12 @@ class VSAControllerNode(Node):
             decl.append((name, default, ParameterDescriptor(
                 description=meaning, type=ParameterType.PARAMETER_DOUBLE,
                 floating_point_range=[FloatingPointRange(from_value=low, to_value=_BIG, step=0.0)])))
+        for name, (default, meaning, _low) in DELAY_PARAMS.items():
+            decl.append((name, default, ParameterDescriptor(description=meaning, dynamic_typing=True)))
+        for spec in SUPERVISOR_TABLE:
+            decl.append((PREFIX + spec.name, spec.default, ParameterDescriptor(
+                description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}',
+                dynamic_typing=not isinstance(spec.default, bool))))
         decl.append(('mode', 'lockstep', ParameterDescriptor(
             description="the plant's loop: 'lockstep' (answer every state, in order) or 'realtime' (answer "
                         'the newest state, count the dropped ones)', type=ParameterType.PARAMETER_STRING,
@@ -234,12 +259,20 @@ class VSAControllerNode(Node):
     def _gain_values(self) -> dict[str, Any]:
         return {name: self._value(name) for name in GAIN_NAMES}
 
+    def _supervisor_values(self) -> dict[str, Any]:
+        return {spec.name: self._value(PREFIX + spec.name) for spec in SUPERVISOR_TABLE}
+
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changed = {p.name: _plain(p.value) for p in params if p.name in GAIN_NAMES}
-        if not changed:
-            return SetParametersResult(successful=True)
+        limits = {p.name[len(PREFIX):]: _plain(p.value) for p in params if p.name.startswith(PREFIX)}
         try:
-            make_gains({**self._gain_values(), **changed}, self.dims)
+            if changed:
+                make_gains({**self._gain_values(), **changed}, self.dims)
+            if limits:
+                make_limits({**self._supervisor_values(), **limits})
+            for p in params:
+                if p.name == 'loop_delay':
+                    check_loop_delay(p.value)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -248,10 +281,23 @@ class VSAControllerNode(Node):
         if any(p.name in GAIN_NAMES for p in params):
             self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
+        if any(p.name.startswith(PREFIX) for p in params):
+            self._limits = make_limits(self._supervisor_values())   # validated just before
         for p in params:
             if p.name == 'log_throttle':
                 self._throttler.period = float(p.value)
+            if p.name == 'loop_delay':
+                self.loop_delay = check_loop_delay(p.value)
         # (a new wrench_wait applies from the next joint state on: _arm_wait reads it)
+
+    def _reset_supervisor(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        """Leave the safe mode (the only way out of it): the law commands again from the next step."""
+        was = self._sup.reason
+        self._sup = initial_supervisor_state()
+        resp.success = True
+        resp.message = f'supervisor reset (was: {was})' if was else 'supervisor reset (was not tripped)'
+        self.get_logger().info(resp.message)
+        return resp
 
     def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._state = self._ctrl.initial_state(self._gains)
@@ -309,6 +355,8 @@ class VSAControllerNode(Node):
             for key in [k for k, (t_w, _) in self._wrenches.items() if t_w > new.t + 1e-12]:
                 del self._wrenches[key]
             self._last_wrench = None
+            self._history.clear()
+            self._prev, self._w_hat = None, None
         self._last_state_t = new.t
         self._pending = new
         if new.key in self._wrenches:
@@ -362,18 +410,50 @@ class VSAControllerNode(Node):
             self._answer(None, stale=True)
 
     # --- the step --------------------------------------------------------------------
+    def _acting(self, j: int) -> np.ndarray:
+        """The command that acts over [t_j, t_j+1) when every answer acts loop_delay periods
+        after its state: the newest one sent for a state index <= j - loop_delay (zeros before any)."""
+        for i, tau in reversed(self._history):
+            if i <= j - self.loop_delay:
+                return tau
+        return np.zeros(self.dims.n)
+
+    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool) -> tuple[Any, np.ndarray, np.ndarray]:
+        """One step of the law for the pending state k; with loop_delay L > 0 computed for the
+        measurement predicted L periods ahead (vsa_controller.delay). Returns the step result
+        and e_p, e_f at the measurement."""
+        meas = Measurement(p.t, p.q, p.qd, f_n)
+        L = self.loop_delay
+        if not L:
+            res = self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale)
+            return res, res.diagnostics.e_p, res.diagnostics.e_f
+        if self._comp is None:
+            self._comp = DelayCompensator(self._ctrl)
+        prev = self._prev if self._prev is not None and self._prev[0] == k - 1 else None
+        f_prev = prev[1] if prev is not None else None
+        if prev is not None:
+            self._w_hat = self._comp.observe(meas, prev[2], self._acting(k - 1), f_prev, self._w_hat)
+        sent = [self._acting(j) for j in range(k, k + L)]
+        res = self._comp.step(self._gains, self._state, meas, sent, f_prev, self._w_hat, freeze_adaptation=stale)
+        e_p, e_f = measured_errors(self._ctrl, meas)
+        return res, e_p, e_f
+
     def _answer(self, force: np.ndarray | None, stale: bool) -> None:
         """One control step for the pending joint state; ``force`` None = hold."""
         p, self._pending = self._pending, None
         self._wait_timer.cancel()
         c0 = time.perf_counter()
         beta_used = self._state.beta_hat
+        k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
+        e = None
         if force is None:
             tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, self._value('hold_damping')), None, None
         else:
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
-            res = self._ctrl.step(self._gains, self._state, Measurement(p.t, p.q, p.qd, f_n), freeze_adaptation=stale)
-            tau, diag, self._state = res.tau, res.diagnostics, res.state
+            res, e_p, e_f = self._law(p, k, f_n, stale)
+            tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
+            self._prev = (k, f_n, p.qd)
+        tau = self._supervise(p, tau, diag, f_n, e, stale)
         compute = time.perf_counter() - c0
         tau_list = tau.tolist()
         cmd = self._msg_cmd
@@ -381,13 +461,38 @@ class VSAControllerNode(Node):
         cmd.effort = tau_list
         self._pub_cmd_stamped.publish(cmd)
         self._pub_cmd.publish(Float64MultiArray(data=tau_list))
+        self._history.append((k, tau))
         now_ns = time.time_ns()
         self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
         self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
         self._steps += 1
         self.counters['steps'] = self._steps
-        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute)
+        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
+
+    def _supervise(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
+                   e: tuple[np.ndarray, np.ndarray] | None, stale: bool) -> np.ndarray:
+        """The supervisor's verdict on this step (vsa_controller.supervisor): the law's tau,
+        or, once tripped (latched until ~/reset_supervisor), its safe hold."""
+        f_nd = self._ctrl.f_nd(p.t)[0]
+        Delta = self._gains.Delta if self._gains.switching == 'sat' else None
+        if diag is not None:
+            inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1])
+        else:   # holding: no law quantities, the wrench is stale
+            n, m = self.dims.n, self.dims.m
+            inp = SupervisorInput(t=p.t, e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), f_n=np.full(m, np.nan),
+                                  f_nd=f_nd, s=np.full(n, np.nan), Delta=Delta, saturated=False, contact_lost=False,
+                                  wrench_stale=True, fault=False)
+        was = self._sup.tripped
+        self._sup = supervise(self._limits, self._sup, inp)
+        if not self._sup.tripped:
+            return tau
+        if not was:
+            self.trips.append(self._sup.reason)
+            self.get_logger().error(f'SAFE MODE at t = {p.t:.4f} s: {self._sup.reason}; holding (gravity, damping, '
+                                    f'back-off) until ~/reset_supervisor is called')
+            self._publish_status()
+        return safe_torque(self._ctrl, p.q, p.qd, p.t, self._limits)
 
     def _state_names(self) -> list[str]:
         n, m, k = self.dims.n, self.dims.m, self.dims.k
@@ -395,7 +500,7 @@ class VSAControllerNode(Node):
                  ('z', n), ('delta_r', n), ('T_r', n), ('tau_raw', n), ('tau', n), ('beta_hat', k)]
         return ([name for prefix, size in sizes for name in indexed(prefix, size)]
                 + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time',
-                   'dropped_states', 'delay_estimate'])
+                   'dropped_states', 'delay_estimate', 'safe_mode'])
 
     def delay_estimate(self) -> float:
         """The loop delay d [periods] this node measures: lockstep 0; realtime the number of
@@ -406,12 +511,22 @@ class VSAControllerNode(Node):
         return float(max(0, self._age_ns) // self._T_ns + 1)
 
     def _publish_diagnostics(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
-                             beta: np.ndarray, stale: bool, compute: float) -> None:
+                             beta: np.ndarray, stale: bool, compute: float,
+                             e: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         n, m = self.dims.n, self.dims.m
         nan = np.full(n, np.nan)
         d = diag
-        law = ([d.e_p, d.e_f, d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
+        law = ([e[0], e[1], d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
                else [np.full(n - m, np.nan), np.full(m, np.nan)] + [nan] * 7)
+        w = self._window
+        w['steps'] += 1
+        w['stale'] += int(stale)
+        w['hold'] += int(d is None)
+        if d is not None:
+            w['saturated'] += int(d.saturated)
+            w['contact_lost'] += int(d.contact_lost)
+            w['fault'] += int(d.fault)
+        self._last_t = p.t
         f = f_n if f_n is not None else np.full(m, np.nan)
         flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
         flags += [stale, d is None, bool(d.fault) if d is not None else False]
@@ -419,7 +534,8 @@ class VSAControllerNode(Node):
                                          position=np.concatenate(law[:2]).tolist()))
         if self._steps % max(1, int(self._value('state_decimation'))) == 0:
             values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
-                                     [self.counters['dropped_states'], self.delay_estimate()]])
+                                     [self.counters['dropped_states'], self.delay_estimate(),
+                                      float(self._sup.tripped)]])
             self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
                                                position=values.tolist()))
         if d is not None and d.fault:
@@ -433,6 +549,32 @@ class VSAControllerNode(Node):
         msg = JointState()
         msg.header.stamp = p.stamp
         return msg.header
+
+    def _publish_status(self) -> None:
+        """/diagnostics (1 Hz and at a trip), stamped with the sim time of the last answered
+        state: ERROR in safe mode or on faults, WARN when the last second had stale or held
+        wrenches, saturation, lost contact or dropped states, OK otherwise; counters since
+        the start and the last second's events."""
+        win = self._window
+        self._window = dict.fromkeys(win, 0)
+        win['dropped'] = self.counters['dropped_states'] - getattr(self, '_dropped_at_status', 0)
+        self._dropped_at_status = self.counters['dropped_states']
+        status = DiagnosticStatus(name=f'{self.get_name()}: control loop', hardware_id=self.get_namespace())
+        if self._sup.tripped or win['fault']:
+            status.level = DiagnosticStatus.ERROR
+        elif win['stale'] or win['hold'] or win['saturated'] or win['contact_lost'] or win['dropped']:
+            status.level = DiagnosticStatus.WARN
+        else:
+            status.level = DiagnosticStatus.OK
+        status.message = (f'SAFE MODE: {self._sup.reason}' if self._sup.tripped
+                          else f'{self.mode}, t = {self._last_t:.3f} s, loop delay {self.loop_delay}')
+        values = {**self.counters, **{f'{k}_last_s': v for k, v in win.items()},
+                  'delay_estimate': self.delay_estimate(), 'safe_mode': self._sup.tripped}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        ns = round(self._last_t * 1e9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        self._pub_diag.publish(msg)
 
 
 def step_time_summary(times: list[float], answers: list[float] | None = None) -> str:
@@ -452,7 +594,7 @@ def step_time_summary(times: list[float], answers: list[float] | None = None) ->
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node, code = None, 0
     try:
         with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
             node = VSAControllerNode()
@@ -470,10 +612,15 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             summary = step_time_summary(node.step_times, node.answer_times) + '; ' + ', '.join(
                 f'{k} {v}' for k, v in node.counters.items())
+            if node.trips:
+                summary += f'; supervisor trips {len(node.trips)}, the first: {node.trips[0]}'
+            if node._sup.tripped:
+                summary += '; ended in SAFE MODE'
+                code = EXIT_SAFE_MODE
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':
