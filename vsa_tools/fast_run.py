@@ -16,7 +16,6 @@ comparison tests treat a fast run and a run through the nodes alike.
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 import time
 from pathlib import Path
@@ -30,58 +29,11 @@ from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.controller import Measurement
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
-from vsa_shared.paths import resolve
 
+from .params_file import CONTROLLER, PLANT, load_params
 from .recording import Recording, RecordingBuilder
 
-PLANT, CONTROLLER = 'vsa_plant_sim', 'vsa_controller'
 Progress = Callable[[int, int], None]
-
-
-def _flatten(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    """Nested YAML mappings to dotted ROS parameter names ({'a': {'b': 1}} -> {'a.b': 1})."""
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            out[f'{prefix}{key}'] = value
-    return out
-
-
-def _sections(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """The flat ``ros__parameters`` of each node of a params file (leading '/' ignored)."""
-    out: dict[str, dict[str, Any]] = {PLANT: {}, CONTROLLER: {}}
-    for node, body in doc.items():
-        name = str(node).lstrip('/')
-        if name not in out:
-            continue
-        if not isinstance(body, Mapping):
-            raise ValueError(f'params: section {node!r} must be a mapping, got {body!r}')
-        params = body.get('ros__parameters', body)
-        out[name] = _flatten(params)
-    return out
-
-
-def load_params(source: str | Path | Mapping[str, Any],
-                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, dict[str, Any]]:
-    """Both nodes' parameters, flat: ``{'vsa_plant_sim': {...}, 'vsa_controller': {...}}``.
-
-    source: a params YAML (path, or ``package://vsa_control/config/...``) or the same
-    structure as a mapping. overrides: ``{'vsa_controller': {'Delta': [...]}, ...}``,
-    applied on top (nested or dotted keys). ValueError names an unknown node.
-    """
-    if isinstance(source, Mapping):
-        doc = copy.deepcopy(dict(source))
-    else:
-        with open(resolve(source)) as fh:
-            doc = yaml.safe_load(fh) or {}
-    params = _sections(doc)
-    for node, values in (overrides or {}).items():
-        if node not in params:
-            raise ValueError(f'overrides: unknown node {node!r} (expected {PLANT!r} or {CONTROLLER!r})')
-        params[node].update(_flatten(values))
-    return params
 
 
 def world_config(plant_params: Mapping[str, Any]) -> tuple[WorldConfig, list[str]]:

@@ -21,7 +21,7 @@ from matplotlib.patches import FancyArrowPatch  # noqa: E402
 from vsa_shared.paths import DEFAULT_URDF, resolve  # noqa: E402
 
 from .recording import Recording  # noqa: E402
-from .report import CASE_NAMES, K_F_TRUE_DEFAULT, scenario_params  # noqa: E402
+from .cases import CASE_NAMES, K_F_TRUE_DEFAULT, scenario_params  # noqa: E402
 
 STYLE = {1: dict(color='tab:blue', lw=1.3), 2: dict(color='tab:red', lw=0.8, alpha=0.85),
          3: dict(color='tab:green', lw=1.3, ls='--')}

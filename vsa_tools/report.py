@@ -20,11 +20,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .cases import CASE_NAMES, K_F_TRUE_DEFAULT, scenario_params
 from .recording import Recording
-
-K_F_TRUE_DEFAULT = 1.0 / 5000.0
-"""True compliance k_f = 1 / k_e [m/N] of Section 4 (k_e = 5000 N/m), when the recording
-does not carry the plant's k_e."""
 
 HF_CUTOFF = 20.0
 """[Hz] Torque content above this counts as chattering (the motion is at 0.25 Hz, the force
@@ -64,18 +61,6 @@ def high_frequency_rms(t: np.ndarray, x: np.ndarray, cutoff: float = HF_CUTOFF) 
     f = np.fft.rfftfreq(N, d=float(np.mean(np.diff(t))))
     X[f <= cutoff] = 0.0
     return np.sqrt(np.mean(np.fft.irfft(X, n=N, axis=0) ** 2, axis=0))
-
-
-def scenario_params(rec: Recording) -> dict[str, dict[str, Any]]:
-    """Both nodes' flat parameters of a run: ``meta['params']`` (fast runner, vsa_tools.paper),
-    else read from ``meta['params_file']`` (recorder), else empty sections."""
-    if rec.meta.get('params'):
-        return rec.meta['params']
-    path = rec.meta.get('params_file')
-    if path and Path(path).is_file():
-        from .fast_run import load_params
-        return load_params(path)
-    return {'vsa_plant_sim': {}, 'vsa_controller': {}}
 
 
 def _k_f_true(rec: Recording) -> float:
@@ -167,8 +152,6 @@ def check_claims(metrics_by_case: Mapping[int, Mapping[str, Any]],
     return out
 
 
-CASE_NAMES = {1: 'case 1: sat(s/Delta), Delta = [0.01, 0.015]', 2: 'case 2: sgn(s)',
-              3: 'case 3: non-adaptive, k_f_hat = 0.002'}
 _COLUMNS = (('rms_e_p', 'rms e_p [mm]', 1e3, '.4f'), ('max_e_p', 'max abs e_p [mm]', 1e3, '.4f'),
             ('rms_e_f', 'rms e_f [N]', 1.0, '.4f'), ('max_e_f', 'max abs e_f [N]', 1.0, '.4f'),
             ('max_f_n', 'max f_n [N]', 1.0, '.3f'), ('k_f_hat_end', 'k_f_hat(end) [m/N]', 1.0, '.3e'))

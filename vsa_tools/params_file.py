@@ -1,0 +1,63 @@
+"""Params files: both nodes' sections of one ROS 2 params YAML, as flat parameter dicts.
+
+A params file holds a ``vsa_plant_sim`` and a ``vsa_controller`` section, each with its
+``ros__parameters`` (nested mappings are dotted ROS names: ``surface.k_e``). The launcher
+passes the file to both nodes; the fast runner, the report and the paper run read it here.
+"""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from vsa_shared.paths import resolve
+
+PLANT, CONTROLLER = 'vsa_plant_sim', 'vsa_controller'
+
+
+def _flatten(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested YAML mappings to dotted ROS parameter names ({'a': {'b': 1}} -> {'a.b': 1})."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def _sections(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The flat ``ros__parameters`` of each node of a params file (leading '/' ignored)."""
+    out: dict[str, dict[str, Any]] = {PLANT: {}, CONTROLLER: {}}
+    for node, body in doc.items():
+        name = str(node).lstrip('/')
+        if name not in out:
+            continue
+        if not isinstance(body, Mapping):
+            raise ValueError(f'params: section {node!r} must be a mapping, got {body!r}')
+        params = body.get('ros__parameters', body)
+        out[name] = _flatten(params)
+    return out
+
+
+def load_params(source: str | Path | Mapping[str, Any],
+                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, dict[str, Any]]:
+    """Both nodes' parameters, flat: ``{'vsa_plant_sim': {...}, 'vsa_controller': {...}}``.
+
+    source: a params YAML (path, or ``package://vsa_control/config/...``) or the same
+    structure as a mapping. overrides: ``{'vsa_controller': {'Delta': [...]}, ...}``,
+    applied on top (nested or dotted keys). ValueError names an unknown node.
+    """
+    if isinstance(source, Mapping):
+        doc = copy.deepcopy(dict(source))
+    else:
+        with open(resolve(source)) as fh:
+            doc = yaml.safe_load(fh) or {}
+    params = _sections(doc)
+    for node, values in (overrides or {}).items():
+        if node not in params:
+            raise ValueError(f'overrides: unknown node {node!r} (expected {PLANT!r} or {CONTROLLER!r})')
+        params[node].update(_flatten(values))
+    return params
