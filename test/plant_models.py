@@ -92,8 +92,8 @@ class TwoLinkParameters:
         ct += joint_x('tool_joint')
         m = m2 + mt
         c = (m2 * c2 + mt * ct) / m
-        I = I2 + m2 * (c2 - c) ** 2 + It + mt * (ct - c) ** 2
-        return cls(l1=joint_x('joint2'), m1=m1, c1=c1, I1=I1, m2=m, c2=c, I2=I)
+        I_c = I2 + m2 * (c2 - c) ** 2 + It + mt * (ct - c) ** 2  # link 2 and tool about their joint centre c
+        return cls(l1=joint_x('joint2'), m1=m1, c1=c1, I1=I1, m2=m, c2=c, I2=I_c)
 
     def M(self, q):
         a = self.l1 * self.m2 * self.c2 * np.cos(q[1])

@@ -40,7 +40,10 @@ def terms(t):
 def test_r_dot_equals_J_q_q_dot_plus_v_t(t):
     q, qd, js, geo = terms(t)
     J_q, _ = jacobians(js, geo)
-    r = lambda tt: S.evaluate(RM.tool_pose(q_of_t(tt)[0])[0], np.zeros(2), tt).r
+
+    def r(tt):
+        return S.evaluate(RM.tool_pose(q_of_t(tt)[0])[0], np.zeros(2), tt).r
+
     assert_allclose((r(t + H_FD) - r(t - H_FD)) / (2 * H_FD), J_q @ qd + geo.v_t, atol=ATOL_FD)
     assert np.linalg.norm(geo.v_t) > 1e-4 or t == 0.0  # the moving surface contributes
 
@@ -49,8 +52,13 @@ def test_r_dot_equals_J_q_q_dot_plus_v_t(t):
 def test_total_derivatives_of_J_q_and_v_t(t):
     _, _, js, geo = terms(t)
     J_q_dot = jacobians(js, geo)[1]
-    Jq = lambda tt: jacobians(*terms(tt)[2:])[0]
-    vt = lambda tt: terms(tt)[3].v_t
+
+    def Jq(tt):
+        return jacobians(*terms(tt)[2:])[0]
+
+    def vt(tt):
+        return terms(tt)[3].v_t
+
     assert_allclose((Jq(t + H_FD) - Jq(t - H_FD)) / (2 * H_FD), J_q_dot, atol=ATOL_FD)
     assert_allclose((vt(t + H_FD) - vt(t - H_FD)) / (2 * H_FD), geo.v_t_dot, atol=ATOL_FD)
 

@@ -8,7 +8,6 @@ from vsa_controller import law
 from vsa_controller.adaptation import ComplianceParameterization, adaptation_rate
 from vsa_controller.config import build
 from vsa_controller.controller import Measurement
-from vsa_controller.task_space import transform
 
 
 def integrate_force_sliding_mode(P, K_f, beta_hat0, D_f, Gamma, f_nd, f_n0, T_end, h=1e-3):

@@ -156,8 +156,9 @@ class WorldConfig:
 
     ``control_period`` T [s] = ``physics_steps_per_control`` * h (h the physics step);
     ``gravity`` (3,) [m/s^2] (default -z: the paper's arm moves in the horizontal x-y plane,
-    see the URDF header; (0, -9.81, 0) is its vertical-plane variant); ``inertia_scale`` per link of ``World.link_names`` (mass and
-    rotational inertia multiplied, centre of mass kept); ``joint_viscous_friction``
+    see the URDF header; (0, -9.81, 0) is its vertical-plane variant); ``inertia_scale`` per
+    link of ``World.link_names`` (mass and rotational inertia multiplied, centre of mass
+    kept); ``joint_viscous_friction``
     [N m s/rad], ``joint_coulomb_friction`` [N m] with tanh(qd / joint_friction_velocity_eps)
     regularisation [rad/s]; ``contact_model`` 'analytic' (the law (8), (35)) or
     'pybullet' (Bullet's soft contact on a box).
