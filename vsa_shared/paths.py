@@ -49,4 +49,10 @@ def resolve(uri: str | os.PathLike) -> Path:
     raise FileNotFoundError(f'{text!r} not found; looked in: ' + ', '.join(str(c) for c in candidates))
 
 
+def shipped_params() -> list[str]:
+    """Names of the params files that ship with the package (the stems of every
+    ``config/*.yaml`` in :func:`share_dirs`, sorted): what ``--params NAME`` accepts."""
+    return sorted({p.stem for d in share_dirs() for p in (d / 'config').glob('*.yaml')})
+
+
 DEFAULT_URDF = f'package://{PACKAGE}/urdf/two_link_arm.urdf'

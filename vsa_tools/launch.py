@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vsa_shared.paths import resolve
+from vsa_shared.paths import resolve, shipped_params
 
 MODULES = {'vsa_recorder': 'vsa_tools.recorder', 'vsa_controller': 'vsa_controller.node',
            'vsa_plant_sim': 'vsa_plant_sim.node'}
@@ -61,8 +61,9 @@ def params_path(params: str | os.PathLike) -> Path:
     name = text if text.endswith(('.yaml', '.yml')) else f'{text}.yaml'
     try:
         return resolve(name if '/' in name else f'config/{name}')
-    except FileNotFoundError as err:
-        raise ValueError(f'params: {text!r} is neither a file nor a shipped params name ({err})') from None
+    except FileNotFoundError:
+        raise ValueError(f'params: {text!r} is neither a params file nor a shipped params name '
+                         f'({" | ".join(shipped_params())})') from None
 
 
 def _yaml_str(text: str) -> str:
@@ -248,7 +249,7 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='vsa_launch', description=__doc__.split('\n\n')[0])
     ap.add_argument('--params', default='paper_case1',
-                    help='params file, or a shipped name: paper_case1 | paper_case2 | paper_case3 (default paper_case1)')
+                    help=f'params file, or a shipped name: {" | ".join(shipped_params())} (default paper_case1)')
     ap.add_argument('--mode', choices=MODES, help="plant loop (default: the params file's)")
     ap.add_argument('--duration', type=float, help='simulated seconds, then stop (default: run until Ctrl-C)')
     ap.add_argument('--gui', action='store_true', help='show the PyBullet GUI')
@@ -260,8 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout)
-    except ValueError as err:
-        ap.error(str(err))
+    except ValueError as err:  # a bad argument value: one line, no traceback
+        print(f'vsa_launch: error: {err}', file=sys.stderr)
+        return 2
     print(f'vsa_launch: {res.message} after {res.wall_time:.1f} s wall; exit codes {res.exit_codes}')
     print(f'vsa_launch: logs in {res.log_dir}')
     if a.record:
