@@ -22,6 +22,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -34,6 +35,7 @@ setup(
         'console_scripts': [
             'vsa_controller = vsa_controller.node:main',
             'vsa_plant_sim = vsa_plant_sim.node:main',
+            'vsa_recorder = vsa_tools.recorder:main',
             'vsa_launch = vsa_tools.launch:main',
             'vsa_report = vsa_tools.report:main',
             'vsa_fast_run = vsa_tools.fast_run:main',

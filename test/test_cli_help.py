@@ -98,7 +98,7 @@ def test_launch_executable_wrong_params_gives_no_traceback(tmp_path: Path) -> No
     assert res.stderr.strip().count('\n') == 0 and 'Traceback' not in res.stderr, res.stderr
 
 
-@pytest.mark.parametrize('module', ['vsa_controller.node', 'vsa_plant_sim.node'])
+@pytest.mark.parametrize('module', ['vsa_controller.node', 'vsa_plant_sim.node', 'vsa_tools.recorder'])
 def test_node_executable_help_starts_no_node(module: str, tmp_path: Path) -> None:
     """The node mains call print_help_and_exit_if_asked before rclpy.init (a node that
     started instead would spin until the timeout)."""
