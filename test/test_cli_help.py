@@ -90,6 +90,14 @@ def test_launch_wrong_params_is_one_line(params: str, capsys: pytest.CaptureFixt
     assert all(name in err for name in SHIPPED)
 
 
+def test_report_missing_recording_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    missing = [str(tmp_path / f'case{c}.npz') for c in (1, 2, 3)]
+    assert report.main([*missing, '--out', str(tmp_path / 'out')]) == 2
+    out, err = capsys.readouterr()
+    assert out == '' and err.count('\n') == 1 and err.startswith('vsa_report: error: ') and 'case1.npz' in err
+    assert not (tmp_path / 'out').exists()
+
+
 def test_launch_executable_wrong_params_gives_no_traceback(tmp_path: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE='1')
     res = subprocess.run([sys.executable, '-m', 'vsa_tools.launch', '--params', 'no_such_case'], cwd=tmp_path,
@@ -104,6 +112,6 @@ def test_node_executable_help_starts_no_node(module: str, tmp_path: Path) -> Non
     started instead would spin until the timeout)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE='1')
     res = subprocess.run([sys.executable, '-m', module, '--help'], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=60)
+                         text=True, timeout=30)
     assert res.returncode == 0, res.stdout + res.stderr
     assert res.stdout.startswith('usage: ') and '--ros-args' in res.stdout and 'Parameters: ' in res.stdout

@@ -233,7 +233,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('recordings', nargs=3, type=Path, help='case 1, case 2, case 3 recordings (.npz)')
     ap.add_argument('--out', type=Path, default=Path('output/paper'), help='output directory')
     args = ap.parse_args(argv)
-    recs = {c: Recording.load(p) for c, p in zip((1, 2, 3), args.recordings)}
+    try:
+        recs = {c: Recording.load(p) for c, p in zip((1, 2, 3), args.recordings)}
+    except (OSError, ValueError) as err:  # a missing or unreadable recording: one line, no traceback
+        print(f'vsa_report: error: {err}', file=sys.stderr)
+        return 2
     _, claims, paths = report(recs, args.out)
     for claim, ok, ev in claims:
         print(f'[{"holds" if ok else "DOES NOT HOLD"}] {claim}: {ev}')
