@@ -28,7 +28,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>pinocchio</exec_depend>
-  <!-- PyBullet has no rosdep key we can rely on: pip installs it (requirements.txt) -->
+  <!-- PyBullet: rosdep has only a pip key for it (python3-pybullet-pip); pip installs it (requirements.txt) -->
   <!-- numba (compiled control step): rosdep's python3-numba resolves on Debian and on Ubuntu
        bionic/focal only, not on Jazzy's Ubuntu 24.04: pip installs it (requirements.txt) -->
 

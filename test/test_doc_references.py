@@ -1,7 +1,8 @@
 """Every document the code, configs and docs name exists in the project's own docs/.
 
 A reference is any ``docs/<path>`` in a source, config or text file, and any relative
-Markdown link ``](target)`` in a Markdown file (resolved against that file's folder).
+Markdown link ``](target)`` in a Markdown file (resolved against that file's folder; the
+README drafts ``docs/_readme_<branch>.md`` against the repository root, where they go).
 """
 from __future__ import annotations
 
@@ -29,8 +30,9 @@ def broken_references(files: list[Path], root: Path = ROOT) -> list[str]:
             if not (root / ref).exists():
                 broken.append(f'{rel}: {ref}')
         if path.suffix == '.md':
+            base = root if path.name.startswith('_readme_') else path.parent  # README drafts link from the root
             for target in MD_LINK.findall(text):
-                if '://' not in target and not target.startswith('mailto:') and not (path.parent / target).exists():
+                if '://' not in target and not target.startswith('mailto:') and not (base / target).exists():
                     broken.append(f'{rel}: ]({target})')
     return broken
 
