@@ -48,6 +48,7 @@ def _nodes(context, *args, **kwargs):
     if not Path(params_file).is_file():
         raise ValueError(f'params: {params_file!r} is not a file (params: a name of share/{PACKAGE}/config, '
                          'or params_file: a path)')
+    params_file = str(Path(params_file).resolve())
     mode, duration, record, gui = arg('mode'), arg('duration'), arg('record'), arg('gui').lower()
     if mode and mode not in MODES:
         raise ValueError(f"mode: {mode!r} must be one of {', '.join(MODES)} (or empty)")
@@ -58,7 +59,10 @@ def _nodes(context, *args, **kwargs):
     if mode:
         plant_overrides['mode'] = mode
     if duration:
-        plant_overrides['duration'] = float(duration)
+        try:
+            plant_overrides['duration'] = float(duration)
+        except ValueError:
+            raise ValueError(f'duration: {duration!r} must be a number of simulated seconds >= 0') from None
     controller_overrides = {}
     if record:
         record = str(Path(record).expanduser().resolve().with_suffix('.npz'))
@@ -68,7 +72,7 @@ def _nodes(context, *args, **kwargs):
     plant = Node(package=PACKAGE, executable='vsa_plant_sim', name='vsa_plant_sim', output='screen',
                  parameters=[params_file, plant_overrides])
     controller = Node(package=PACKAGE, executable='vsa_controller', name='vsa_controller', output='screen',
-                      parameters=[params_file, controller_overrides])
+                      parameters=[params_file] + ([controller_overrides] if controller_overrides else []))
     actions = [controller, plant]
     if record:
         actions.append(Node(package=PACKAGE, executable='vsa_recorder', name='vsa_recorder', output='screen',

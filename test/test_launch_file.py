@@ -138,7 +138,7 @@ def test_default_run_is_paper_case1_with_plant_and_controller(launch_file: types
     assert set(nodes) == {'vsa_plant_sim', 'vsa_controller'}
     shipped = str(ROOT / 'config' / 'paper_case1.yaml')
     assert nodes['vsa_plant_sim']['parameters'] == [shipped, {'gui': False}]
-    assert nodes['vsa_controller']['parameters'] == [shipped, {}]
+    assert nodes['vsa_controller']['parameters'] == [shipped]  # no empty override file
     handlers = [a for a in actions if type(a).__name__ == 'RegisterEventHandler']
     exit_handler = handlers[0].args[0]
     plant = next(a for a in actions if type(a).__name__ == 'Node' and a.kwargs['name'] == 'vsa_plant_sim')
@@ -165,5 +165,7 @@ def test_params_file_wins_and_bad_values_are_refused(launch_file: types.ModuleTy
         _run(launch_file, params='no_such_case')
     with pytest.raises(ValueError, match='mode'):
         _run(launch_file, mode='fast')
+    with pytest.raises(ValueError, match='duration'):
+        _run(launch_file, duration='four')
     with pytest.raises(ValueError, match='gui'):
         _run(launch_file, gui='yes')
