@@ -114,4 +114,5 @@ def test_node_executable_help_starts_no_node(module: str, tmp_path: Path) -> Non
     res = subprocess.run([sys.executable, '-m', module, '--help'], cwd=tmp_path, env=env, capture_output=True,
                          text=True, timeout=30)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert res.stdout.startswith('usage: ') and '--ros-args' in res.stdout and 'Parameters: ' in res.stdout
+    # (pybullet prints its build time to stdout on import, so the usage need not come first)
+    assert 'usage: ' in res.stdout and '--ros-args' in res.stdout and 'Parameters: ' in res.stdout
