@@ -2,8 +2,8 @@
 
     ros2 launch vsa_control vsa.launch.py                                  # paper case 1, lockstep, until Ctrl-C
     ros2 launch vsa_control vsa.launch.py params:=paper_case2 duration:=4.0
-    ros2 launch vsa_control vsa.launch.py params:=realtime_case1 record:=/tmp/rt.npz
-    ros2 launch vsa_control vsa.launch.py params_file:=/path/to/my_params.yaml mode:=realtime
+    ros2 launch vsa_control vsa.launch.py params:=realtime_case1 record:=runs/rt.npz
+    ros2 launch vsa_control vsa.launch.py params_file:=my_params.yaml mode:=realtime
 
 The same nodes and parameters as ``vsa_launch``: each node reads its own section of one
 params file (``share/vsa_control/config/<params>.yaml``, or ``params_file``), and the
