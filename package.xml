@@ -31,6 +31,7 @@
   <!-- PyBullet: rosdep has only a pip key for it (python3-pybullet-pip); pip installs it (requirements.txt) -->
   <!-- numba (compiled control step): rosdep's python3-numba resolves on Debian and on Ubuntu
        bionic/focal only, not on Jazzy's Ubuntu 24.04: pip installs it (requirements.txt) -->
+  <!-- rosbags (MCAP bags), dask and distributed (Monte Carlo study): pip installs them (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
