@@ -28,7 +28,8 @@ class Rig:
         from std_msgs.msg import Float64MultiArray
         from vsa_controller.node import QOS, VSAControllerNode
         self.JointState, self.WrenchStamped = JointState, WrenchStamped
-        self.node = VSAControllerNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        self.node = VSAControllerNode(context=ctx, parameter_overrides=overrides)
         self.peer = rclpy.create_node('fake_plant', context=ctx)
         self.commands, self.states, self.errors = [], [], []
         self.peer.create_subscription(Float64MultiArray, '/effort_controller/commands',
@@ -73,7 +74,8 @@ class Rig:
         if not self.spin(lambda: len(self.commands) > k and len(self.states) > k and len(self.errors) > k, timeout):
             return None
         s = self.states[k]
-        return self.commands[k], dict(zip(s.name, s.position)) | {'_stamp': (s.header.stamp.sec, s.header.stamp.nanosec)}
+        stamp = (s.header.stamp.sec, s.header.stamp.nanosec)
+        return self.commands[k], dict(zip(s.name, s.position)) | {'_stamp': stamp}
 
     def close(self):
         self.ex.shutdown()

@@ -180,12 +180,12 @@ def _spectral_radius(A: np.ndarray, A_hat: np.ndarray | None, d: int) -> float:
     u_k = s^_k = s_k - A_hat (s^_{k-1} + ... + s^_{k-d}) (compensated), as one linear map of
     X_k = [s_k, u_{k-1}, ..., u_{k-d}]; its spectral radius."""
     n = A.shape[0]
-    I, Z = np.eye(n), np.zeros((n, n))
-    u_row = [I] + ([-A_hat] * d if A_hat is not None else [Z] * d)      # u_k from X_k
-    s_next = [I] + [Z] * (d - 1) + [-A] if d else [I - A]
+    Id, Z = np.eye(n), np.zeros((n, n))
+    u_row = [Id] + ([-A_hat] * d if A_hat is not None else [Z] * d)      # u_k from X_k
+    s_next = [Id] + [Z] * (d - 1) + [-A] if d else [Id - A]
     if d == 0:
-        return float(np.abs(np.linalg.eigvals(I - A)).max())
-    rows = [s_next, u_row] + [[Z] * (i + 1) + [I] + [Z] * (d - i - 1) for i in range(d - 1)]
+        return float(np.abs(np.linalg.eigvals(Id - A)).max())
+    rows = [s_next, u_row] + [[Z] * (i + 1) + [Id] + [Z] * (d - i - 1) for i in range(d - 1)]
     return float(np.abs(np.linalg.eigvals(np.block(rows))).max())
 
 

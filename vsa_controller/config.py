@@ -49,7 +49,8 @@ STRUCTURAL_DEFAULTS: dict[str, Any] = {
 
 #: What each structural parameter means (ParameterDescriptor descriptions, README).
 STRUCTURAL_DOC: dict[str, str] = {
-    'robot_description_file': 'URDF of the arm (package://vsa_control/... or a path); the model starts from its nominal values',
+    'robot_description_file': ('URDF of the arm (package://vsa_control/... or a path); the model starts from its '
+                               'nominal values'),
     'joints': 'actuated joint names; orders q, the command and every joint array',
     'tool_frame': 'URDF frame whose origin is the contact point x(q); the wrench is expressed in it',
     'gravity': 'gravity in the world frame [m/s^2] for the model',
@@ -70,9 +71,11 @@ STRUCTURAL_DOC: dict[str, str] = {
     'surface.tangents': 'static_planes: n-m unit directions along the planes (flat)',
     'surface.origin': 'static_planes: the point where r = 0 [m] (d)',
     'r_pd.offset': 'r_pd(t) = offset + amplitude cos(omega t + phase) [m]',
-    'r_pd.amplitude': 'see r_pd.offset [m]', 'r_pd.omega': 'see r_pd.offset [rad/s]', 'r_pd.phase': 'see r_pd.offset [rad]',
+    'r_pd.amplitude': 'see r_pd.offset [m]', 'r_pd.omega': 'see r_pd.offset [rad/s]',
+    'r_pd.phase': 'see r_pd.offset [rad]',
     'f_nd.offset': 'f_nd(t) = offset + amplitude cos(omega t + phase) [N]',
-    'f_nd.amplitude': 'see f_nd.offset [N]', 'f_nd.omega': 'see f_nd.offset [rad/s]', 'f_nd.phase': 'see f_nd.offset [rad]',
+    'f_nd.amplitude': 'see f_nd.offset [N]', 'f_nd.omega': 'see f_nd.offset [rad/s]',
+    'f_nd.phase': 'see f_nd.offset [rad]',
 }
 
 

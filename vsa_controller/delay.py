@@ -5,7 +5,8 @@ Remark 2 is designed for a torque that acts at the sample it was computed from. 
 realtime loop applies the answer to the state at t_k only over [t_{k+d}, t_{k+d+1})
 (d = 1 nominally, 2 when compute and transport exceed a period). This module predicts,
 with the controller's own model of the arm (its inertia bounds, see below), the
-measurement at t_k + d T from the one at t_k and the d commands already sent that act over [t_k, t_k + d T); the step is then
+measurement at t_k + d T from the one at t_k and the d commands already sent that act
+over [t_k, t_k + d T); the step is then
 computed at t_k + d T for the predicted measurement, so its torque acts at the state it
 was computed for.
 
@@ -61,7 +62,8 @@ N/m in Section 4), so the stiffness route f_n + ^K_e (r^_f - r_f) would mispredi
 change by (K_e - ^K_e) dr_f, bounded by delta_Ke d T |r_f'|, the bound delta_z2 of (22)
 integrated over the horizon. The measured trend carries the true K_e: with f_n_prev (the
 previous sample's f_n) the force is extrapolated linearly,
-f_n(t + tau) = min(0, f_n + tau (f_n - f_n_prev) / T) (the contact only pushes, (8)), with error of order (d T)^2 |f_n''| / 2
+f_n(t + tau) = min(0, f_n + tau (f_n - f_n_prev) / T) (the contact only pushes, (8)), with
+error of order (d T)^2 |f_n''| / 2
 (plus (1 + 2d) times the force noise); without f_n_prev it falls back to the stiffness
 route with the law's own ^K_e of (21) (K_e_hat, or ^K_f^-1 for K_e_hat_mode 'from_K_f').
 Either error reaches s through z_f (16) as D_f |f_n^ - f_n| and T_r through ^L_r f_n.

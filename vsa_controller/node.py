@@ -55,6 +55,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from vsa_shared.ros_loop import LeanLoop
+from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle
 
@@ -321,7 +322,8 @@ class VSAControllerNode(Node):
     def _parse_joint_state(self, msg: JointState) -> _Pending | None:
         names = list(msg.name)
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
+            self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, '
+                      f'{len(msg.position)} positions, '
                                     f'{len(msg.velocity)} velocities')
             return None
         bad = [j for j in self.joints if names.count(j) != 1]
@@ -342,7 +344,8 @@ class VSAControllerNode(Node):
         if new is None:
             self.counters['rejected_joint_states'] += 1
             return
-        new = new._replace(sent_ns=int(info.get('source_timestamp', 0)), received_ns=int(info.get('received_timestamp', 0)))
+        new = new._replace(sent_ns=int(info.get('source_timestamp', 0)),
+                           received_ns=int(info.get('received_timestamp', 0)))
         ns = new.key[0] * 1_000_000_000 + new.key[1]
         if self.mode == 'realtime' and self._last_state_ns is not None and ns > self._last_state_ns:
             self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)
@@ -374,7 +377,8 @@ class VSAControllerNode(Node):
         force = np.array([f.x, f.y, f.z], dtype=float)
         if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
             self.counters['rejected_wrenches'] += 1
-            self._log('error', 'wrench_rejected', f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
+            self._log('error', 'wrench_rejected',
+                      f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
                                     f'force {force.tolist()}')
             return
         key = stamp_key(msg.header.stamp)
@@ -406,7 +410,8 @@ class VSAControllerNode(Node):
             self._answer(last[1], stale=True)
         else:
             self.counters['hold_steps'] += 1
-            self._log('error', 'wrench_hold', f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)')
+            self._log('error', 'wrench_hold',
+                      f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)')
             self._answer(None, stale=True)
 
     # --- the step --------------------------------------------------------------------
@@ -543,7 +548,8 @@ class VSAControllerNode(Node):
         if d is not None and d.contact_lost:
             self._log('warning', 'contact_lost', f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N')
         if d is not None and d.saturated:
-            self._log('warning', 'saturated', f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
+            self._log('warning', 'saturated',
+                      f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
 
     def _header(self, p: _Pending) -> Any:
         msg = JointState()
@@ -593,6 +599,9 @@ def step_time_summary(times: list[float], answers: list[float] | None = None) ->
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
+    print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, NODE_NAME, __doc__,
+                                 'the README\'s "Parameters" (gains), docs/topics.md and '
+                                 '`ros2 param list /vsa_controller`')
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node, code = None, 0
     try:

@@ -76,6 +76,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from vsa_shared.ros_loop import LeanLoop
+from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle
 
@@ -235,6 +236,9 @@ class PlantNode(Node):
         self._window['rejected'] += 1
         self._log('error', 'rejected', f'rejected command: {why}')
 
+    def _reject_future(self, ns: int) -> None:
+        self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
+
     def _check_effort(self, u: np.ndarray, what: str) -> np.ndarray | None:
         if u.shape != (self.world.n,) or not np.all(np.isfinite(u)):
             self._reject(f'{what} {u.tolist()!r}: need {self.world.n} finite efforts for {self.joints}')
@@ -275,10 +279,10 @@ class PlantNode(Node):
                 self.counters['late_commands'] += 1     # the answer to an older state: never a newer one's
                 self._window['late_commands'] += 1
             else:
-                self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
+                self._reject_future(ns)
             return
         if ns > self._published_ns:
-            self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
+            self._reject_future(ns)
         elif self._stamped is None or ns > self._stamped[0]:
             self._stamped = (ns, cmd)
         else:
@@ -424,6 +428,8 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point: run the plant until duration, SIGINT or shutdown; 0 on a clean end."""
+    print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, 'vsa_plant_sim', __doc__,
+                                 'the README\'s plant parameter table and `ros2 param list /vsa_plant_sim`')
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

@@ -29,6 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 
 from .recording import Recording, RecordingBuilder
@@ -187,6 +188,8 @@ def drain(executor: SingleThreadedExecutor, node: RecorderNode, idle: float = DR
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``python -m vsa_tools.recorder --ros-args -p output:=run.npz``)."""
+    print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, NODE_NAME, __doc__,
+                                 'output (recording path), scenario, params_file')
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node, code = None, 0
     executor = SingleThreadedExecutor()
