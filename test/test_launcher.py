@@ -99,6 +99,19 @@ def test_a_failing_node_gives_a_nonzero_result(tmp_path):
     assert 'surface.k_e' in (tmp_path / 'logs' / 'vsa_plant_sim.log').read_text()
 
 
+def test_a_supervisor_trip_is_reported_and_gives_exit_status_3(tmp_path):
+    """A loop that trips the supervisor (here a tracking limit no run can meet) ends with the
+    controller in safe mode: the launcher says so and returns 3."""
+    from vsa_tools.launch import EXIT_SAFE_MODE, run
+    doc = yaml.safe_load((SOURCE_ROOT / 'config' / 'paper_case1.yaml').read_text())
+    doc['vsa_controller']['ros__parameters']['supervisor.max_e_p'] = 1e-9
+    params = tmp_path / 'trip.yaml'
+    params.write_text(yaml.safe_dump(doc))
+    res = run(params, duration=0.1, output_dir=tmp_path / 'logs', timeout=120)
+    assert res.returncode == EXIT_SAFE_MODE, res.message
+    assert 'supervisor tripped' in res.message and 'SAFE MODE' in res.message and 'e_p' in res.message
+
+
 def test_launcher_arguments_and_ready_markers():
     from vsa_controller.node import READY as CONTROLLER_READY
     from vsa_tools.launch import READY, Launch, params_path

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -42,14 +43,17 @@ READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller
          'vsa_recorder_plant': 'vsa_recorder hears the plant'}
 """Log lines that say a node listens (the nodes' READY constants; a test keeps them equal)."""
 MODES = ('lockstep', 'realtime')
+EXIT_SAFE_MODE = 3
+"""The controller's exit status when it ended in the supervisor's safe mode (vsa_controller.node)."""
+SAFE_MODE_LINE = re.compile(r'SAFE MODE at (t = [0-9.]+ s: [^;\n]*)')
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 PR_SET_PDEATHSIG = 1
 
 
 @dataclass
 class LaunchResult:
-    """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 130
-    interrupted by Ctrl-C (143 by SIGTERM); exit_codes per node (None: killed); log_dir; recording path
+    """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 3 the
+    controller ended in the supervisor's safe mode, 130 interrupted by Ctrl-C (143 by SIGTERM); exit_codes per node (None: killed); log_dir; recording path
     (None without --record); wall_time [s]; message: what happened, in words."""
 
     returncode: int
@@ -275,6 +279,12 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
             signal.signal(s, handler)
     bad = {n: c for n, c in codes.items() if c != 0}
     rc = 128 + interrupted[0] if interrupted else (1 if bad or why.startswith('timeout') else 0)
+    trips = SAFE_MODE_LINE.findall(launch.log('vsa_controller'))
+    if trips:
+        why += f'; the supervisor tripped {len(trips)} time(s), first at {trips[0]}'
+    if not interrupted and codes.get('vsa_controller') == EXIT_SAFE_MODE:
+        rc = EXIT_SAFE_MODE
+        why += '; the controller ENDED IN SAFE MODE'
     if bad:
         why += '; failed: ' + ', '.join(f'{n} ({"killed" if c is None else c})' for n, c in bad.items())
     recording = launch.record if launch.record and launch.record.exists() else None
