@@ -13,10 +13,18 @@ zero-order hold of tau between samples) the step
 
 The state (beta_hat) is an explicit value the caller passes in and gets back; the gains
 are a frozen value the caller may swap between steps (live parameter changes).
+
+Two paths compute the same step. ``step_reference`` (and ``force_from_wrench_reference``,
+``hold_torque_reference``) is the definition, written with the paper's terms one numpy
+operation at a time. ``step`` (and ``force_from_wrench``, ``hold_torque``) takes the fast
+path of fast_step (fused Pinocchio calls and one numba-compiled kernel, equal to the
+reference to 1e-12) unless the controller is built with ``fast=False``; any input the
+fast path does not answer (faults) goes to the reference.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -88,7 +96,8 @@ class VSAController:
 
     model: the estimated arm; surface: the known constraint geometry; r_pd, f_nd: the
     desired trajectories; parameterization: K_f(beta) of (15); T: the sample time [s];
-    effort_limits: (n,) [N m] (default: the URDF's).
+    effort_limits: (n,) [N m] (default: the URDF's); fast: step, force_from_wrench and
+    hold_torque take the compiled path (False: always the reference path).
     """
 
     model: RobotModel
@@ -98,7 +107,9 @@ class VSAController:
     parameterization: ComplianceParameterization
     T: float = 0.0025
     effort_limits: np.ndarray | None = None
+    fast: bool = True
     dims: Dims = field(init=False)
+    _fast: Any = field(init=False, default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n, m = self.model.n, self.surface.m
@@ -118,11 +129,39 @@ class VSAController:
         self.effort_limits = lim
         self.dims = Dims(n, m, self.parameterization.k)
 
+    def __getstate__(self) -> dict:
+        # the fast path's work data (Pinocchio datas, buffers) is rebuilt where it is used
+        return {**self.__dict__, '_fast': None}
+
+    def fast_path(self):
+        """The fast path's work data (fast_step.FastStep), built on first use; None when
+        the controller was built with fast=False."""
+        if not self.fast:
+            return None
+        if self._fast is None:
+            # numba is imported only by controllers that use it
+            from .fast_step import FastStep
+            self._fast = FastStep(self)
+        return self._fast
+
+    def warm_up(self) -> None:
+        """Build the fast path and compile its kernels (or load them from numba's cache)
+        now, e.g. when a node starts, instead of in the first control step."""
+        fast = self.fast_path()
+        if fast is not None:
+            fast.warm_up()
+
     def initial_state(self, gains: Gains) -> ControllerState:
         """beta_hat = beta_hat_0 (also what reset_adaptation returns to)."""
         return ControllerState(beta_hat=gains.beta_hat_0.copy())
 
     def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray:
+        """f_n (m,) [N]: force_from_wrench_reference, on the fast path when it is on."""
+        fast = self.fast_path()
+        f_n = None if fast is None else fast.force_from_wrench(q, force_tool, t)
+        return self.force_from_wrench_reference(q, force_tool, t) if f_n is None else f_n
+
+    def force_from_wrench_reference(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray:
         """f_n (m,) [N] from the force F the tool exerts on the environment, in the tool frame.
 
         F_world = R_tool F; the normal components solve N f_n = F in least squares, (9) with the
@@ -135,6 +174,12 @@ class VSAController:
         return np.linalg.solve(N.T @ N, N.T @ F)
 
     def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
+        """hold_torque_reference (n,) [N m], on the fast path when it is on."""
+        fast = self.fast_path()
+        tau = None if fast is None else fast.hold_torque(q, qd, damping)
+        return self.hold_torque_reference(q, qd, damping) if tau is None else tau
+
+    def hold_torque_reference(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
         """A safe command when the force loop cannot run (no valid wrench): estimated
         gravity compensation and joint damping, tau = ^G(q) - damping q', saturated. (n,) [N m]."""
         G = self.model.dynamics(q, np.zeros(self.dims.n))[2]
@@ -143,6 +188,22 @@ class VSAController:
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement,
              freeze_adaptation: bool = False) -> StepResult:
+        """One control step: step_reference, on the fast path when it is on."""
+        fast = self.fast_path()
+        out = None if fast is None else fast.step(gains, state, meas, freeze_adaptation)
+        if out is None:
+            return self.step_reference(gains, state, meas, freeze_adaptation)
+        m, L = self.dims.m, fast.layout
+        flags = out[fast.n_out - 3:]          # saturated, contact_lost, sigma_min
+        diag = Diagnostics(e_p=out[L['e_p']], e_f=out[L['e_f']], s=out[L['s']], z=out[L['z']],
+                           z_1_dot=out[L['z_1_dot']], delta_r=out[L['delta_r']], r=out[L['r']],
+                           r_dot=out[L['r_dot']], T_r=out[L['T_r']], tau_raw=out[L['tau_raw']],
+                           K_f_hat=out[L['K_f_hat']].reshape(m, m), saturated=bool(flags[0]),
+                           contact_lost=bool(flags[1]), sigma_min=float(flags[2]))
+        return StepResult(tau=out[L['tau']], state=ControllerState(beta_hat=out[L['beta_hat']]), diagnostics=diag)
+
+    def step_reference(self, gains: Gains, state: ControllerState, meas: Measurement,
+                       freeze_adaptation: bool = False) -> StepResult:
         """One control step (module docstring). Never returns a non-finite or over-limit tau.
 
         freeze_adaptation: keep beta_hat as it is this step (e.g. when the force
@@ -155,7 +216,7 @@ class VSAController:
             # Singular J_q or a non-finite intermediate: hold the arm against the estimated
             # gravity and keep the estimate; the fault is reported.
             ok = np.shape(meas.q) == (n,) and np.all(np.isfinite(meas.q))
-            tau = self.hold_torque(meas.q, np.zeros(n), 0.0) if ok else np.zeros(n)
+            tau = self.hold_torque_reference(meas.q, np.zeros(n), 0.0) if ok else np.zeros(n)
             nan_n = np.full(n, np.nan)
             diag = Diagnostics(e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), s=nan_n, z=nan_n,
                                z_1_dot=nan_n, delta_r=nan_n, r=nan_n, r_dot=nan_n, T_r=nan_n, tau_raw=nan_n,

@@ -113,6 +113,7 @@ class RobotModel:
         self.velocity_limits = full.velocityLimit[self._perm].copy()
 
         bodies = _split_bodies(full)
+        self._bodies = bodies
         self.body_names = tuple(name for name, _, _ in bodies)
         scale = dict(inertia_scale or {})
         rho = dict(inertia_uncertainty or {})
@@ -137,6 +138,42 @@ class RobotModel:
         self._datas = [mb.createData() for mb in self._models]
         self._kin = full
         self._kin_data = full.createData()
+
+    # -- what a fused evaluation (fast_step) needs ----------------------------------------
+    @property
+    def pinocchio_index(self) -> np.ndarray:
+        """(n,) Pinocchio's index of each of our joints (q_pin[pinocchio_index] = q)."""
+        return self._perm.copy()
+
+    @property
+    def workspace_rows(self) -> np.ndarray:
+        """(d,) the world axes (0, 1, 2 = x, y, z) of the workspace coordinates."""
+        return self._rows.copy()
+
+    @property
+    def tool_frame_id(self) -> int:
+        """Pinocchio's id of the tool frame."""
+        return self._tool_id
+
+    def weighted_model(self, weights: Sequence[float]) -> pin.Model:
+        """A new Pinocchio model of the arm whose inertia is sum_b w_b (inertia of body b).
+
+        M, C and G are linear in the inertial parameters, so its terms are sum_b w_b
+        (M_b, C_b, G_b) to rounding: weights = s gives the estimate in one evaluation,
+        a unit vector one body's terms. weights: (len(body_names),) >= 0.
+        """
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (len(self._bodies),) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f'weights: {weights!r} must be {len(self._bodies)} finite values >= 0')
+        params = np.zeros((self._kin.njoints, 10))
+        for w_b, (_, joint_id, p) in zip(w, self._bodies):
+            params[joint_id] += w_b * p
+        mw = copy.deepcopy(self._kin)
+        for j in range(mw.njoints):
+            # FromDynamicParameters divides by the mass: a massless joint gets Zero()
+            mw.inertias[j] = (pin.Inertia.FromDynamicParameters(params[j]) if params[j, 0] > 0.0
+                              else pin.Inertia.Zero())
+        return mw
 
     # -- conversions between our joint order and Pinocchio's --------------------------
     def _to_pin(self, v: np.ndarray) -> np.ndarray:

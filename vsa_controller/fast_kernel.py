@@ -1,0 +1,391 @@
+"""The VSA step compiled with numba: model sums, task space, law and adaptation in one call.
+
+Yao, Chan and Wang, Automatica 30(9), 1994. A line-by-line transcription of the reference
+path (robot_model.RobotModel.evaluate, surfaces, task_space.task_space, controller
+VSAController.step_reference with law and adaptation) over plain arrays, for any n
+joints, m surfaces and k compliance parameters. The reference stays the definition; the
+tests hold this one equal to it to 1e-12. Inputs that the reference turns into a fault
+(non-finite measurement, singular J_q, non-finite torque) return a status instead, and
+the caller answers them with the reference path.
+
+Joint-space inputs are Pinocchio's raw outputs in Pinocchio's joint order: perm[a] is the
+Pinocchio index of our joint a (robot_model). The gains arrive packed in one vector
+(fast_step.pack_gains, same order as unpack_gains below).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .fast_linalg import inv, is_positive_definite, jit, mm, mv, sigma_min, transpose
+from .task_space import SIGMA_MIN_SINGULAR
+
+STATUS_OK, STATUS_BAD_INPUT, STATUS_SINGULAR, STATUS_BAD_TORQUE = 0, 1, 2, 3
+
+#: How the kernel gets the surface geometry (4)-(5): from the caller's surface.evaluate
+#: (any Surface, packed by fast_step.pack_geometry), or computed here for the two shipped
+#: surfaces (their parameters packed by fast_step.pack_surface).
+SURFACE_GIVEN, SURFACE_ROTATING_PLANE, SURFACE_STATIC_PLANES = 0, 1, 2
+
+#: Trailing scalars of the output vector (after the arrays, fast_step.OUTPUT_LAYOUT).
+N_OUTPUT_SCALARS = 3
+
+
+@jit
+def all_finite(x: np.ndarray) -> bool:
+    for v in x.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+# -- (1), (10): the estimate and its bounds from the per-body terms ----------------------
+@jit
+def model_terms(M_raw, C_raw, G_raw, s_coef, rho_coef, perm):
+    """^M = sum_b s_b M_b, delta_M = sum_b rho_b |M_b| and likewise C, G (robot_model).
+
+    M_raw, C_raw: (B, n, n), G_raw: (B, n), Pinocchio order, one entry per evaluated
+    model b (crba fills the upper triangle only); s_coef, rho_coef: (B,) its weights.
+    Returns M, C, delta_M, delta_C (n, n) and G, delta_G (n,) in our joint order.
+    """
+    B, n = G_raw.shape
+    M = np.zeros((n, n))
+    C = np.zeros((n, n))
+    G = np.zeros(n)
+    dM = np.zeros((n, n))
+    dC = np.zeros((n, n))
+    dG = np.zeros(n)
+    for b in range(B):
+        s_b, rho_b = s_coef[b], rho_coef[b]
+        for a in range(n):
+            pa = perm[a]
+            G[a] += s_b * G_raw[b, pa]
+            if rho_b != 0.0:
+                dG[a] += rho_b * abs(G_raw[b, pa])
+            for c in range(n):
+                pc = perm[c]
+                Mb = M_raw[b, pa, pc] if pa <= pc else M_raw[b, pc, pa]   # mirror the upper triangle
+                Cb = C_raw[b, pa, pc]
+                M[a, c] += s_b * Mb
+                C[a, c] += s_b * Cb
+                if rho_b != 0.0:
+                    dM[a, c] += rho_b * abs(Mb)
+                    dC[a, c] += rho_b * abs(Cb)
+    return M, C, G, dM, dC, dG
+
+
+@jit
+def tool_kinematics(J6, dJ6, x3, perm, rows):
+    """x (d,), J, J' (d, n) from the tool frame's 6 x n Jacobian, its time variation
+    (LOCAL_WORLD_ALIGNED, Pinocchio order) and its position (3,): workspace rows only."""
+    d, n = rows.size, perm.size
+    x = np.empty(d)
+    J = np.empty((d, n))
+    J_dot = np.empty((d, n))
+    for i in range(d):
+        x[i] = x3[rows[i]]
+        for a in range(n):
+            J[i, a] = J6[rows[i], perm[a]]
+            J_dot[i, a] = dJ6[rows[i], perm[a]]
+    return x, J, J_dot
+
+
+# -- (2)-(5), (33)-(34): the surfaces ----------------------------------------------------
+@jit
+def rotating_plane(par, x, x_dot, t):
+    """surfaces.RotatingPlane.evaluate; par = (phi_mean, phi_amplitude, phi_omega, center x, y)."""
+    a, w = par[1], par[2]
+    phi = par[0] + a * np.cos(w * t)
+    dphi = -a * w * np.sin(w * t)
+    ddphi = -a * w * w * np.cos(w * t)
+    c, s = np.cos(phi), np.sin(phi)
+    p0, p1 = x[0] - par[3], x[1] - par[4]
+    J_r = np.array([[-s, c], [c, s]])
+    r = np.array([-s * p0 + c * p1, c * p0 + s * p1])
+    v_t = dphi * np.array([-r[1], r[0]])
+    r_dot = mv(J_r, x_dot) + v_t
+    v_t_dot = ddphi * np.array([-r[1], r[0]]) + dphi * np.array([-r_dot[1], r_dot[0]])
+    J_r_dot = dphi * np.array([[-c, -s], [-s, c]])
+    N = np.array([[-s], [c]])
+    return r, J_r, v_t, J_r_dot, v_t_dot, N
+
+
+@jit
+def static_planes(par, x, m):
+    """surfaces.StaticPlanes.evaluate; par = (J_r row-major (d*d), origin (d))."""
+    d = x.size
+    J_r = par[:d * d].copy().reshape((d, d))
+    r = mv(J_r, x - par[d * d:d * d + d])
+    N = transpose(J_r[:m].copy())
+    return r, J_r, np.zeros(d), np.zeros((d, d)), np.zeros(d), N
+
+
+@jit
+def given_geometry(geo, n, m):
+    """Unpack fast_step.pack_geometry: r (n), J_r (n, n), v_t (n), J_r' (n, n), v_t' (n), N (n, m)."""
+    o = 0
+    r = geo[o:o + n].copy()
+    o += n
+    J_r = geo[o:o + n * n].copy().reshape((n, n))
+    o += n * n
+    v_t = geo[o:o + n].copy()
+    o += n
+    J_r_dot = geo[o:o + n * n].copy().reshape((n, n))
+    o += n * n
+    v_t_dot = geo[o:o + n].copy()
+    o += n
+    N = geo[o:o + n * m].copy().reshape((n, m))
+    return r, J_r, v_t, J_r_dot, v_t_dot, N
+
+
+@jit
+def trajectory(tr, t):
+    """trajectories.CosineTrajectory at t: tr (4, p) = offset, amplitude, omega, phase rows."""
+    arg = tr[2] * t + tr[3]
+    c, s = np.cos(arg), np.sin(arg)
+    return tr[0] + tr[1] * c, -tr[1] * tr[2] * s, -tr[1] * tr[2] ** 2 * c
+
+
+# -- the gains ----------------------------------------------------------------------------
+@jit
+def unpack_gains(g, n, m, k):
+    """The gains (gains.Gains) from fast_step.pack_gains' vector, as views into it."""
+    p = n - m
+    o = 0
+    K_s = g[o:o + n * n].reshape((n, n))
+    o += n * n
+    epsilon = g[o:o + n]
+    o += n
+    D_f = g[o:o + m * m].reshape((m, m))
+    o += m * m
+    D_p = g[o:o + p * p].reshape((p, p))
+    o += p * p
+    Gamma = g[o:o + k * k].reshape((k, k))
+    o += k * k
+    Delta = g[o:o + n]
+    o += n
+    beta_0 = g[o:o + k]
+    o += k
+    beta_min = g[o:o + k]
+    o += k
+    beta_max = g[o:o + k]
+    o += k
+    K_e_hat = g[o:o + m * m].reshape((m, m))
+    o += m * m
+    delta_Ke = g[o:o + m * m].reshape((m, m))
+    o += m * m
+    mu_max = g[o:o + m]
+    o += m
+    b_v = g[o:o + n]
+    o += n
+    b_c = g[o:o + n]
+    o += n
+    b_d = g[o:o + n]
+    o += n
+    sigma, threshold = g[o], g[o + 1]
+    sat, adaptive, projection, from_K_f = g[o + 2] != 0.0, g[o + 3] != 0.0, g[o + 4] != 0.0, g[o + 5] != 0.0
+    return (K_s, epsilon, D_f, D_p, Gamma, Delta, beta_0, beta_min, beta_max, K_e_hat, delta_Ke, mu_max,
+            b_v, b_c, b_d, sigma, threshold, sat, adaptive, projection, from_K_f)
+
+
+# -- the step -----------------------------------------------------------------------------
+@jit
+def vsa_step(M_raw, C_raw, G_raw, s_coef, rho_coef, J6, dJ6, x3, perm, rows,
+             surface_kind, surface_par, geo, traj_p, traj_f, basis, K_f0, g, T, effort_limits,
+             q, qd, f_n, t, beta_hat, freeze, out):
+    """One VSA step (controller module docstring) into ``out``; returns a STATUS_ code.
+
+    out (fast_step.OUTPUT_LAYOUT): tau (n), next beta_hat (k), e_p (n-m), e_f (m), s, z,
+    z_1', delta_r, r, r', T_r, tau_raw (n each), K_f_hat (m*m), saturated, contact_lost,
+    sigma_min. On a non-zero status ``out`` is not complete.
+    """
+    n, m, k = perm.size, f_n.size, beta_hat.size
+    if not (all_finite(q) and all_finite(qd) and all_finite(f_n)):
+        return STATUS_BAD_INPUT
+    (K_s, epsilon, D_f, D_p, Gamma, Delta, beta_0, beta_min, beta_max, K_e_hat_const, delta_Ke, mu_max,
+     b_v, b_c, b_d, sigma, threshold, sat, adaptive, projection, from_K_f) = unpack_gains(g, n, m, k)
+
+    # (1), (10): the estimated model, its bounds, the kinematics
+    M, C, G, dM, dCq, dGq = model_terms(M_raw, C_raw, G_raw, s_coef, rho_coef, perm)
+    x, J, J_dot = tool_kinematics(J6, dJ6, x3, perm, rows)
+
+    # (2)-(5): task coordinates of the known surfaces
+    if surface_kind == SURFACE_ROTATING_PLANE:
+        r, J_r, v_t, J_r_dot, v_t_dot, N = rotating_plane(surface_par, x, mv(J, qd), t)
+    elif surface_kind == SURFACE_STATIC_PLANES:
+        r, J_r, v_t, J_r_dot, v_t_dot, N = static_planes(surface_par, x, m)
+    else:
+        r, J_r, v_t, J_r_dot, v_t_dot, N = given_geometry(geo, n, m)
+
+    # (5): J_q = J_r J and J_q' = J_r' J + J_r J'; singular J_q -> fault
+    J_q = mm(J_r, J)
+    J_q_dot = mm(J_r_dot, J) + mm(J_r, J_dot)
+    sv_min = sigma_min(J_q)
+    if not (np.isfinite(sv_min) and sv_min >= SIGMA_MIN_SINGULAR):
+        return STATUS_SINGULAR
+    J_q_inv = inv(J_q)
+    Jit = transpose(J_q_inv)
+
+    # (7): H, C_r, G_r, F_t
+    H = mm(mm(Jit, M), J_q_inv)
+    C_r = mm(mm(Jit, C), J_q_inv) - mm(mm(H, J_q_dot), J_q_inv)
+    G_r = mv(Jit, G)
+    F_t = -mv(H, v_t_dot) - mv(C_r, v_t)
+    r_dot = mv(J_q, qd) + v_t
+
+    # (10): the bounds in task space
+    aJit, aJi = np.abs(Jit), np.abs(J_q_inv)
+    delta_H = mm(mm(aJit, dM), aJi)
+    delta_C = mm(mm(aJit, dCq), aJi) + mm(mm(aJit, dM), np.abs(mm(mm(J_q_inv, J_q_dot), J_q_inv)))
+    delta_G = mv(aJit, dGq)
+    delta_Ft = mv(delta_H, np.abs(v_t_dot)) + mv(delta_C, np.abs(v_t))
+    delta_Ftilde = mv(aJit, b_v * np.abs(qd) + b_c + b_d)
+
+    # (9): ^L_r = J_r^-T N and delta_Lr from the tangent projectors P_i
+    J_r_inv = inv(J_r)
+    L_r = mm(transpose(J_r_inv), N)
+    delta_Lr = np.empty((n, m))
+    for i in range(m):
+        P_i = np.eye(n)
+        for a in range(n):
+            for c in range(n):
+                P_i[a, c] -= N[a, i] * N[c, i]
+        PJ = mm(P_i, J_r_inv)
+        for j in range(n):
+            acc = 0.0
+            for a in range(n):
+                acc += PJ[a, j] * PJ[a, j]
+            delta_Lr[j, i] = mu_max[i] * np.sqrt(acc)
+
+    # errors e_p = r_p - r_pd, e_f = f_n - f_nd
+    r_pd, r_pd_dot, r_pd_ddot = trajectory(traj_p, t)
+    f_nd, f_nd_dot, f_nd_ddot = trajectory(traj_f, t)
+    e_p = r[m:] - r_pd
+    e_p_dot = r_dot[m:] - r_pd_dot
+    e_f = f_n - f_nd
+
+    # (15): Y_1(f')[i, l] = (E_l f')_i, Y_2(f') = K_f0 f'
+    Y_1 = np.zeros((m, k))
+    Y_1_dd = np.zeros((m, k))
+    for l_ in range(k):
+        for i in range(m):
+            for j in range(m):
+                Y_1[i, l_] += basis[l_, i, j] * f_nd_dot[j]
+                Y_1_dd[i, l_] += basis[l_, i, j] * f_nd_ddot[j]
+    Y_2 = mv(K_f0, f_nd_dot)
+    Y_2_dd = mv(K_f0, f_nd_ddot)
+
+    # (17) with sigma-modification and projection (Remark 2)
+    rate = np.zeros(k)
+    if adaptive and not freeze:
+        drive = mv(transpose(Y_1), e_f)
+        if sigma != 0.0:
+            drive = drive + sigma * (beta_hat - beta_0)
+        rate = -mv(Gamma, drive)
+        if projection:
+            for l_ in range(k):
+                if (beta_hat[l_] <= beta_min[l_] and rate[l_] < 0.0) or (beta_hat[l_] >= beta_max[l_] and rate[l_] > 0.0):
+                    rate[l_] = 0.0
+        beta = beta_hat
+    elif adaptive:
+        beta = beta_hat
+    else:
+        beta = beta_0
+
+    # (16): z = [Y_1 beta_hat + Y_2 - D_f e_f; r_pd' - D_p e_p]; (11): s = r' - z
+    z = np.empty(n)
+    z[:m] = mv(Y_1, beta) + Y_2 - mv(D_f, e_f)
+    z[m:] = r_pd_dot - mv(D_p, e_p)
+    s = r_dot - z
+
+    # (15): K_f_hat; (21): ^K_e constant or ^K_f^-1
+    K_f_hat = K_f0.copy()
+    for l_ in range(k):
+        K_f_hat += beta[l_] * basis[l_]
+    K_e_hat = K_e_hat_const
+    if from_K_f and is_positive_definite(K_f_hat):
+        K_e_hat = inv(K_f_hat)
+
+    # (21): z_1'
+    r_f_dot = r_dot[:m]
+    z_1_dot = np.empty(n)
+    z_1_dot[:m] = (mv(Y_1, rate) + mv(Y_1_dd, beta) + Y_2_dd
+                   - mv(D_f, mv(K_e_hat, r_f_dot) - f_nd_dot))
+    z_1_dot[m:] = r_pd_ddot - mv(D_p, e_p_dot)
+
+    # (22): delta_z2 = [|D_f| delta_Ke |r_f'|; 0]
+    dz2 = np.zeros(n)
+    dz2[:m] = mv(mm(np.abs(D_f), delta_Ke), np.abs(r_f_dot))
+
+    # (25): delta_r
+    delta_r = (mv(delta_H, np.abs(z_1_dot)) + mv(np.abs(H) + delta_H, dz2) + mv(delta_C, np.abs(z))
+               + delta_G + delta_Ft + delta_Ftilde + mv(delta_Lr, np.abs(f_n)))
+
+    # (23)-(24): T_r with sgn(s) or sat(s / Delta) (Remark 2)
+    if sat:
+        w = np.minimum(np.maximum(s / Delta, -1.0), 1.0)
+    else:
+        w = np.sign(s)
+    T_r = (mv(H, z_1_dot) + mv(C_r, z) + G_r + F_t + mv(L_r, f_n)
+           - delta_r * w - mv(K_s, s) - epsilon * w)
+
+    # tau = J_q^T T_r, saturated at the effort limits
+    tau_raw = mv(transpose(J_q), T_r)
+    if not all_finite(tau_raw):
+        return STATUS_BAD_TORQUE
+    saturated = False
+    contact_lost = False
+    o = 0
+    for a in range(n):
+        lim = effort_limits[a]
+        out[o + a] = min(max(tau_raw[a], -lim), lim)
+        saturated = saturated or abs(tau_raw[a]) > lim
+    o += n
+
+    # forward Euler of (17) over one sample, projected
+    for l_ in range(k):
+        b_next = beta[l_] + T * rate[l_]
+        if adaptive and projection:
+            b_next = min(max(b_next, beta_min[l_]), beta_max[l_])
+        out[o + l_] = b_next
+    o += k
+    for i in range(m):
+        contact_lost = contact_lost or (f_nd[i] < 0.0 and abs(f_n[i]) < threshold)
+
+    for v in (e_p, e_f, s, z, z_1_dot, delta_r, r, r_dot, T_r, tau_raw, K_f_hat.ravel()):
+        out[o:o + v.size] = v
+        o += v.size
+    out[o] = 1.0 if saturated else 0.0
+    out[o + 1] = 1.0 if contact_lost else 0.0
+    out[o + 2] = sv_min
+    return STATUS_OK
+
+
+# -- the node's other per-period calls --------------------------------------------------
+@jit
+def hold_torque(G_raw, perm, qd, damping, effort_limits, out):
+    """controller.hold_torque: tau = ^G(q) - damping q' with nan -> 0 and +-inf -> the
+    limit (numpy.nan_to_num then clip), into out (n,). G_raw (n,) in Pinocchio order."""
+    for a in range(perm.size):
+        v = G_raw[perm[a]] - damping * qd[a]
+        lim = effort_limits[a]
+        out[a] = 0.0 if np.isnan(v) else min(max(v, -lim), lim)
+
+
+@jit
+def normal_force(R, force_tool, rows, surface_kind, surface_par, m, t, out):
+    """controller.force_from_wrench for the shipped surfaces: F = R F_tool (workspace
+    rows), N the unit normals at t, f_n (m,) from N^T N f_n = N^T F (9), into out."""
+    d = rows.size
+    F = np.empty(d)
+    for i in range(d):
+        acc = 0.0
+        for j in range(3):
+            acc += R[rows[i], j] * force_tool[j]
+        F[i] = acc
+    if surface_kind == SURFACE_ROTATING_PLANE:
+        phi = surface_par[0] + surface_par[1] * np.cos(surface_par[2] * t)
+        N = np.array([[-np.sin(phi)], [np.cos(phi)]])
+    else:
+        N = transpose(surface_par[:d * d].copy().reshape((d, d))[:m].copy())
+    Nt = transpose(N)
+    out[:] = mv(inv(mm(Nt, N)), mv(Nt, F))
