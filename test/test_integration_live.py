@@ -69,16 +69,19 @@ class Probe:
         return launch
 
     def series(self) -> dict:
-        """t and the controller's tau, s, beta_hat per answered step, from its state topic."""
-        from vsa_tools.recorder import _columns
-        names = self.rec._state_names
-        keys = sorted(self.rec._state)
-        rows = np.array([self.rec._state[k] for k in keys])
-        out = {name: rows[:, _columns(names, name)] for name in ('tau', 's', 'beta_hat')}
-        return out | {'t': np.array([s + 1e-9 * ns for s, ns in keys])}
+        """t and the controller's tau, s, beta_hat per answered step, from its state topic
+        (the recorder's bag, closed here)."""
+        rec = self.rec.recording()
+        return {name: rec[name] for name in ('t', 'tau', 's', 'beta_hat')}
+
+    def commands(self) -> np.ndarray:
+        """The effort commands in the recorder's (closed) bag, in arrival order."""
+        from vsa_tools.bag import read_topics
+        msgs = read_topics(self.rec.close_bag(), ['/effort_controller/commands'])['/effort_controller/commands']
+        return np.array([m.data for m in msgs])
 
     def latest(self) -> float:
-        keys = self.rec._state.keys()
+        keys = self.rec.state_stamps
         return max(s + 1e-9 * ns for s, ns in keys) if keys else -1.0
 
     def spin(self, predicate, timeout: float, every=None) -> bool:
@@ -163,7 +166,7 @@ def test_garbage_joint_states_in_a_running_loop_change_nothing(probe, launched):
     def inject():
         # two bad messages per new state, stamped like it: the rate of a second, broken publisher
         # (a flood far above the loop rate would overrun the DDS queues of any subscriber)
-        stamps = probe.rec._state.keys() - seen
+        stamps = probe.rec.state_stamps - seen
         for stamp in sorted(stamps):
             seen.add(stamp)
             for _ in range(2):
@@ -177,7 +180,7 @@ def test_garbage_joint_states_in_a_running_loop_change_nothing(probe, launched):
     assert probe.spin(lambda: plant.poll() is not None, 60.0, every=inject)
     rec = probe.finish(launch)
     assert len(sent) > 600, 'garbage was published during the run'
-    cmds = np.array(probe.rec._commands)
+    cmds = probe.commands()
     assert np.all(np.isfinite(cmds)) and np.all(np.abs(cmds) <= [100.0, 60.0])
     # at most one command per plant state (1 s / 2.5 ms), none for garbage; the probe may miss the
     # first one while DDS still matches its reader to the controller's writer

@@ -46,6 +46,11 @@ def test_launcher_runs_one_second_and_records_every_step(tmp_path):
     assert rec.meta['unanswered_joint_states'] == 0 and rec.meta['commands'] == STEPS_1S
     assert rec.meta['rows_without_truth'] == 0 and not np.isnan(rec['truth_f_n']).any(), rec.meta
     assert (tmp_path / 'run.csv').exists()
+    from vsa_tools.bag import recording_from_bag
+    assert f'bag {tmp_path / "run_bag"}' in out
+    bag = recording_from_bag(tmp_path / 'run_bag')   # the table is the bag's, row for row
+    for name in REQUIRED:
+        np.testing.assert_array_equal(bag[name], rec[name], err_msg=name)
     assert {f.name for f in (tmp_path / 'run_logs').iterdir()} == {
         'vsa_plant_sim.log', 'vsa_controller.log', 'vsa_recorder.log'}
 

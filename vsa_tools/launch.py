@@ -10,7 +10,9 @@ burst of a running loop delay a match by seconds, so every match is made before 
 (the lockstep plant itself also waits for the recorder's ground-truth subscription:
 ``wait_for_observers``).
 When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
-after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
+after ``stop_timeout``; the recorder last, once the loop's nodes have exited: it keeps reading
+(and acknowledging) while they shut down, and nothing is published after its final drain. ``--record out.npz`` writes
+the bag ``out_bag/`` (rosbag2, MCAP) and the table ``out.npz`` + ``out.csv`` derived from it. Ctrl-C is forwarded as SIGINT to every
 child (children run in their own session, so a terminal's Ctrl-C reaches them once).
 Each node's output goes to ``<output_dir>/<node>.log``.
 
@@ -30,6 +32,8 @@ from pathlib import Path
 
 from vsa_shared.paths import resolve
 
+from .bag import bag_path
+
 MODULES = {'vsa_recorder': 'vsa_tools.recorder', 'vsa_controller': 'vsa_controller.node',
            'vsa_plant_sim': 'vsa_plant_sim.node'}
 READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller ready',
@@ -43,7 +47,8 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 class LaunchResult:
     """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 130
     interrupted by Ctrl-C (143 by SIGTERM); exit_codes per node (None: killed); log_dir; recording path
-    (None without --record); wall_time [s]; message: what happened, in words."""
+    (None without --record); wall_time [s]; message: what happened, in words; bag: the run's
+    rosbag2 directory (None without --record)."""
 
     returncode: int
     exit_codes: dict[str, int | None] = field(default_factory=dict)
@@ -51,6 +56,7 @@ class LaunchResult:
     recording: Path | None = None
     wall_time: float = 0.0
     message: str = ''
+    bag: Path | None = None
 
 
 def params_path(params: str | os.PathLike) -> Path:
@@ -84,6 +90,7 @@ class Launch:
         self.params = params_path(params)
         self.mode, self.duration, self.gui, self.plant = mode, duration, gui, plant
         self.record = Path(record).resolve().with_suffix('.npz') if record else None
+        self.bag = bag_path(self.record) if self.record else None
         # subscribers besides the controller that the lockstep plant waits for (the recorder)
         self.observers = (1 if self.record else 0) if observers is None else int(observers)
         stamp = time.strftime('%Y%m%d-%H%M%S')
@@ -107,7 +114,8 @@ class Launch:
                 if value is not None:
                     cmd += ['-p', f'{name}:={float(value)!r}' if name == 'duration' else f'{name}:={value}']
         if node == 'vsa_recorder':
-            cmd += ['-p', f'output:={_yaml_str(str(self.record))}', '-p', f'scenario:={_yaml_str(self.params.stem)}',
+            cmd += ['-p', f'output:={_yaml_str(str(self.record))}', '-p', f'bag:={_yaml_str(str(self.bag))}',
+                    '-p', f'scenario:={_yaml_str(self.params.stem)}',
                     '-p', f'params_file:={_yaml_str(str(self.params))}']
         return cmd
 
@@ -179,19 +187,30 @@ class Launch:
 
     def stop(self) -> dict[str, int | None]:
         """SIGINT every running node, wait up to stop_timeout, SIGKILL the rest; exit codes
-        (None = had to be killed)."""
-        self.signal_all(signal.SIGINT)
+        (None = had to be killed). The loop's nodes first, the recorder once they have exited
+        (it reads and acknowledges their last samples while they shut down)."""
         end = time.monotonic() + self.stop_timeout
         codes: dict[str, int | None] = {}
-        for node, p in self.procs.items():
+        loop = [n for n in self.procs if n != 'vsa_recorder']
+        for group in (loop, [n for n in self.procs if n not in loop]):
+            codes.update(self._stop_nodes(group, end))
+        for log in self._logs.values():
+            log.close()
+        return {n: codes[n] for n in self.procs}
+
+    def _stop_nodes(self, nodes: list[str], end: float) -> dict[str, int | None]:
+        for node in nodes:
+            if self.procs[node].poll() is None:
+                self.procs[node].send_signal(signal.SIGINT)
+        codes: dict[str, int | None] = {}
+        for node in nodes:
+            p = self.procs[node]
             try:
                 codes[node] = p.wait(timeout=max(0.1, end - time.monotonic()))
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
                 codes[node] = None
-        for log in self._logs.values():
-            log.close()
         return codes
 
     def __enter__(self) -> Launch:
@@ -242,7 +261,8 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
     if bad:
         why += '; failed: ' + ', '.join(f'{n} ({"killed" if c is None else c})' for n, c in bad.items())
     recording = launch.record if launch.record and launch.record.exists() else None
-    return LaunchResult(rc, codes, launch.log_dir, recording, time.monotonic() - t0, why)
+    bag = launch.bag if launch.bag and (launch.bag / 'metadata.yaml').exists() else None
+    return LaunchResult(rc, codes, launch.log_dir, recording, time.monotonic() - t0, why, bag)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -252,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--mode', choices=MODES, help="plant loop (default: the params file's)")
     ap.add_argument('--duration', type=float, help='simulated seconds, then stop (default: run until Ctrl-C)')
     ap.add_argument('--gui', action='store_true', help='show the PyBullet GUI')
-    ap.add_argument('--record', type=Path, metavar='PATH', help='record the run to PATH (.npz and .csv)')
+    ap.add_argument('--record', type=Path, metavar='PATH', help='record the run: the bag PATH_bag/ (rosbag2, MCAP) '
+                    'and the per-step table PATH (.npz and .csv) derived from it')
     ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for the nodes (default: inherited)')
     ap.add_argument('--output-dir', type=Path, help='where the node logs go (default: beside the recording, '
                     'else ./vsa_runs/<params>_<time>)')
@@ -266,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f'vsa_launch: logs in {res.log_dir}')
     if a.record:
         print(f'vsa_launch: recording {res.recording or "NOT written (see the vsa_recorder log)"}')
+        print(f'vsa_launch: bag {res.bag or "NOT written (see the vsa_recorder log)"}')
     return res.returncode if res.recording or not a.record or res.returncode else 1
 
 

@@ -1,35 +1,39 @@
-"""Recorder node: one :class:`~vsa_tools.recording.Recording` row per control step of a ROS run.
+"""Recorder node: every topic of the loop into a rosbag2 bag (MCAP), then the per-step table.
 
-Rows are keyed by stamp. The controller's ``/vsa_controller/state`` (the stamp of the joint
-state it answered) gives what the controller measured, used and commanded (q, q', f_n,
-tau, e_p, e_f, s, delta_r, beta_hat as used in the step, flags; docs/topics.md), and
-``/vsa_plant_sim/ground_truth`` (same stamp) the truth_* series, so a row holds the same
-values as the fast runner's row k. ``/joint_states``, ``/effort_controller/commands`` and
-``/vsa_controller/errors`` are counted (``meta``): joint states the controller never
-answered, commands received, commands that differ from the state's tau. Reliable QoS,
-deep queues; SIGINT/SIGTERM stop spinning only after the queues are drained, then the
-recording is written (``output`` parameter, .npz + .csv).
+Subscribes, before their publishers exist, the loop's topics (:data:`vsa_tools.bag.LOOP_TOPICS`,
+names relative to the recorder's namespace, like the loop's; ``topics`` parameter adds more,
+their types taken from the graph once a publisher appears) and, as they appear in the graph,
+every other topic the loop's nodes publish in that namespace. Messages are taken raw (the CDR
+bytes as they came over DDS) and written unchanged with their receive time: nothing is
+deserialized while the loop runs. Reliable, keep-all readers: a reader never drops a sample
+it got. SIGINT/SIGTERM stop spinning only after the queues are drained; then the bag is
+closed and :func:`vsa_tools.bag.recording_from_bag` derives the per-step table from it
+(``output`` parameter, .npz + .csv).
+
+Parameters: ``output`` (the table, '' for none), ``bag`` (the bag directory; default
+``<output stem>_bag`` beside it, a temporary directory without either; an existing bag there
+is replaced), ``scenario`` and ``params_file`` (stored in the bag's metadata), ``topics``.
 """
 from __future__ import annotations
 
-import re
+import importlib
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.node import Node, NodeNameNonExistentError
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from vsa_shared.signals import StopFlag
 
-from .recording import Recording, RecordingBuilder
+from .bag import LOOP_NODES, LOOP_TOPICS, BagWriter, bag_path, qos_of, recording_from_bag
+from .recording import Recording
 
 NODE_NAME = 'vsa_recorder'
 READY = 'vsa_recorder ready'
@@ -37,135 +41,178 @@ HEARS_PLANT = 'vsa_recorder hears the plant'
 """Logged once the plant's joint_states and ground_truth writers are matched (the launcher
 starts the controller, and with it the loop, only then: DDS discovery packets lost in the
 burst of a running loop can delay a match by seconds)."""
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
-TRUTH = ('r_f', 'r_p', 'f_n', 'f_t', 'phi')
-#: Recording series taken from the controller's state topic: (series, state-name prefix).
-FROM_STATE = ('q', 'qd', 'f_n', 'tau', 'e_p', 'e_f', 's', 'delta_r', 'beta_hat')
-FLAGS = ('saturated', 'contact_lost', 'wrench_stale')
+QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+"""Every reader: reliable, and keep-all on the reader's side, so what reached the recorder
+stays queued until it is written, however long the process was descheduled."""
+DEFAULT_OFFERED = qos_of('keep_last', 100, 'reliable', 'volatile')
+"""Offered QoS stored for a topic whose publisher was not known when it was subscribed (the
+loop's writers: reliable, depth 100)."""
+DISCOVERY_PERIOD = 0.25
+"""[s] between graph scans for the loop's topics."""
 DRAIN_IDLE = 0.3
 """Seconds without a message after which the queues count as drained at shutdown."""
 DRAIN_MAX = 5.0
+IGNORED = ('/rosout', '/parameter_events')
 
 
-def _key(msg: Any) -> tuple[int, int]:
-    return int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+def message_class(msgtype: str) -> type:
+    """The Python class of a ROS 2 type name ('pkg/msg/Name' or 'pkg/Name'); ValueError if absent."""
+    parts = msgtype.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3:
+        raise ValueError(f'msgtype: {msgtype!r} is not pkg/msg/Name')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
+    except (ImportError, AttributeError):
+        raise ValueError(f'msgtype: {msgtype!r} is not importable here') from None
 
 
-def _columns(names: list[str], prefix: str) -> list[int]:
-    """Indices of 'prefix0', 'prefix1', ... (in index order) in ``names``."""
-    pat = re.compile(re.escape(prefix) + r'(\d+)$')
-    found = sorted((int(m.group(1)), i) for i, n in enumerate(names) if (m := pat.match(n)))
-    return [i for _, i in found]
+def _stamp(data: bytes) -> tuple[int, int]:
+    """header.stamp (sec, nanosec) of a CDR message that starts with a std_msgs/Header (after the
+    4-byte encapsulation header; little-endian)."""
+    return int.from_bytes(data[4:8], 'little', signed=True), int.from_bytes(data[8:12], 'little')
 
 
 class RecorderNode(Node):
-    """Collects the topics of a run; :meth:`recording` builds the Recording."""
+    """Records the loop's topics into a bag; :meth:`recording` closes it and builds the table."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self.output = self.declare_parameter('output', '').value
         self.scenario = self.declare_parameter('scenario', '').value
         self.params_file = self.declare_parameter('params_file', '').value
-        self._state: dict[tuple[int, int], np.ndarray] = {}
-        self._truth: dict[tuple[int, int], np.ndarray] = {}
-        self._joint_stamps: set[tuple[int, int]] = set()
-        self._state_names: list[str] | None = None
-        self._truth_idx: list[int] | None = None
-        self._commands: list[np.ndarray] = []
-        self.errors_received = 0
+        bag = self.declare_parameter('bag', '').value
+        extra = self.declare_parameter('topics', ['']).value
+        if bag:
+            self.bag_path = Path(bag)
+        elif self.output:
+            self.bag_path = bag_path(self.output)
+        else:
+            self.bag_path = Path(tempfile.mkdtemp(prefix='vsa_bag_')) / 'bag'
+        if (self.bag_path / 'metadata.yaml').exists() or any(self.bag_path.glob('*.mcap')):
+            shutil.rmtree(self.bag_path)   # a previous run's bag at the same place
+        self.namespace = self.get_namespace()
+        self.bag = BagWriter(self.bag_path, {'scenario': self.scenario, 'params_file': self.params_file,
+                                             'namespace': self.namespace, 'recorder': NODE_NAME})
         self.last_message = time.monotonic()
-        topics = (('/joint_states', JointState, self._on_joint_state),
-                  ('/effort_controller/commands', Float64MultiArray, self._on_command),
-                  ('/vsa_controller/errors', JointState, self._on_errors),
-                  ('/vsa_controller/state', JointState, self._on_state),
-                  ('/vsa_plant_sim/ground_truth', JointState, self._on_truth))
-        self._subs = {topic: self.create_subscription(kind, topic, cb, QOS) for topic, kind, cb in topics}
+        self.state_stamps: set[tuple[int, int]] = set()
+        """Stamps of the controller states received so far (a live progress view)."""
+        self._subs: dict[str, Any] = {}
+        self._wanted = {self.resolve_topic_name(n): t for n, t in LOOP_TOPICS}
+        self._wanted.update({self.resolve_topic_name(n): '' for n in extra if n and
+                             self.resolve_topic_name(n) not in self._wanted})
+        self._state_topic = self.resolve_topic_name('vsa_controller/state')
+        self._plant_topics = [self.resolve_topic_name(n) for n in ('joint_states', 'vsa_plant_sim/ground_truth')]
+        self._discover()
+        self._discovery = self.create_timer(DISCOVERY_PERIOD, self._discover)
         self._plant_timer = self.create_timer(0.02, self._check_plant)
-        self.get_logger().info(f'{READY}: recording to {self.output or "(memory)"}')
+        self.get_logger().info(f'{READY}: recording {len(self._subs)} topics to {self.bag_path}'
+                               + (f' and {self.output}' if self.output else ''))
+
+    # --- topics ---------------------------------------------------------------------
+    def _graph_types(self) -> dict[str, str]:
+        types = {name: kinds[0] for name, kinds in self.get_topic_names_and_types() if len(kinds) == 1}
+        for node in LOOP_NODES:
+            try:
+                published = self.get_publisher_names_and_types_by_node(node, self.namespace)
+            except NodeNameNonExistentError:   # not (yet) in the graph
+                continue
+            for name, kinds in published:
+                if len(kinds) == 1 and name not in IGNORED and not name.endswith('/_action/status'):
+                    self._wanted.setdefault(name, kinds[0])
+        return types
+
+    def _discover(self) -> None:
+        types = self._graph_types()
+        for topic, msgtype in self._wanted.items():
+            if topic in self._subs:
+                continue
+            graph_type = types.get(topic, '')
+            if msgtype and graph_type and graph_type != msgtype:
+                self.get_logger().error(f'{topic} has type {graph_type} in the graph, expected {msgtype}: '
+                                        'not recorded', throttle_duration_sec=5.0)
+                continue
+            if msgtype or graph_type:
+                self._subscribe(topic, msgtype or graph_type)
+
+    def _offered(self, topic: str) -> list:
+        infos = self.get_publishers_info_by_topic(topic)
+        if not infos:
+            return [DEFAULT_OFFERED]
+        out = []
+        for info in infos:
+            q = info.qos_profile
+            history = 'keep_all' if q.history == HistoryPolicy.KEEP_ALL else 'keep_last'
+            reliability = 'best_effort' if q.reliability == ReliabilityPolicy.BEST_EFFORT else 'reliable'
+            durability = 'transient_local' if q.durability == DurabilityPolicy.TRANSIENT_LOCAL else 'volatile'
+            out.append(qos_of(history, max(1, int(q.depth)), reliability, durability))
+        return out
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        try:
+            cls = message_class(msgtype)
+            self.bag.add(topic, msgtype, self._offered(topic))
+        except ValueError as err:
+            self.get_logger().error(f'{topic} not recorded: {err}')
+            self._subs[topic] = None
+            return
+        on_state = topic == self._state_topic
+
+        def callback(data: bytes) -> None:
+            self.last_message = time.monotonic()
+            self.bag.write(topic, time.time_ns(), data)
+            if on_state:
+                self.state_stamps.add(_stamp(data))
+        self._subs[topic] = self.create_subscription(cls, topic, callback, QOS, raw=True)
 
     def _check_plant(self) -> None:
         # matched on OUR readers' side (a graph query only says the writer is known; samples
         # reach a reader only once it has matched the writer itself)
-        if all(self._subs[t].get_publisher_count() for t in ('/joint_states', '/vsa_plant_sim/ground_truth')):
+        subs = [self._subs.get(t) for t in self._plant_topics]
+        if all(s is not None and s.get_publisher_count() for s in subs):
             self._plant_timer.cancel()
             self.get_logger().info(HEARS_PLANT)
 
-    def _touch(self) -> None:
-        self.last_message = time.monotonic()
-
-    def _on_joint_state(self, msg: JointState) -> None:
-        self._touch()
-        self._joint_stamps.add(_key(msg))
-
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        self._touch()
-        self._commands.append(np.asarray(msg.data, dtype=float))
-
-    def _on_errors(self, _msg: JointState) -> None:
-        self._touch()
-        self.errors_received += 1
-
-    def _on_state(self, msg: JointState) -> None:
-        self._touch()
-        if self._state_names is None:
-            self._state_names = list(msg.name)
-        elif list(msg.name) != self._state_names:
-            self.get_logger().error(f'state layout changed to {list(msg.name)}; message dropped')
-            return
-        self._state[_key(msg)] = np.asarray(msg.position, dtype=float)
-
-    def _on_truth(self, msg: JointState) -> None:
-        self._touch()
-        names = list(msg.name)
-        if self._truth_idx is None:
-            missing = [n for n in TRUTH if n not in names]
-            if missing:
-                self.get_logger().error(f'ground truth lacks {missing} (has {names}); message dropped')
-                return
-            self._truth_idx = [names.index(n) for n in TRUTH]
-        self._truth[_key(msg)] = np.asarray(msg.position, dtype=float)[self._truth_idx]
-
     @property
     def rows(self) -> int:
-        """Rows so far (controller states)."""
-        return len(self._state)
+        """Controller states so far (rows of the table)."""
+        return len(self.state_stamps)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return dict(self.bag.counts)
+
+    def close_bag(self) -> Path:
+        """Stop recording and close the bag (idempotent); its path."""
+        if self.bag is not None:
+            for sub in self._subs.values():
+                if sub is not None:
+                    self.destroy_subscription(sub)
+            self._subs = {t: None for t in self._subs}
+            self._discovery.cancel()
+            self.bag.close()
+            self.bag = None
+        return self.bag_path
 
     def recording(self) -> Recording:
-        """One row per controller state, in stamp order; truth_* are NaN where the plant's ground
-        truth for that stamp never came (counted in meta 'rows_without_truth'). ValueError if no row."""
-        names = self._state_names or []
-        stamps = sorted(self._state)
-        if not stamps:
-            raise ValueError(f'recording: no step (state messages 0, ground truth messages {len(self._truth)})')
-        no_truth = np.full(len(TRUTH), np.nan)
-        cols = {s: _columns(names, s) for s in FROM_STATE}
-        flags = {f: names.index(f) for f in FLAGS}
-        taus = np.array([self._state[k][cols['tau']] for k in sorted(self._state)])
-        cmds = self._commands
-        same = min(len(cmds), len(taus))
-        mismatched = int(sum(not np.array_equal(c, t) for c, t in zip(cmds[:same], taus[:same])))
-        b = RecordingBuilder({
-            'scenario': self.scenario, 'mode': 'ros', 'params_file': self.params_file,
-            'state_messages': len(self._state), 'truth_messages': len(self._truth),
-            'joint_states': len(self._joint_stamps), 'commands': len(cmds), 'errors_messages': self.errors_received,
-            'unanswered_joint_states': len(self._joint_stamps - self._state.keys()),
-            'commands_differing_from_state_tau': mismatched,
-            'rows_without_truth': len(self._state.keys() - self._truth.keys())})
-        for k in stamps:
-            v, tr = self._state[k], self._truth.get(k, no_truth)
-            b.append(t=k[0] + 1e-9 * k[1], **{s: v[c] for s, c in cols.items()},
-                     **{f: v[i] for f, i in flags.items()},
-                     **{f'truth_{n}': tr[i] for i, n in enumerate(TRUTH)})
-        rec = b.build()
-        rec.check()
-        return rec
+        """Close the bag and derive the per-step table from it (ValueError if no step)."""
+        return recording_from_bag(self.close_bag(), self.namespace)
 
     def save(self, path: str | Path | None = None) -> Path:
-        """Write the recording to ``path`` (default: the ``output`` parameter)."""
+        """Write the table to ``path`` (default: the ``output`` parameter)."""
         target = path or self.output
         if not target:
             raise ValueError('output: no path to write the recording to')
-        return self.recording().save(target)
+        rec = self.recording()
+        rec.meta.update(scenario=self.scenario, params_file=self.params_file)
+        return rec.save(target)
+
+    def destroy_node(self) -> None:
+        if self.bag is not None:
+            self.close_bag()
+        super().destroy_node()
 
 
 def drain(executor: SingleThreadedExecutor, node: RecorderNode, idle: float = DRAIN_IDLE,
@@ -189,6 +236,9 @@ def main(args: list[str] | None = None) -> int:
             while not stop and rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
             drain(executor, node)
+        counts = node.counts
+        bag = node.close_bag()
+        node.get_logger().info(f'bag {bag}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
         if node.output:
             path = node.save()
             node.get_logger().info(f'{node.rows} steps recorded to {path} (and {path.with_suffix(".csv").name})')
