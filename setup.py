@@ -22,6 +22,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/rviz', glob('rviz/*.rviz')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -37,6 +38,7 @@ setup(
             'vsa_launch = vsa_tools.launch:main',
             'vsa_report = vsa_tools.report:main',
             'vsa_fast_run = vsa_tools.fast_run:main',
+            'vsa_visualizer = vsa_tools.visualizer:main',
         ],
     },
 )

@@ -108,8 +108,9 @@ def test_launcher_arguments_and_ready_markers():
     from vsa_controller.node import READY as CONTROLLER_READY
     from vsa_tools.launch import READY, Launch, params_path
     from vsa_tools.recorder import HEARS_PLANT, READY as RECORDER_READY
+    from vsa_tools.visualizer import READY as VISUALIZER_READY
     assert READY == {'vsa_controller': CONTROLLER_READY, 'vsa_recorder': RECORDER_READY,
-                     'vsa_recorder_plant': HEARS_PLANT}
+                     'vsa_recorder_plant': HEARS_PLANT, 'vsa_visualizer': VISUALIZER_READY}
     assert params_path('paper_case3').name == 'paper_case3.yaml'
     with pytest.raises(ValueError, match='paper_case9'):
         params_path('paper_case9')

@@ -123,3 +123,16 @@ def test_bad_inputs_name_the_field():
         ArmKinematics(urdf, ['joint1'])
     with pytest.raises(ValueError, match='tool_frame'):
         ArmKinematics(urdf, ['joint1', 'joint2'], 'nope')
+
+
+def test_the_readme_figure_markers_follow_the_run(world_steps):
+    from vsa_tools.fast_run import run_scenario
+    from vsa_tools.rviz_figure import markers_of
+    plant = world_steps[0]
+    rec = run_scenario('package://vsa_control/config/paper_case1.yaml', 0.05)
+    by_ns = {m.ns: m for m in markers_of(rec, plant, force_scale=0.01)}
+    arm = kinematics(plant)
+    np.testing.assert_allclose(by_ns['tool_path'].points, [arm.points(q)[-1] for q in rec['q']], rtol=0, atol=1e-15)
+    f_nd = rec['f_n'][-1, 0] - rec['e_f'][-1, 0]
+    assert np.linalg.norm(np.diff(by_ns['f_nd'].points, axis=0)) == pytest.approx(0.01 * abs(f_nd), rel=1e-12)
+    assert len(by_ns['tool_path'].points) == len(rec) == 20

@@ -8,7 +8,8 @@ the recorder hears the plant, the controller, which listens and commands only on
 recorder subscribes to its state: on a loaded machine DDS discovery packets lost in the
 burst of a running loop delay a match by seconds, so every match is made before the loop
 (the lockstep plant itself also waits for the recorder's ground-truth subscription:
-``wait_for_observers``).
+``wait_for_observers``). ``--markers`` adds the visualizer (robot_description and RViz
+markers), started before the controller and waited for like the recorder.
 When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
 after ``stop_timeout``; the recorder last, once the loop's nodes have exited: it keeps reading
 (and acknowledging) while they shut down, and nothing is published after its final drain. ``--record out.npz`` writes
@@ -35,9 +36,9 @@ from vsa_shared.paths import resolve
 from .bag import bag_path
 
 MODULES = {'vsa_recorder': 'vsa_tools.recorder', 'vsa_controller': 'vsa_controller.node',
-           'vsa_plant_sim': 'vsa_plant_sim.node'}
+           'vsa_plant_sim': 'vsa_plant_sim.node', 'vsa_visualizer': 'vsa_tools.visualizer'}
 READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller ready',
-         'vsa_recorder_plant': 'vsa_recorder hears the plant'}
+         'vsa_recorder_plant': 'vsa_recorder hears the plant', 'vsa_visualizer': 'vsa_visualizer ready'}
 """Log lines that say a node listens (the nodes' READY constants; a test keeps them equal)."""
 MODES = ('lockstep', 'realtime')
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +83,8 @@ class Launch:
     def __init__(self, params: str | os.PathLike, mode: str | None = None, duration: float | None = None,
                  record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
                  output_dir: str | os.PathLike | None = None, ready_timeout: float = 60.0,
-                 stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None) -> None:
+                 stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None,
+                 markers: bool = False) -> None:
         if mode is not None and mode not in MODES:
             raise ValueError(f'mode: {mode!r} must be one of {", ".join(MODES)}')
         if duration is not None and not (duration > 0 and duration < float('inf')):
@@ -91,8 +93,11 @@ class Launch:
         self.mode, self.duration, self.gui, self.plant = mode, duration, gui, plant
         self.record = Path(record).resolve().with_suffix('.npz') if record else None
         self.bag = bag_path(self.record) if self.record else None
-        # subscribers besides the controller that the lockstep plant waits for (the recorder)
-        self.observers = (1 if self.record else 0) if observers is None else int(observers)
+        self.markers = markers
+        # subscribers besides the controller that the lockstep plant waits for (the recorder and
+        # the visualizer each read joint_states and ground_truth; both read the controller's state)
+        self.state_observers = int(bool(self.record)) + int(markers)
+        self.observers = self.state_observers if observers is None else int(observers)
         stamp = time.strftime('%Y%m%d-%H%M%S')
         default_dir = (self.record.parent / f'{self.record.stem}_logs' if self.record
                        else Path.cwd() / 'vsa_runs' / f'{self.params.stem}_{stamp}')
@@ -104,8 +109,10 @@ class Launch:
     def command(self, node: str) -> list[str]:
         """The command line of one node."""
         cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self.params)]
-        if node == 'vsa_controller' and self.record:
-            cmd += ['-p', 'wait_for_state_subscribers:=1.0']
+        if node == 'vsa_controller' and self.state_observers:
+            cmd += ['-p', f'wait_for_state_subscribers:={float(self.state_observers)!r}']
+        if node == 'vsa_visualizer':
+            cmd += ['-p', f'params_file:={_yaml_str(str(self.params))}']
         if node == 'vsa_plant_sim':
             if self.observers:
                 cmd += ['-p', f'wait_for_observers:={float(self.observers)!r}']
@@ -162,6 +169,9 @@ class Launch:
             elif self.record:
                 self._spawn('vsa_recorder')
                 self._wait_ready(['vsa_recorder'])
+            if self.markers:
+                self._spawn('vsa_visualizer')
+                self._wait_ready(['vsa_visualizer'])
             self._spawn('vsa_controller')
             self._wait_ready(['vsa_controller'])
             if self.plant:
@@ -191,7 +201,7 @@ class Launch:
         (it reads and acknowledges their last samples while they shut down)."""
         end = time.monotonic() + self.stop_timeout
         codes: dict[str, int | None] = {}
-        loop = [n for n in self.procs if n != 'vsa_recorder']
+        loop = [n for n in self.procs if n in ('vsa_plant_sim', 'vsa_controller')]
         for group in (loop, [n for n in self.procs if n not in loop]):
             codes.update(self._stop_nodes(group, end))
         for log in self._logs.values():
@@ -223,12 +233,13 @@ class Launch:
 
 def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, duration: float | None = None,
         record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
-        output_dir: str | os.PathLike | None = None, timeout: float | None = None) -> LaunchResult:
+        output_dir: str | os.PathLike | None = None, timeout: float | None = None,
+        markers: bool = False) -> LaunchResult:
     """Run one scenario through the nodes until the plant ends (``duration`` sim s), a node
     fails, ``timeout`` wall seconds pass or Ctrl-C; returns what happened (never raises for
     a failed node). ``mode``/``duration``/``gui`` override the plant's params-file values."""
     t0 = time.monotonic()
-    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir)
+    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir, markers=markers)
     interrupted: list[int] = []
     # Ctrl-C and SIGTERM (a supervisor, `timeout`) both stop the nodes: they run in their own
     # sessions and would otherwise outlive the launcher
@@ -274,13 +285,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--gui', action='store_true', help='show the PyBullet GUI')
     ap.add_argument('--record', type=Path, metavar='PATH', help='record the run: the bag PATH_bag/ (rosbag2, MCAP) '
                     'and the per-step table PATH (.npz and .csv) derived from it')
+    ap.add_argument('--markers', action='store_true', help='also start vsa_visualizer: robot_description and '
+                    'RViz markers on vsa_visualizer/markers (frame world)')
     ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for the nodes (default: inherited)')
     ap.add_argument('--output-dir', type=Path, help='where the node logs go (default: beside the recording, '
                     'else ./vsa_runs/<params>_<time>)')
     ap.add_argument('--timeout', type=float, help='give up after this many wall seconds')
     a = ap.parse_args(argv)
     try:
-        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout)
+        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout, a.markers)
     except ValueError as err:
         ap.error(str(err))
     print(f'vsa_launch: {res.message} after {res.wall_time:.1f} s wall; exit codes {res.exit_codes}')

@@ -174,6 +174,11 @@ LABELS = {'surface': 'surface material at phi(t)', 'surface_face': 'surface r_f 
           'f_nd': 'desired f_nd', 'tool_path': 'tool path'}
 
 
+LW_PER_M = 600.0
+"""[pt/m] matplotlib line width per metre of a marker's line width (scale.x), so widths keep
+their proportions."""
+
+
 def render_markers(markers: Sequence[MarkerSpec], path: str | Path, title: str = '',
                    extent: tuple[float, float, float, float] | None = None) -> Path:
     """Draw ``markers`` seen from above (world x right, y up) into the PNG ``path``, with the
@@ -196,12 +201,11 @@ def render_markers(markers: Sequence[MarkerSpec], path: str | Path, title: str =
             ax.add_patch(Polygon(corners, closed=True, color=color, alpha=alpha, label=label, lw=0))
             every.append(corners)
         elif m.kind == 'LINE_STRIP':
-            ax.plot(m.points[:, 0], m.points[:, 1], color=color, alpha=alpha, label=label,
-                    lw=2.5 if m.ns == 'surface_face' else 1.2)
+            ax.plot(m.points[:, 0], m.points[:, 1], color=color, alpha=alpha, label=label, lw=LW_PER_M * m.scale[0])
             every.append(m.points[:, :2])
         elif m.kind == 'LINE_LIST':
             for i in range(0, len(m.points) - 1, 2):
-                ax.plot(m.points[i:i + 2, 0], m.points[i:i + 2, 1], color=color, alpha=alpha, lw=5,
+                ax.plot(m.points[i:i + 2, 0], m.points[i:i + 2, 1], color=color, alpha=alpha, lw=LW_PER_M * m.scale[0],
                         solid_capstyle='round', label=label if i == 0 else None)
             every.append(m.points[:, :2])
         elif m.kind == 'SPHERE_LIST':
