@@ -174,7 +174,7 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
     assert m['namespace'] == ns and m['scenario'] == 'fake' and saved.meta['scenario'] == 'fake'
 
 
-def test_recording_from_bag_counts_a_command_that_differs_from_the_state(tmp_path):
+def test_recording_from_bag_counts_a_command_that_differs_from_the_state(tmp_path, capsys):
 
     from vsa_tools.bag import TYPESTORE, BagWriter, recording_from_bag
     JointState = TYPESTORE.types['sensor_msgs/msg/JointState']
@@ -197,6 +197,11 @@ def test_recording_from_bag_counts_a_command_that_differs_from_the_state(tmp_pat
     bag.close()
     rec = recording_from_bag(tmp_path / 'b')
     assert len(rec) == 3 and rec.meta['commands_differing_from_state_tau'] == 1 and rec.meta['rows_without_truth'] == 0
+    from vsa_tools.bag import main
+    assert main([str(tmp_path / 'b'), '--out', str(tmp_path / 't.npz')]) == 0
+    assert '3 steps' in capsys.readouterr().out and (tmp_path / 't.csv').is_file()
+    with pytest.raises(SystemExit, match='1'):
+        main([str(tmp_path / 'missing')])
     with pytest.raises(ValueError, match='msgtype'):
         BagWriter(tmp_path / 'c').add('/x', 'no_such_msgs/msg/Thing')
 

@@ -21,7 +21,6 @@ docs/topics.md):
 """
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -82,13 +81,13 @@ class BagWriter:
 
     ``add(topic, msgtype, qos)`` once per topic, ``write(topic, t_ns, data)`` with the CDR bytes
     as received (t_ns: receive time [ns], as ``ros2 bag record`` stores), ``close()`` writes
-    metadata.yaml (custom_data: ``meta``, JSON values)."""
+    metadata.yaml (custom_data: ``meta``, text values, which ``ros2 bag info`` shows)."""
 
-    def __init__(self, path: str | Path, meta: Mapping[str, Any] | None = None) -> None:
+    def __init__(self, path: str | Path, meta: Mapping[str, str] | None = None) -> None:
         self.path = Path(path)
         self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=StoragePlugin.MCAP)
         for key, value in (meta or {}).items():
-            self._writer.set_custom_data(key, json.dumps(value))
+            self._writer.set_custom_data(key, str(value))
         self._writer.open()
         self._conns: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
@@ -146,11 +145,10 @@ def read_topics(path: str | Path, topics: Iterable[str]) -> dict[str, list[Any]]
     return out
 
 
-def bag_meta(path: str | Path) -> dict[str, Any]:
-    """The recorder's meta: the bag's metadata.yaml ``custom_data`` (rosbag2 >= Iron), JSON-decoded."""
+def bag_meta(path: str | Path) -> dict[str, str]:
+    """The recorder's meta: the bag's metadata.yaml ``custom_data`` (rosbag2 >= Iron)."""
     doc = yaml.safe_load((Path(path) / 'metadata.yaml').read_text())
-    custom = doc['rosbag2_bagfile_information'].get('custom_data') or {}
-    return {k: json.loads(v) for k, v in custom.items()}
+    return dict(doc['rosbag2_bagfile_information'].get('custom_data') or {})
 
 
 def recording_from_bag(path: str | Path, namespace: str | None = None) -> Recording:
@@ -214,3 +212,27 @@ def recording_from_bag(path: str | Path, namespace: str | None = None) -> Record
     rec = b.build()
     rec.check()
     return rec
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m vsa_tools.bag BAG [--out run.npz] [--namespace /arm1]``: the table of a bag
+    (the recorder's, or one made with ``ros2 bag record -s mcap`` of the loop's topics)."""
+    import argparse
+    ap = argparse.ArgumentParser(prog='python -m vsa_tools.bag', description=main.__doc__.split('\n')[0])
+    ap.add_argument('bag', type=Path, help='rosbag2 directory')
+    ap.add_argument('--out', type=Path, help='write the table here (.npz and .csv)')
+    ap.add_argument('--namespace', help="the loop's namespace (default: the recorder's, else /)")
+    a = ap.parse_args(argv)
+    try:
+        rec = recording_from_bag(a.bag, a.namespace)
+    except (ValueError, FileNotFoundError) as err:
+        ap.exit(1, f'{ap.prog}: {err}\n')
+    counts = ', '.join(f'{k} {v}' for k, v in rec.meta.items() if isinstance(v, int))
+    print(f'{a.bag}: {len(rec)} steps, t = {rec["t"][0]:.4f} .. {rec["t"][-1]:.4f} s; {counts}')
+    if a.out:
+        print(f'table: {rec.save(a.out)}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
