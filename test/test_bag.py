@@ -193,7 +193,8 @@ def test_recording_from_bag_counts_a_command_that_differs_from_the_state(tmp_pat
         v = state_values(k)
         bag.write('/vsa_controller/state', k, msg(k, STATE_NAMES, v))
         bag.write('/vsa_plant_sim/ground_truth', k, msg(k, TRUTH_NAMES, [0.0] * 7))
-        bag.write('/effort_controller/commands_stamped', k, msg(k, ['joint1', 'joint2'], (), v[5:7] if k != 1 else [0, 0]))
+        effort = v[5:7] if k != 1 else [0, 0]
+        bag.write('/effort_controller/commands_stamped', k, msg(k, ['joint1', 'joint2'], (), effort))
     bag.close()
     rec = recording_from_bag(tmp_path / 'b')
     assert len(rec) == 3 and rec.meta['commands_differing_from_state_tau'] == 1 and rec.meta['rows_without_truth'] == 0

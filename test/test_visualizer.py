@@ -45,9 +45,10 @@ def test_visualizer_publishes_description_and_markers_of_what_it_hears(ros_conte
         q, phi, f_n, e_f = [1.1, -1.9], 1.0, -12.0, -2.0
         for k in range(3):
             stamp = (0, 2_500_000 * k)
-            for topic, msg in (('vsa_plant_sim/ground_truth', JointState(name=['r_f', 'phi'], position=[0.0, phi])),
-                               ('vsa_controller/state', JointState(name=['f_n0', 'e_f0'], position=[f_n, e_f])),
-                               ('joint_states', JointState(name=['joint2', 'joint1'], position=[q[1], q[0] + 0.01 * k]))):
+            outgoing = (('vsa_plant_sim/ground_truth', JointState(name=['r_f', 'phi'], position=[0.0, phi])),
+                        ('vsa_controller/state', JointState(name=['f_n0', 'e_f0'], position=[f_n, e_f])),
+                        ('joint_states', JointState(name=['joint2', 'joint1'], position=[q[1], q[0] + 0.01 * k])))
+            for topic, msg in outgoing:
                 msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
                 pubs[topic].publish(msg)
             assert spin_until(lambda s=stamp: viz._drawn_stamp == s)
