@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from core_support import paper_initial_q
 from numpy.testing import assert_allclose
 
-from core_support import paper_initial_q
 from vsa_controller import law
 from vsa_controller.config import build
 from vsa_controller.controller import ControllerState, Measurement

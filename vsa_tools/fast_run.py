@@ -25,9 +25,9 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from vsa_controller.config import STRUCTURAL_DEFAULTS, build
-from vsa_controller.gains import GAIN_NAMES
+from vsa_controller.config import STRUCTURAL_DEFAULTS
 from vsa_controller.controller import Measurement
+from vsa_controller.laws import DEFAULT_LAW, build_law, parameter_names
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
 from vsa_shared.paths import resolve
@@ -118,16 +118,17 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     ``command_delay`` = d > 0: applied from t_k+d to t_k+d+1, zero effort before, as the
     realtime plant applies the answer to state k during period k+1 for d = 1), the
     diagnostics of that step, ``beta_hat`` as used in that step (k_f_hat of Fig. 5), and
-    the plant's ground truth at t_k. progress(k, N) is called every step when given.
+    the plant's ground truth at t_k. progress(k, N) is called every step when given. The
+    controller parameter ``law`` picks the law (vsa_controller.laws; default 'vsa', the paper's).
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
-    core = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
-    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})
-    node_only = sorted(set(params[CONTROLLER]) - core)
+    law_name = str(params[CONTROLLER].get('law', DEFAULT_LAW))
+    law = build_law(law_name, params[CONTROLLER])
+    node_only = sorted(set(params[CONTROLLER]) - parameter_names(law_name))
     ctrl_joints = list(params[CONTROLLER].get('joints', STRUCTURAL_DEFAULTS['joints']))
-    if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
-        raise ValueError(f'sample_time: controller {ctrl.T!r} s differs from the plant control_period '
+    if not np.isclose(cfg.control_period, law.T, rtol=0, atol=1e-12):
+        raise ValueError(f'sample_time: controller {law.T!r} s differs from the plant control_period '
                          f'{cfg.control_period!r} s; lockstep needs them equal')
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f'duration: {duration!r} must be > 0')
@@ -136,20 +137,21 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     steps = int(round(duration / cfg.control_period))
     label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
                      else 'scenario')
-    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration, 'command_delay': command_delay,
-                            'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused,
+    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'law': law_name, 'duration': duration,
+                            'command_delay': command_delay,
+                            'sample_time': law.T, 'params': params, 'plant_params_not_in_world': unused,
                             'controller_params_not_in_core': node_only})
     world = World(cfg)
     try:
         idx = joint_order(world.joint_names, ctrl_joints)
-        state = ctrl.initial_state(gains)
+        state = law.initial_state()
         tau_world = np.zeros(world.n)
         in_flight = [np.zeros(world.n) for _ in range(int(command_delay))]
         for k in range(steps):
             obs = world.observe()
             t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
-            f_n = ctrl.force_from_wrench(q, obs.force, t)
-            res = ctrl.step(gains, state, Measurement(t, q, qd, f_n))
+            f_n = law.force_from_wrench(q, obs.force, t)
+            res = law.step(state, Measurement(t, q, qd, f_n))
             d, tr = res.diagnostics, obs.truth
             rec.append(t=t, q=q, qd=qd, f_n=f_n, tau=res.tau, e_p=d.e_p, e_f=d.e_f, s=d.s,
                        delta_r=d.delta_r, beta_hat=state.beta_hat, saturated=d.saturated,
