@@ -37,6 +37,7 @@ setup(
             'vsa_launch = vsa_tools.launch:main',
             'vsa_report = vsa_tools.report:main',
             'vsa_fast_run = vsa_tools.fast_run:main',
+            'vsa_monte_carlo = vsa_tools.monte_carlo:main',
         ],
     },
 )
