@@ -40,7 +40,7 @@ def simulate(law, duration: float, f_tilde=D_JOINT, r_f0: float = R_FE - 0.001, 
     ones = np.ones(len(model.body_names))
     state = law.initial_state()
     h = law.T / h_per_T
-    for k in range(int(round(duration / law.T))):
+    for k in range(round(duration / law.T)):
         t = k * law.T
         f_n = np.array([K_E * (surface.evaluate(model.tool_pose(q)[0], np.zeros(2), t).r[0] - R_FE)])
         res = law.step(state, Measurement(t, q, qd, f_n))
@@ -106,7 +106,7 @@ def test_impedance_with_a_virtual_spring_settles_at_the_series_spring_equilibriu
     """K_a > 0: e_f = (k_e (r_f0 - r_fe) - f_nd) / (1 + k_e / K_a); r_f = r_f0 + delta exactly."""
     K_a = 2000.0
     law = build_law('impedance', {**STATIC, 'impedance.K_a': [K_a]})
-    q, qd, state, d, f_n = simulate(law, 3.0, f_tilde=np.zeros(2))
+    _, qd, state, d, _ = simulate(law, 3.0, f_tilde=np.zeros(2))
     r_f0 = R_FE - 0.001
     assert np.abs(qd).max() < 1e-9
     expected = (K_E * (r_f0 - R_FE) + 10.0) / (1.0 + K_E / K_a)
@@ -119,7 +119,7 @@ def test_impedance_with_a_virtual_spring_settles_at_the_series_spring_equilibriu
 def test_pure_admittance_tracks_the_force_exactly_despite_the_disturbance():
     """K_a = 0: the admittance integrates e_f, so e_f = 0 at rest whatever f~ is."""
     law = build_law('impedance', STATIC)
-    q, qd, state, d, _ = simulate(law, 3.0)
+    q, qd, _, d, _ = simulate(law, 3.0)
     assert np.abs(qd).max() < 1e-9
     assert_allclose(d.e_f, 0.0, atol=ATOL_F)
     H, JiT = task_matrices(law, q)

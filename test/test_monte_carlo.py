@@ -122,7 +122,7 @@ def test_the_study_writes_one_row_per_scenario_and_law_and_every_artefact(study)
 
 
 def test_every_row_reruns_alone_from_its_seed(study):
-    out, res, _ = study
+    out, _, _ = study
     base = load_params(mc.BASE_PARAMS)
     row = next(r for r in mc.read_csv(out / 'monte_carlo.csv') if r['seed'] == '6' and r['law'] == 'arc')
     again = mc.run_one(mc.Task(6, 'arc', DURATION, base))

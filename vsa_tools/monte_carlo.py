@@ -429,16 +429,17 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
     summ = summarize(rows, laws)
     n_sc = len({r['seed'] for r in rows})
     lines = ['# Monte Carlo study', '',
-             f'{n_sc} seeded scenarios x {len(laws)} laws, made with `{command}`; every number below '
-             'comes from `monte_carlo.csv` beside this file (one row per scenario x law).', '',
+             (f'{n_sc} seeded scenarios x {len(laws)} laws, made with `{command}`; every number below '
+              'comes from `monte_carlo.csv` beside this file (one row per scenario x law).'), '',
              '| factor | range | drawn | unit | plant parameter |', '|---|---|---|---|---|']
     for name, (lo, hi, how, unit, par) in FACTORS.items():
         lines.append(f'| {name} | {lo:g} .. {hi:g} | {how} | {unit} | {par} |')
-    lines += ['', 'Success: after the start-up window, true f_n < 0 at every step, no streak of saturated '
-              f'commands longer than {RUNAWAY} s, no supervisor trip (when the supervisor exists), no numerical '
-              'fault. Medians and 90th percentiles are over every run of the law, failures included.', '',
-              '| law | runs | success | contact kept | runaway | supervisor trip | errors | median rms e_f [N] | '
-              'p90 rms e_f [N] | median max abs e_p [mm] | median TV tau [N m/s] | median wall [s] |',
+    lines += ['', ('Success: after the start-up window, true f_n < 0 at every step, no streak of saturated '
+                   f'commands longer than {RUNAWAY} s, no supervisor trip (when the supervisor exists), no '
+                   'numerical fault. Medians and 90th percentiles are over every run of the law, failures '
+                   'included.'), '',
+              ('| law | runs | success | contact kept | runaway | supervisor trip | errors | median rms e_f [N] | '
+               'p90 rms e_f [N] | median max abs e_p [mm] | median TV tau [N m/s] | median wall [s] |'),
               '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for law in laws:
         if law not in summ:
@@ -463,8 +464,8 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
                                              for v in rates[law]) + ' |' for law in laws if law in summ]
     if nominal:
         ratios = noise_ratios(nominal)
-        lines += ['', f'Nominal plant (the paper\'s), torque total variation without and with {NOISE_CHECK_STD} N '
-                  'force noise:', '', '| law | TV noiseless [N m/s] | TV noisy [N m/s] | ratio |', '|---|---|---|---|']
+        lines += ['', (f'Nominal plant (the paper\'s), torque total variation without and with {NOISE_CHECK_STD} '
+                       'N force noise:'), '', '| law | TV noiseless [N m/s] | TV noisy [N m/s] | ratio |', '|---|---|---|---|']
         for law in laws:
             tv = {round(_num(r['force_std']), 9): _num(r['tv_tau']) for r in nominal if r['law'] == law}
             if tv:
