@@ -245,7 +245,7 @@ def test_inertial_part_of_delta_r_bounds_one_uncertain_body_at_its_extremes(body
     """Only one body uncertain (rho_b = 0.3, the others exact), stiffness and joints exact:
     d = -dH z_1' - dC_r z - dG_r - dF_t with dM = (lambda_b - s_b) M_b. At lambda_b = s_b +- rho_b
     |d| stays inside delta_r and reaches most of it in some state (the |J_q^-T| |M_b| |J_q^-1|
-    triangle inequality is the only slack: 0.69 to 0.9 of it here)."""
+    triangle inequality is the only slack: up to 0.999, 0.88, 0.69 of it here for link1, link2, tool)."""
     rho = np.zeros(3)
     rho[body] = 0.3
     ctrl, gains = in_plane(inertia_scale=[1.0, 1.0, 1.0], inertia_uncertainty=rho.tolist(), K_e_hat=[K_E_TRUE],

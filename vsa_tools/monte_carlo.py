@@ -521,6 +521,10 @@ def main(argv: list[str] | None = None) -> int:
     laws = [s.strip() for s in args.laws.split(',') if s.strip()]
     if args.scenarios < 1:
         ap.error(f'--scenarios {args.scenarios}: must be >= 1')
+    try:
+        check_laws(laws)
+    except ValueError as err:
+        ap.error(f'--laws: {err}')
     command = 'vsa_monte_carlo ' + ' '.join(argv if argv is not None else sys.argv[1:])
     t0 = time.perf_counter()
     with make_client(args.scheduler, args.workers) as client:

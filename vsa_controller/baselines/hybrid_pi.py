@@ -49,7 +49,7 @@ GAIN_TABLE: tuple[GainSpec, ...] = (
     GainSpec('K_p_p', 'K_p,p', 'motion stiffness along the surfaces (computed torque)', '1/s^2', 'spd', 'n-m',
              [1600.0]),
     GainSpec('K_d_p', 'K_d,p', 'motion damping along the surfaces (computed torque)', '1/s', 'spd', 'n-m', [80.0]),
-    GainSpec('integral_limit', '|K_I xi|_max', 'anti-windup clamp on the integral force term', 'N', 'positive', 'm',
+    GainSpec('integral_limit', 'I_max', 'anti-windup clamp on the integral force term', 'N', 'positive', 'm',
              [20.0]),
 )
 
