@@ -13,14 +13,18 @@ modelled contact force:
     T_r = ^H a + ^C_r r' + ^G_r + ^F_t + [f_c ; (^L_r f_n)_p]                            (n,) [N]
 
 the normal rows get the force command f_c, the tangential rows the modelled contact force
-of the measured f_n. In the normal rows (6) then reads, with ^* = * and ^L_r = [I; 0],
+of the measured f_n. In the normal rows (6) then reads, with ^* = * and ^L_r = [I; 0] (and the
+coupling H_fp (r_p'' - a_p) left out),
 
-    H_ff (r_f'' + K_v_f r_f') = f_c - f_n = -(1 + K_P_f) e_f - K_I_f xi,
+    H_ff (r_f'' + K_v_f r_f') = f_c - f_n = -(1 + K_P_f) e_f - K_I_f xi.
 
-so on a static spring f_n = k_e (r_f - r_fe) with a constant task-space disturbance d_f
-the equilibrium is e_f = 0 and K_I_f xi = -d_f (without the integral: e_f = -d_f / (1 + K_P_f)).
-The third-order loop H_ff s^3 + H_ff K_v_f s^2 + (1 + K_P_f) k_e s + K_I_f k_e is stable iff
-K_I_f < K_v_f (1 + K_P_f) (Routh), for every stiffness: the default gains satisfy it.
+At rest on a static spring f_n = k_e (r_f - r_fe) with a constant task-space disturbance F~
+(T_r = F_r + F~) the equilibrium is exact, coupling included: e_f = 0 and
+K_I_f xi = (^H a)_f - F~_f, a_p = (^H_pp)^-1 F~_p (without the integral:
+e_f = ((^H a)_f - F~_f) / (1 + K_P_f)). The third-order loop H_ff s^3 + H_ff K_v_f s^2 +
+(1 + K_P_f) k_e s + K_I_f k_e is stable iff K_I_f < K_v_f (1 + K_P_f) (Routh) for every
+stiffness in continuous time (checked at construction); the sampled loop also needs
+(1 + K_P_f) k_e T^2 / H_ff well below 1, which a stiff surface and a high K_P_f break.
 
 Anti-windup: xi integrates only while the command is not saturated and is clipped to
 |K_I_f xi| <= integral_limit; ``freeze_adaptation`` holds xi (a stale wrench).
