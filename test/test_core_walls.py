@@ -22,7 +22,7 @@ def imported_roots(path: Path) -> set[str]:
 
 
 def modules(package: str, nodes: bool):
-    for p in sorted((ROOT / package).glob('*.py')):
+    for p in sorted((ROOT / package).rglob('*.py')):
         if (p.name.startswith('node') or p.name == '__main__.py') == nodes:
             yield p
 
@@ -40,7 +40,7 @@ def test_plant_world_imports_no_ros_and_not_the_controller(path):
 
 
 def test_importing_the_core_loads_no_ros_or_pybullet():
-    code = ('import sys, vsa_controller.config, vsa_controller.controller; '
+    code = ('import sys, vsa_controller.config, vsa_controller.controller, vsa_controller.laws; '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in '
             f'{sorted(ROS | {"pybullet"})!r}))')
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, check=True)
