@@ -27,6 +27,7 @@ import yaml
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.controller import Measurement
+from vsa_controller.laws import DEFAULT_LAW, build_law, parameter_names
 from vsa_controller.delay import DelayCompensator, check_loop_delay, measured_errors
 from vsa_controller.supervisor import initial_supervisor_state, input_from_step, make_limits, safe_torque
 from vsa_controller.supervisor import supervise as supervise_step
@@ -84,12 +85,16 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     step's own are at t_k + L T) and the delay each period applied as ``cmd_delay``
     (-1: zero effort). supervise: run the safety supervisor (limits from the controller's
     ``supervisor.*`` parameters) and, once it trips, command its safe hold (``tripped``).
+    The controller parameter ``law`` picks the law (vsa_controller.laws; default 'vsa', the
+    paper's); prediction, supervisor and safe hold use the VSA configuration's model.
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
     core = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
-    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})
-    node_only = sorted(set(params[CONTROLLER]) - core)
+    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})   # the VSA configuration
+    law_name = str(params[CONTROLLER].get('law', DEFAULT_LAW))
+    law = build_law(law_name, params[CONTROLLER])
+    node_only = sorted(set(params[CONTROLLER]) - parameter_names(law_name))
     ctrl_joints = list(params[CONTROLLER].get('joints', STRUCTURAL_DEFAULTS['joints']))
     if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
         raise ValueError(f'sample_time: controller {ctrl.T!r} s differs from the plant control_period '
@@ -105,7 +110,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     sup = initial_supervisor_state()
     label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
                      else 'scenario')
-    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration,
+    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'law': law_name, 'duration': duration,
                             'command_delay': command_delay if isinstance(command_delay, int) else arrival.tolist(),
                             'loop_delay': loop_delay, 'supervise': supervise,
                             'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused,
@@ -113,7 +118,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     world = World(cfg)
     try:
         idx = joint_order(world.joint_names, ctrl_joints)
-        state = ctrl.initial_state(gains)
+        state = law.initial_state()
         tau_world = np.zeros(world.n)
         commands: list[np.ndarray] = []                 # tau_k of every step so far
         f_n_prev = qd_prev = w_hat = None
@@ -121,17 +126,18 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
         for k in range(steps):
             obs = world.observe()
             t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
-            f_n = ctrl.force_from_wrench(q, obs.force, t)
+            f_n = law.force_from_wrench(q, obs.force, t)
             meas = Measurement(t, q, qd, f_n)
             if compensator is None:
-                res = ctrl.step(gains, state, meas)
+                res = law.step(state, meas)
                 e_p, e_f = res.diagnostics.e_p, res.diagnostics.e_f
             else:
                 # what the controller knows: its own commands, the last L acting over [t_k, t_k+L),
                 # the one before over [t_k-1, t_k) (zero before the first)
                 sent = [commands[j] if j >= 0 else zero for j in range(k - loop_delay - 1, k)]
                 w_hat = compensator.observe(meas, qd_prev, sent[0] if k else None, f_n_prev, w_hat)
-                res = compensator.step(gains, state, meas, sent[1:], f_n_prev, w_hat)
+                pred = compensator.predict(gains, meas, sent[1:], loop_delay, f_n_prev, None, w_hat)
+                res = law.step(state, pred)
                 e_p, e_f = measured_errors(ctrl, meas)
             d, tr = res.diagnostics, obs.truth
             tau = res.tau
