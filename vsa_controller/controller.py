@@ -235,7 +235,7 @@ class VSAController:
         bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound,
                                   gains.disturbance_bound, gains.mu_max)
         ts: TaskSpaceTerms = task_space(js, geo, qd, bounds)
-        r_f, r_p = ts.r[:m], ts.r[m:]
+        r_p = ts.r[m:]
         r_f_dot, r_p_dot = ts.r_dot[:m], ts.r_dot[m:]
 
         r_pd, r_pd_dot, r_pd_ddot = self.r_pd(t)

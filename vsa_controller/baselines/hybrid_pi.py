@@ -99,8 +99,8 @@ class HybridPILaw(ModelLaw):
         if not (freeze or saturated):
             xi = xi + self.T * fr.e_f
             # |K_I xi| <= limit, componentwise in the (diagonal or full) gain's image
-            I = g.K_I_f @ xi
-            xi = np.linalg.solve(g.K_I_f, np.clip(I, -g.integral_limit, g.integral_limit))
+            integral = g.K_I_f @ xi
+            xi = np.linalg.solve(g.K_I_f, np.clip(integral, -g.integral_limit, g.integral_limit))
         diag = diagnostics(self.ctrl, fr, T_r, tau_raw, saturated, lost)
         return StepResult(tau=tau, state=HybridPIState(xi=xi, beta_hat=state.beta_hat), diagnostics=diag)
 
