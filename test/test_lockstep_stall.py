@@ -1,0 +1,45 @@
+"""A lockstep run whose controller is stopped for 1 s (SIGSTOP) mid-run recovers by itself:
+the plant waits for the answer to its own state (stamped commands never answer a newer
+state), so the run stays equal to the ROS-free fast runner step for step."""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+DURATION = 1.0
+STALL = 1.0
+"""[s] wall: twice the plant's lockstep_timeout, so the plant's wait is long enough to be reported."""
+
+
+def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(tmp_path):
+    from vsa_tools.fast_run import run_scenario
+    from vsa_tools.launch import Launch
+    from vsa_tools.recording import Recording
+    launch = Launch('paper_case1', 'lockstep', DURATION, tmp_path / 'stall.npz', output_dir=tmp_path / 'logs',
+                    stop_timeout=30.0)
+    with launch:
+        ctrl, plant = launch.procs['vsa_controller'], launch.procs['vsa_plant_sim']
+        time.sleep(0.3)
+        assert plant.poll() is None, 'the run ended before the stall'
+        os.kill(ctrl.pid, signal.SIGSTOP)
+        time.sleep(STALL)
+        os.kill(ctrl.pid, signal.SIGCONT)
+        end = time.monotonic() + 120.0
+        while plant.poll() is None and time.monotonic() < end:
+            time.sleep(0.05)
+        assert plant.returncode == 0, launch.log('vsa_plant_sim')[-2000:]
+    plant_log = launch.log('vsa_plant_sim')
+    assert 'waiting for the controller' in plant_log, 'the stall happened inside the loop'
+    assert 'late_commands 0' in plant_log and 'rejected_commands 0' in plant_log
+    rec = Recording.load(tmp_path / 'stall.npz')
+    fast = run_scenario('package://vsa_control/config/paper_case1.yaml', DURATION)
+    assert len(rec) == len(fast) == round(DURATION / 0.0025)
+    np.testing.assert_array_equal(rec['t'], fast['t'])
+    for name in ('q', 'qd', 'f_n', 'tau', 'e_f', 'beta_hat', 'truth_f_n'):
+        np.testing.assert_allclose(rec[name], fast[name], rtol=1e-9, atol=1e-9, err_msg=name)
