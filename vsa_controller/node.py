@@ -210,8 +210,17 @@ class VSAControllerNode(Node):
         self.create_timer(1.0, self._publish_status, clock=steady)
         self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
                                              autostart=False)
+        self._warm_up()
         self._gate = self.create_timer(0.02, self._listen, clock=steady)
         self._listen()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's cache) the fast path and build the predictor now, so
+        that the first control step costs what every other does: in realtime a first step of
+        seconds would leave the arm uncommanded."""
+        self._ctrl.warm_up()
+        if self.loop_delay:
+            self._comp = DelayCompensator(self._ctrl)
 
     def _listen(self) -> None:
         """Create the command publisher and the subscriptions (once ``wait_for_state_subscribers`` hear us)."""
