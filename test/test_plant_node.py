@@ -120,6 +120,22 @@ def test_realtime_applies_the_newest_stamped_command_with_its_delay(context, pee
         assert np.isnan(next(m for m in peer.truth if stamp(m) == zero).position[-1])   # no command acted
 
 
+def test_injected_faults_drop_the_wrench_in_the_gap_and_change_the_stiffness(context, peer):
+    """fault.wrench_gap: no wrench for states in [start, start + length); fault.stiffness_jump:
+    the true k_e changes at its time (the contact force jumps with it)."""
+    gap = [4 * T, 3 * T]
+    with running_plant(context, lockstep_timeout=LONG, **{'fault.wrench_gap': gap,
+                                                          'fault.stiffness_jump': [8 * T, 20000.0]}) as plant:
+        peer.answer = lambda msg: [0.0, 0.0]
+        assert peer.spin_until(lambda: len(peer.states) >= 12)
+        peer.spin_for(0.1)
+        wrench_t = {round(stamp(m) / T) for m in peer.wrench}
+        assert {4, 5, 6}.isdisjoint(wrench_t) and {0, 1, 2, 3, 7, 8, 9} <= wrench_t
+        assert plant.world.config.surface.k_e == 20000.0
+        f_n = {round(stamp(m) / T): m.position[2] for m in peer.truth}
+        assert abs(f_n[10]) > 2.0 * abs(f_n[7])
+
+
 def test_reset_returns_the_initial_state(context, peer):
     with running_plant(context, lockstep_timeout=LONG) as plant:
         assert peer.spin_until(lambda: len(peer.states) == 1)

@@ -121,6 +121,8 @@ class PlantNode(Node):
         self.start_timeout, self.duration = float(values['start_timeout']), float(values['duration'])
         self.observers = float(values['wait_for_observers'])
         self.command_input = values['command_input']
+        self._wrench_gap = tuple(float(v) for v in values['fault.wrench_gap'])
+        self._stiffness_jump = tuple(float(v) for v in values['fault.stiffness_jump'])
         self._clock_every = int(values['clock_decimation'])
         self.T = self.world.control_period
         self._T_ns = round(self.T * 1e9)
@@ -338,6 +340,10 @@ class PlantNode(Node):
     def _advance(self) -> None:
         """One control period with the latched command, then (lockstep) the next state or the end."""
         self._awaiting = False
+        t_jump, k_jump = self._stiffness_jump
+        if k_jump > 0 and self.world.t <= t_jump < self.world.t + self.T:
+            self.world.set_surface_stiffness(k_jump)
+            self.get_logger().warning(f'fault injected: surface stiffness is now {k_jump:g} N/m')
         info = self.world.step(self._cmd)
         self.counters['steps'] += 1
         self.counters['saturated_steps'] += int(np.any(info.saturated))
@@ -360,7 +366,9 @@ class PlantNode(Node):
         f, tq = w.wrench.force, w.wrench.torque
         f.x, f.y, f.z = float(obs.force[0]), float(obs.force[1]), float(obs.force[2])
         tq.x, tq.y, tq.z = float(obs.torque[0]), float(obs.torque[1]), float(obs.torque[2])
-        self._pub_wrench.publish(w)
+        gap_start, gap_length = self._wrench_gap
+        if not gap_start <= obs.t < gap_start + gap_length:   # (fault injection: no wrench in the gap)
+            self._pub_wrench.publish(w)
         gt = m['truth']
         gt.header.stamp = stamp
         gt.position = obs.truth.values() + [float(self._cmd_delay) if self.world.t > 0.0 else math.nan]

@@ -8,6 +8,7 @@ take a double or a double array (one value for every joint, or one per joint), s
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,6 +87,10 @@ NODE_PARAMS: tuple[PlantParam, ...] = (
                "stamped with the state it answers), 'array' (effort_controller/commands, Float64MultiArray, "
                "unstamped), or 'auto' (both; once a stamped command came, unstamped ones are ignored)"),
     PlantParam('clock_decimation', 1.0, 'publish /clock every this many periods (integer >= 1)', dynamic=True),
+    PlantParam('fault.wrench_gap', [0.0, 0.0], 'fault injection: [start, length] sim s during which no wrench is '
+               'published (length 0 = off)', dynamic=True),
+    PlantParam('fault.stiffness_jump', [0.0, 0.0], 'fault injection: [time, k_e]: at this sim time the surface '
+               'stiffness becomes k_e N/m (k_e 0 = off)', dynamic=True),
     PlantParam('start_timeout', 30.0, 'wall seconds >= 0 to wait for the loop peers before '
                'the first step (lockstep and realtime)', dynamic=True),
     PlantParam('duration', 0.0, 'sim seconds >= 0 to run, then exit 0 (0 = forever)', dynamic=True),
@@ -105,6 +110,12 @@ def check_node_value(name: str, value: Any) -> None:
     if name == 'command_input':
         if value not in COMMAND_INPUTS:
             raise ValueError(f'command_input must be one of {COMMAND_INPUTS}, got {value!r}')
+        return
+    if name.startswith('fault.'):
+        v = list(value) if isinstance(value, (list, tuple)) else None
+        if v is None or len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not
+                                           math.isfinite(x) or x < 0 for x in v):
+            raise ValueError(f'{name} must be two finite numbers >= 0, got {value!r}')
         return
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f'{name} must be a number, got {value!r}')

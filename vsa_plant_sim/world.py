@@ -26,6 +26,7 @@ physics step, so right after a reset (no step yet) it reads zero.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from dataclasses import dataclass
@@ -286,6 +287,12 @@ class World:
             self._steps += 1
         self.surface.move_to(self.t)
         return StepInfo(tau_applied=applied, saturated=np.abs(tau) > self.effort_limits)
+
+    def set_surface_stiffness(self, k_e: float) -> None:
+        """Change the true surface stiffness k_e [N/m] from now on (fault injection: a
+        stiffness jump the controller is not told of)."""
+        surface = dataclasses.replace(self.config.surface, k_e=float(k_e))
+        self.config = dataclasses.replace(self.config, surface=surface)
 
     def _analytic(self, x: np.ndarray, xd: np.ndarray, t: float):
         s = self.config.surface
