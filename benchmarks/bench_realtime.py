@@ -10,7 +10,14 @@ stale periods, states the controller dropped, supervisor trips, and the CPU shar
 of each node, beside a bare rclpy round trip between two processes measured in the same
 run. Then the distribution over the runs. No asserts: the machines are shared and noisy.
 
+``--fault`` injects one fault into every run, FAULT_AT seconds into it: ``plant_stop`` (the
+plant process stopped for 0.5 s), ``wrench_gap`` (no wrench for 0.2 s), ``stiffness_jump``
+(the surface becomes 4x stiffer, unannounced), ``starve`` (the controller gets the CPU only
+2 ms in every 10 ms for 1 s). A run then counts as safe when it held or the supervisor
+tripped, and no command exceeded the effort limits.
+
     .venv/bin/python benchmarks/bench_realtime.py --runs 20 --duration 20 [--echo] [--rate 1000]
+    .venv/bin/python benchmarks/bench_realtime.py --runs 3 --duration 6 --fault plant_stop
 """
 from __future__ import annotations
 
@@ -36,6 +43,12 @@ from vsa_tools.recording import Recording  # noqa: E402
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 STARTUP = 0.05
 """[s] of sim time excluded from the contact check (the first samples of the approach)."""
+FAULTS = ('none', 'plant_stop', 'wrench_gap', 'stiffness_jump', 'starve')
+FAULT_AT = 2.0
+"""[s] into the run (sim time for the plant's own faults, wall time after the loop started
+for the process faults: realtime keeps the two together)."""
+EFFORT_LIMITS = np.array([100.0, 60.0])
+"""[N m] the URDF's."""
 
 
 def cpu_seconds(pid: int) -> float | None:
@@ -131,19 +144,45 @@ def round_trip(count: int = 400) -> np.ndarray:
 
 
 # --- one run ---------------------------------------------------------------------------
-def variant(params: Path, rate: int, out: Path) -> Path:
+def variant(params: Path, rate: int, fault: str, out: Path) -> Path:
     """The params file for the given control rate (400 Hz: as shipped; 1000 Hz: T = 1 ms,
-    2 physics steps of 0.5 ms) written to ``out``."""
-    if rate == 400:
+    2 physics steps of 0.5 ms) and plant-side fault, written to ``out``."""
+    if rate == 400 and fault not in ('wrench_gap', 'stiffness_jump'):
         return params
     doc = yaml.safe_load(params.read_text())
-    T = 1.0 / rate
-    doc['vsa_plant_sim']['ros__parameters']['control_period'] = T
-    doc['vsa_plant_sim']['ros__parameters']['physics_steps_per_control'] = max(1, round(T / 0.0005))
-    doc['vsa_controller']['ros__parameters']['sample_time'] = T
-    path = out / f'{params.stem}_{rate}hz.yaml'
+    plant = doc['vsa_plant_sim']['ros__parameters']
+    if rate != 400:
+        T = 1.0 / rate
+        plant['control_period'] = T
+        plant['physics_steps_per_control'] = max(1, round(T / 0.0005))
+        doc['vsa_controller']['ros__parameters']['sample_time'] = T
+    if fault == 'wrench_gap':
+        plant['fault.wrench_gap'] = [FAULT_AT, 0.2]
+    if fault == 'stiffness_jump':
+        plant['fault.stiffness_jump'] = [FAULT_AT, 4.0 * float(plant['surface']['k_e'])]
+    path = out / f'{params.stem}_{rate}hz_{fault}.yaml'
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+def inject(fault: str, procs: dict, started: float) -> None:
+    """The process faults, once FAULT_AT wall seconds after the loop started (call it often)."""
+    if fault not in ('plant_stop', 'starve') or time.monotonic() - started < FAULT_AT:
+        return
+    import signal
+    if fault == 'plant_stop':
+        pid = procs['vsa_plant_sim'].pid
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(0.5)
+        os.kill(pid, signal.SIGCONT)
+        return
+    pid = procs['vsa_controller'].pid
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(0.008)
+        os.kill(pid, signal.SIGCONT)
+        time.sleep(0.002)
 
 
 def summary_value(log: str, key: str) -> float:
@@ -151,7 +190,7 @@ def summary_value(log: str, key: str) -> float:
     return float(m[-1]) if m else float('nan')
 
 
-def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int) -> dict:
+def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int, fault: str = 'none') -> dict:
     rec_path = out / 'rec.npz'
     launch = Launch(params, 'realtime', duration, rec_path, domain_id=domain_id, output_dir=out,
                     ready_timeout=90.0, stop_timeout=20.0)
@@ -167,8 +206,12 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
     last, t_last = dict(first), dict.fromkeys(pids, t_first)
     plant = launch.procs['vsa_plant_sim']
     end = time.monotonic() + 10 * duration + 60
+    pending = fault
     while plant.poll() is None and time.monotonic() < end:
         time.sleep(0.2)
+        if pending != 'none' and time.monotonic() - t_first >= FAULT_AT:
+            inject(pending, launch.procs, t_first)
+            pending = 'none'
         for n, pid in pids.items():
             c = cpu_seconds(pid)
             if c is not None and launch.procs[n].poll() is None:
@@ -197,7 +240,8 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
     for key in ('late_ticks', 'overruns', 'stale_steps', 'steps'):
         row[f'plant_{key}'] = summary_value(plant_log, key)
     row['dropped'] = summary_value(ctrl_log, 'dropped_states')
-    row['trips'] = len(re.findall(r'SAFE MODE', ctrl_log))
+    row['trips'] = len(re.findall(r'SAFE MODE at', ctrl_log))
+    row['within_limits'] = bool(np.all(np.abs(rec['tau']) <= EFFORT_LIMITS))
     m = re.search(r'answer \(arrival to commands out\): median ([\d.]+) ms, p99 ([\d.]+) ms', ctrl_log)
     row['answer_ms'] = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
     return row
@@ -211,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--rate', type=int, default=400, choices=(400, 1000), help='control rate [Hz]')
     ap.add_argument('--echo', action='store_true', help='a ~/errors subscriber printing every message beside each run')
     ap.add_argument('--keep', type=Path, help='keep the runs (logs, recordings) here')
+    ap.add_argument('--fault', choices=FAULTS, default='none', help='inject this fault into every run')
     ap.add_argument('--serve-echo', type=int, help=argparse.SUPPRESS)
     ap.add_argument('--print-errors', help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -222,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix='vsa_bench_rt_'))
     base.mkdir(parents=True, exist_ok=True)
-    params = variant(a.params.resolve(), a.rate, base)
+    params = variant(a.params.resolve(), a.rate, a.fault, base)
     domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
     rt = round_trip()
     print(f'bare rclpy round trip between two processes: median {1e3 * np.median(rt):.3f} ms, '
@@ -235,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f'lockstep reference (ROS-free, equal to lockstep step for step): rms e_f {ref_rms:.4f} N, '
           f'max |e_p| {1e3 * np.max(np.abs(ref["e_p"])):.3f} mm ({time.perf_counter() - t0:.1f} s)')
     print(f'{a.runs} realtime runs of {a.duration:g} s at {a.rate} Hz{" with a ~/errors echo" if a.echo else ""}, '
-          f'recorder on; params {params.name}')
+          f'recorder on; params {params.name}; fault: {a.fault}')
     head = (f'{"run":>3} {"contact":>7} {"rms e_f":>8} {"x lock":>6} {"max e_p":>8} {"delay med/p99/max":>17} '
             f'{"late":>5} {"ovr":>4} {"stale":>5} {"drop":>5} {"trip":>4} {"answer ms":>11} '
             f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} exit')
@@ -244,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(a.runs):
         out = base / f'run{i:02d}'
         out.mkdir(exist_ok=True)
-        r = one_run(params, a.duration, out, a.echo, domain)
+        r = one_run(params, a.duration, out, a.echo, domain, a.fault)
         rows.append(r)
         if 'error' in r:
             print(f'{i:3d} {r["error"]}: exit codes {r["codes"]}, logs in {out}')
@@ -262,6 +307,9 @@ def main(argv: list[str] | None = None) -> int:
         rms = np.array([r['rms_e_f'] for r in ok])
         print(f'held (contact kept, rms e_f <= 1.5x lockstep, max |e_p| <= 1 mm): {len(held)} of {a.runs}; '
               f'contact kept in {sum(r["contact"] for r in ok)} of {a.runs}')
+        safe = [r for r in ok if (r['contact'] or r['trips']) and r['within_limits']]
+        print(f'safe (held or tripped the supervisor, every command within the limits): {len(safe)} of {a.runs}; '
+              f'tripped in {sum(r["trips"] > 0 for r in ok)}')
         print(f'rms e_f over the runs: median {np.median(rms):.4f} N ({np.median(rms) / ref_rms:.2f}x lockstep), '
               f'max {rms.max():.4f} N ({rms.max() / ref_rms:.2f}x)')
         for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder'):
