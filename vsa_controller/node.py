@@ -45,6 +45,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -611,19 +612,25 @@ def main(args: list[str] | None = None) -> int:
     print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, NODE_NAME, __doc__,
                                  'the README\'s "Parameters" (gains), docs/topics.md and '
                                  '`ros2 param list /vsa_controller`')
+    # SIGINT / SIGTERM, however many and whenever (also during the shutdown below, as under
+    # `ros2 launch` or a repeated Ctrl-C), only set the flag: nothing is raised mid-call
+    with StopFlag(final=True) as stop:
+        return _run(args, stop)
+
+
+def _run(args: list[str] | None, stop: StopFlag) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node, code = None, 0
     try:
-        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
-            node = VSAControllerNode()
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer])
-            while not stop and rclpy.ok():
-                loop.spin_once(0.05)   # (the sensor subscriptions exist once the node listens)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        node = VSAControllerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer])
+        while not stop and rclpy.ok():
+            loop.spin_once(0.05)   # (the sensor subscriptions exist once the node listens)
+    except ExternalShutdownException:
         pass
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError, ParameterException) as err:   # a bad parameter: one line
         print(f'[{NODE_NAME}] cannot start: {err}', file=sys.stderr)
         return 1
     finally:

@@ -66,6 +66,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -438,20 +439,26 @@ def main(args: list[str] | None = None) -> int:
     """Entry point: run the plant until duration, SIGINT or shutdown; 0 on a clean end."""
     print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, 'vsa_plant_sim', __doc__,
                                  'the README\'s plant parameter table and `ros2 param list /vsa_plant_sim`')
+    # SIGINT / SIGTERM, however many and whenever (also during the shutdown below, as under
+    # `ros2 launch` or a repeated Ctrl-C), only set the flag: nothing is raised mid-call
+    with StopFlag(final=True) as stop:
+        return _run(args, stop)
+
+
+def _run(args: list[str] | None, stop: StopFlag) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
-            node = PlantNode()
-            executor = rclpy.executors.SingleThreadedExecutor()
-            executor.add_node(node)
-            loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers)
-            while rclpy.ok() and not node.done and not stop:
-                loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        node = PlantNode()
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers)
+        while rclpy.ok() and not node.done and not stop:
+            loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
+    except ExternalShutdownException:
         pass
-    except ValueError as e:
-        print(f'vsa_plant_sim: {e}', file=sys.stderr)
+    except (ValueError, FileNotFoundError, ParameterException) as e:   # a bad parameter: one line
+        print(f'vsa_plant_sim: cannot start: {e}', file=sys.stderr)
         return 1
     finally:
         if node is not None:

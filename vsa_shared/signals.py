@@ -17,10 +17,13 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 class StopFlag:
     """``with StopFlag() as stop: while not stop: ...``; ``stop.signum`` is the signal seen
-    (None before). The previous handlers come back on exit."""
+    (None before). The previous handlers come back on exit, or, with ``final=True`` (a
+    process's main: it ends right after), the signals stay ignored, so a late one cannot
+    turn a clean end into death by signal."""
 
-    def __init__(self) -> None:
+    def __init__(self, final: bool = False) -> None:
         self.signum: int | None = None
+        self.final = final
         self._previous: dict[int, Any] = {}
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
@@ -35,4 +38,4 @@ class StopFlag:
 
     def __exit__(self, *exc: object) -> None:
         for s, handler in self._previous.items():
-            signal.signal(s, handler)
+            signal.signal(s, signal.SIG_IGN if self.final else handler)
