@@ -42,9 +42,10 @@ it (zero-order hold on the plant's own period boundaries: a command that arrives
 mid-period acts from the next boundary). A stamped command answering the state of t_s
 that acts from t_j has delay d = (t_j - t_s) / T >= 1 periods (lockstep: d = 0); it is applied only while
 d <= max_command_delay, else zero effort (stale, counted). An unstamped command is stale
-command_timeout wall seconds after it arrived. A tick later than half a period is
-counted late; one more than a period late starts a new schedule (sim time then lags wall
-time; counted as an overrun), it is not caught up.
+command_timeout wall seconds after it arrived. A tick more than half a period later
+than one period after the previous is counted late; whole periods lost between two ticks
+are counted as overruns (sim time then lags wall time by them: a late tick is not caught
+up).
 
 A command of the wrong length, with unknown joints or non-finite values is rejected
 (throttled error) and never applied. All names are relative (except /clock and
@@ -159,7 +160,7 @@ class PlantNode(Node):
         self._warned_wait = False
         self._published_ns = -1
         self._published_at = 0.0
-        self._due = 0.0
+        self._last_tick = 0.0                          # realtime: the wall time of the previous tick
         self._started_at = self._now()
         self._msgs = self._messages()
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
@@ -228,7 +229,7 @@ class PlantNode(Node):
             self.get_logger().warning(f'the loop peers (the controller and {self.observers:g} observers) '
                                       f'were not all matched after {self.start_timeout} s; starting {self.mode} anyway')
         if self.mode == 'realtime':
-            self._due = self._now()
+            self._last_tick = 0.0
             self.hot_timers.append(self.create_timer(self.T, self._realtime_tick, clock=self._steady))
             self._realtime_tick()
         else:
@@ -305,15 +306,16 @@ class PlantNode(Node):
         if self.done:
             return
         now = self._now()
-        late = now - self._due
-        if late > self.T:
-            self.counters['overruns'] += 1
-            self._window['overruns'] += 1
-            self._due = now
-        elif late > 0.5 * self.T:
-            self.counters['late_ticks'] += 1
-            self._window['late_ticks'] += 1
-        self._due += self.T
+        if self._last_tick:
+            gap = (now - self._last_tick) / self.T
+            if gap >= 2.0:      # whole periods lost: sim time now lags wall time by them
+                lost = int(gap) - 1
+                self.counters['overruns'] += lost
+                self._window['overruns'] += lost
+            elif gap > 1.5:
+                self.counters['late_ticks'] += 1
+                self._window['late_ticks'] += 1
+        self._last_tick = now
         self._publish_state()
         self._latch()
         self._advance()

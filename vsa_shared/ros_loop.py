@@ -8,7 +8,8 @@ the hot subscriptions and timers (the joint states and wrench of the controller,
 commands and the period timer of the plant), takes their messages directly and calls
 their callbacks, and serves everything else (parameter services, slow timers, the
 sim-time clock) with a non-blocking ``spin_once`` of the ordinary executor every
-``service_period``. The node's callbacks are the same either way: a node spun by a plain
+``service_period``, in the quiet part of a period: never just before a hot timer is due,
+and, while hot messages come, right after one was handled (the next is a period away). The node's callbacks are the same either way: a node spun by a plain
 executor (as the tests do) behaves identically, only more slowly.
 
 The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);
@@ -24,6 +25,11 @@ try:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 except ImportError:  # pragma: no cover - an rclpy without the wait set binding
     _rclpy = None
+
+
+QUIET_BEFORE_TIMER = 0.0015
+"""[s] The executor's turn (which can take a millisecond or more on a loaded machine) is
+only given when the next hot timer is at least this far away, so it never delays a period."""
 
 
 class LeanLoop:
@@ -46,6 +52,8 @@ class LeanLoop:
         self._context = executor.context
         self._wait_set: Any = None
         self._sizes = (-1, -1)
+        self._just_worked = False        # the last turn handled hot messages: the next are a period away
+        self._last_work = 0.0
 
     def _prepare(self) -> Any:
         """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer)."""
@@ -56,12 +64,23 @@ class LeanLoop:
                 else None
         return self._wait_set
 
+    def _room(self) -> float:
+        """Seconds until the next hot timer is due (inf without one)."""
+        room = float('inf')
+        for tmr in self.timers:
+            if not tmr.is_canceled():
+                room = min(room, 1e-9 * tmr.time_until_next_call())
+        return room
+
     def spin_once(self, timeout_sec: float) -> None:
         """Wait at most ``timeout_sec`` for hot work, do it, and give the executor its turn when due."""
         now = time.monotonic()
-        if now >= self._next_service or self._prepare() is None:
+        if self._prepare() is None:
+            self.executor.spin_once(timeout_sec=timeout_sec)
+        elif now >= self._next_service and self._room() >= QUIET_BEFORE_TIMER and \
+                (self._just_worked or now - self._last_work > self.service_period):
             self._next_service = now + self.service_period
-            self.executor.spin_once(timeout_sec=0.0 if self._prepare() is not None else timeout_sec)
+            self.executor.spin_once(timeout_sec=0.0)
         ws = self._prepare()      # (a callback may have added a hot entity)
         if ws is None:
             return
@@ -79,6 +98,9 @@ class LeanLoop:
                     tmr.handle.call_timer()
                     tmr.callback()
         ready = ws.get_ready_entities('subscription')
+        self._just_worked = bool(ready)
+        if ready:
+            self._last_work = time.monotonic()
         for sub in self.subscriptions:
             if sub.handle.pointer in ready:
                 while True:
