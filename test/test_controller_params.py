@@ -9,7 +9,10 @@ import pytest
 import yaml
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS
+from vsa_controller.delay import DELAY_PARAMS
 from vsa_controller.gains import GAIN_NAMES, GAIN_TABLE, Dims, defaults, make_gains
+from vsa_controller.supervisor import PREFIX as SUPERVISOR_PREFIX
+from vsa_controller.supervisor import SUPERVISOR_NAMES
 from vsa_shared.paths import SOURCE_ROOT
 
 CASES = {1: {'switching': 'sat', 'adaptation': 'adaptive'},
@@ -35,7 +38,8 @@ def test_params_file_gain_keys_are_the_gain_table(case):
     _, ctrl = sections(case)
     gains = {k: v for k, v in ctrl.items() if k in GAIN_NAMES}
     assert set(gains) == set(GAIN_NAMES), f'missing {set(GAIN_NAMES) - set(gains)}'
-    unknown = set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - {'use_sim_time'}
+    unknown = (set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - set(DELAY_PARAMS)
+               - {f'{SUPERVISOR_PREFIX}{name}' for name in SUPERVISOR_NAMES} - {'use_sim_time'})
     assert not unknown, f'keys the controller does not declare: {unknown}'
     assert ctrl['use_sim_time'] is True
     make_gains(gains, Dims(2, 1, 1))
@@ -69,6 +73,15 @@ def test_params_file_is_the_papers_case(case):
     assert not {'surface.k_e', 'surface.mu', 'surface.r_fe'} & set(ctrl), 'the unknowns are not the controller\'s'
 
 
+def test_delay_and_supervisor_parameters_do_not_collide_with_the_others():
+    from vsa_controller.node import NODE_PARAMS
+    others = set(GAIN_NAMES) | set(STRUCTURAL_DEFAULTS) | set(NODE_PARAMS)
+    supervisor = {f'{SUPERVISOR_PREFIX}{name}' for name in SUPERVISOR_NAMES}
+    assert not (set(DELAY_PARAMS) | supervisor) & others
+    # a params file may carry them: the accepted set above is exactly these names
+    assert set(DELAY_PARAMS) == {'loop_delay'} and f'{SUPERVISOR_PREFIX}max_e_p' in supervisor
+
+
 def test_plant_section_keys_are_plant_parameters():
     from vsa_plant_sim.params import NODE_PARAMS, WORLD_PARAMS
     known = {p.name for p in WORLD_PARAMS + NODE_PARAMS} | {'joints', 'use_sim_time'}
@@ -80,6 +93,7 @@ def test_plant_section_keys_are_plant_parameters():
 @pytest.mark.ros
 def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_context):
     from rcl_interfaces.msg import ParameterType
+
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)
     try:
@@ -100,6 +114,7 @@ def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_cont
 @pytest.mark.ros
 def test_live_change_is_validated_applied_and_keeps_the_adaptation_state(ros_context):
     from rclpy.parameter import Parameter
+
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)
     try:
@@ -129,6 +144,7 @@ def test_live_change_is_validated_applied_and_keeps_the_adaptation_state(ros_con
 def test_reset_adaptation_service_returns_beta_hat_0(ros_context, spin_until):
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
+
     from vsa_controller.controller import ControllerState
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)

@@ -12,7 +12,12 @@ from core_support import closed_form_dynamics, paper_initial_q, two_link_params
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.controller import Measurement
-from vsa_controller.delay import DELAY_PARAMS, DelayCompensator, check_loop_delay, estimated_pinocchio_model
+from vsa_controller.delay import (
+    DELAY_PARAMS,
+    DelayCompensator,
+    check_loop_delay,
+    estimated_pinocchio_model,
+)
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.task_space import ModelErrorBounds, task_space
 from vsa_tools.fast_run import jittered_delays, load_params, run_scenario

@@ -25,8 +25,9 @@ never push the arm into the surface. Pure numpy, no ROS.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -76,6 +77,8 @@ SUPERVISOR_TABLE: tuple[SupervisorSpec, ...] = (
     SupervisorSpec('hold_damping', 'joint damping of the safe hold', 'N m s/rad', 2.0, 0.0, 1e4),
     SupervisorSpec('backoff_force', 'force of the safe hold along each surface normal, to the free side; 0 = off',
                    'N', 2.0, 0.0, 1e3),
+    SupervisorSpec('backoff_distance', 'the back-off fades linearly to zero as r_f goes from 0 to this distance '
+                   'to the free side (then damping alone brings the arm to rest)', 'm', 0.01, 0.0, 1.0, True),
 )
 SUPERVISOR_NAMES = tuple(spec.name for spec in SUPERVISOR_TABLE)
 _SPECS = {spec.name: spec for spec in SUPERVISOR_TABLE}
@@ -97,6 +100,7 @@ class SupervisorLimits:
     fault_time: float
     hold_damping: float
     backoff_force: float
+    backoff_distance: float
 
 
 def make_limits(values: Mapping[str, Any] | None = None) -> SupervisorLimits:
@@ -105,7 +109,7 @@ def make_limits(values: Mapping[str, Any] | None = None) -> SupervisorLimits:
     out of its range."""
     out = {spec.name: spec.default for spec in SUPERVISOR_TABLE}
     for key, value in (values or {}).items():
-        name = key[len(PREFIX):] if key.startswith(PREFIX) else key
+        name = key.removeprefix(PREFIX)
         spec = _SPECS.get(name)
         if spec is None:
             raise ValueError(f'{PREFIX}{name}: not a supervisor parameter (known: {", ".join(SUPERVISOR_NAMES)})')
@@ -221,7 +225,9 @@ def safe_torque(ctrl: VSAController, q: np.ndarray, qd: np.ndarray, t: float,
 
         tau = clip(^G(q) - hold_damping q') + alpha J(q)^T F_b,   F_b = N (N^T N)^-1 b,
 
-    b = backoff_force per surface, N (d, m) the unit normals at (x(q), t) pointing to the
+    b_i = backoff_force clip(1 - r_f,i / backoff_distance, 0, 1) per surface (r_f of (34)
+    from the known geometry: full force on and in the surface, none once the tool is
+    backoff_distance clear of it), N (d, m) the unit normals at (x(q), t) pointing to the
     free side, so N^T F_b = b >= 0: the back-off pulls the tool away from every surface,
     never into one. alpha in [0, 1] is the largest that keeps tau within the limits (the
     back-off is scaled, not clipped, so its direction is kept). Gravity compensation and
@@ -242,8 +248,10 @@ def safe_torque(ctrl: VSAController, q: np.ndarray, qd: np.ndarray, t: float,
         if limits.backoff_force <= 0:
             return tau_h
         x, J = ctrl.model.kinematics(q, np.zeros(n))[:2]
-        N = ctrl.surface.evaluate(x, np.zeros(ctrl.model.d), float(t)).N
-        F_b = N @ np.linalg.solve(N.T @ N, np.full(N.shape[1], limits.backoff_force))
+        geo = ctrl.surface.evaluate(x, np.zeros(ctrl.model.d), float(t))
+        N = geo.N
+        b = limits.backoff_force * np.clip(1.0 - geo.r[:N.shape[1]] / limits.backoff_distance, 0.0, 1.0)
+        F_b = N @ np.linalg.solve(N.T @ N, b)
         tau_b = J.T @ F_b
         if not np.all(np.isfinite(tau_b)):
             return tau_h
