@@ -1,7 +1,10 @@
 """Command delay (what a realtime loop over DDS has and lockstep has not) against the
 boundary layer's discrete-time margin: with two periods of delay the paper's Delta loses
 contact, the shipped realtime params (config/realtime_case1.yaml, Delta = [0.04, 0.06])
-keep it. ROS-free, through the same core and world as the nodes (vsa_tools.fast_run)."""
+keep it. This is the uncompensated law (loop_delay = 0); compensated by prediction
+(loop_delay = d, vsa_controller.delay) the paper's Delta holds the same delays
+(test/test_delay_compensation.py). ROS-free, through the same core and world as the nodes
+(vsa_tools.fast_run)."""
 import numpy as np
 import pytest
 
