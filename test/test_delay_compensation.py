@@ -265,3 +265,46 @@ def test_recorded_errors_are_at_the_measurement(delay_runs):
     np.testing.assert_allclose(rec['e_f'][:, 0], rec['f_n'][:, 0] - f_nd, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec['e_p'][:, 0], rec['truth_r_p'] - 0.14 * (1 - np.cos(0.5 * np.pi * rec['t'])),
                                rtol=0, atol=1e-6)
+
+
+def test_spatial_arm_in_any_joint_order_against_the_robot_model():
+    """n = 3, m = 2 (the spatial arm of test_core_spatial on a floor and a wall), joints
+    listed out of the URDF's order, in contact with a force trend: the prediction against
+    RK4 (200 steps per period) of (1) written with RobotModel.dynamics at the upper scales
+    s + rho for M and C, the estimate's ^G, and F = N f_n(t) (the same linear trend)."""
+    from test_core_spatial import params
+    p = params('diagonal')
+    p['joints'] = ['elbow', 'yaw', 'shoulder']
+    ctrl, gains = build(p)
+    comp = DelayCompensator(ctrl, substeps=2, disturbance_gain=0.0)
+    model = ctrl.model
+    upper = model.s + model.rho
+    q0 = np.array([-1.2, 0.1, 0.5])                     # elbow, yaw, shoulder
+    qd0 = np.array([0.3, -0.2, 0.4])
+    f_n, f_prev = np.array([-10.0, -8.0]), np.array([-10.05, -7.9])
+    rate = (f_n - f_prev) / ctrl.T
+    sent = [np.array([1.0, -0.5, 2.0]), np.array([-1.0, 0.7, 1.5])]
+    t0 = 0.2
+
+    def f(x, tau, t):
+        q, qd = x[:3], x[3:]
+        M, C, _ = model.dynamics(q, qd, scale=upper)
+        G = model.dynamics(q, np.zeros(3))[2]
+        xs, J = model.kinematics(q, qd)[:2]
+        N = ctrl.surface.evaluate(xs, J @ qd, t).N
+        F = N @ np.minimum(f_n + (t - t0) * rate, 0.0)
+        return np.r_[qd, np.linalg.solve(M, tau - C @ qd - G - J.T @ F)]
+
+    x, t, h = np.r_[q0, qd0], t0, ctrl.T / 200
+    for tau in sent:
+        for _ in range(200):
+            k1 = f(x, tau, t)
+            k2 = f(x + 0.5 * h * k1, tau, t + 0.5 * h)
+            k3 = f(x + 0.5 * h * k2, tau, t + 0.5 * h)
+            k4 = f(x + h * k3, tau, t + h)
+            x, t = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+    pred = comp.predict(gains, Measurement(t0, q0, qd0, f_n), sent, 2, f_prev)
+    change = np.abs(x[3:] - qd0).max()
+    np.testing.assert_allclose(pred.qd, x[3:], rtol=0, atol=0.02 * change)     # first order in T/2
+    np.testing.assert_allclose(pred.q, x[:3], rtol=0, atol=0.02 * np.abs(x[:3] - q0).max())
+    np.testing.assert_allclose(pred.f_n, f_n + 2 * ctrl.T * rate, rtol=0, atol=1e-12)

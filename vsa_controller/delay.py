@@ -252,12 +252,13 @@ class DelayCompensator:
         return Measurement(t=float(meas.t) + d * T, q=q, qd=qd, f_n=np.minimum(f_n + d * T * f_rate, 0.0))
 
     def _gravity_correction(self, q_pin: np.ndarray) -> np.ndarray:
-        """G_u - ^G moved to the right of (1): the 'upper' model keeps the estimate's gravity."""
+        """w = ^G - G_u (Pinocchio order): with tau - w on the right, the 'upper' model's
+        M_u q'' + C_u q' + G_u = tau - J^T F - w is M_u q'' + C_u q' + ^G = tau - J^T F."""
         if self._g_model is None:
             return np.zeros(self.ctrl.dims.n)
         zero = np.zeros(self.ctrl.dims.n)
-        return (pin.rnea(self._model, self._data, q_pin, zero, zero)
-                - pin.rnea(self._g_model, self._g_data, q_pin, zero, zero))
+        return (pin.rnea(self._g_model, self._g_data, q_pin, zero, zero)
+                - pin.rnea(self._model, self._data, q_pin, zero, zero))
 
     def observe(self, meas: Measurement, qd_prev: np.ndarray | None, tau_prev: np.ndarray | None,
                 f_n_prev: np.ndarray | None, w_hat: np.ndarray | None) -> np.ndarray | None:
