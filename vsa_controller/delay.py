@@ -97,8 +97,8 @@ DELAY_PARAMS: dict[str, tuple[Any, str, int]] = {
                        'measurement predicted d T ahead by the model from the last d commands sent '
                        "(vsa_controller.delay); 0 = off, the paper's law unchanged"), 0),
 }
-DISTURBANCE_GAIN = 0.2
-"""Per-sample gain g of the lumped-torque filter (time constant T / g = 12.5 ms at T = 2.5 ms)."""
+DISTURBANCE_GAIN = 0.1
+"""Per-sample gain g of the lumped-torque filter (time constant T / g = 25 ms at T = 2.5 ms)."""
 MAX_LOOP_DELAY = 20
 """Largest loop_delay accepted [periods]: 50 ms at the paper's T, far past any loop that works."""
 
