@@ -5,9 +5,9 @@ Remark 2 is designed for a torque that acts at the sample it was computed from. 
 realtime loop applies the answer to the state at t_k only over [t_{k+d}, t_{k+d+1})
 (d = 1 nominally, 2 when compute and transport exceed a period). This module predicts,
 with the controller's own model of the arm (its inertia bounds, see below), the
-measurement at t_k + d T from the one at t_k and the d commands already sent that act over [t_k, t_k + d T); the step is then
-computed at t_k + d T for the predicted measurement, so its torque acts at the state it
-was computed for.
+measurement at t_k + d T from the one at t_k and the d commands already sent that act
+over [t_k, t_k + d T); the step is then computed at t_k + d T for the predicted
+measurement, so its torque acts at the state it was computed for.
 
 Why the paper's Delta then holds with delay. Inside the layer, |s_i| <= Delta_i,
 sat(s/Delta) = s/Delta and (23) with (6) gives
@@ -34,13 +34,15 @@ stable for a < 2) whatever d, which is why the paper's Delta holds. The model ma
 for d = 1 the loop is stable iff |a - ^a| < 1 and ^a < 1 + a / 2 (Jury), so a prediction
 model *lighter* than the arm (^a > a) can break it. The controller's estimate ^M is
 exactly that in Section 4's spirit (links 20 % light, tool left out): along the paper's
-case 1, a = 0.16 .. 0.96 and ^a / a = 1.34 .. 1.66 with ^M, and d = 1 loses contact. The
-prediction therefore integrates the *heaviest* arm the bounds (10) admit, M_u = sum_b
-(s_b + rho_b) M_b (robot_model's docstring; C_u with it, gravity kept at ^G), so that
-^a <= a for every arm inside the bounds: for d = 1 the loop is then stable for every a <
-2 and every a / ^a the bounds allow (down to ^a / a = min(s - rho) / max(s + rho)); for
-d = 2, 3 the roots stay inside the unit circle over the paper's range of a (the tests
-compute them).
+case 1, a = 0.16 .. 0.96 and ^a / a = 1.34 .. 1.66 with ^M, and predicting with ^M makes
+d = 1 worse than not predicting (rms e_f 0.6 N, saturated torques). The prediction
+therefore integrates the *heaviest* arm the bounds (10) admit, M_u = sum_b (s_b + rho_b)
+M_b (robot_model's docstring; C_u with it, gravity kept at ^G), so that r = ^a / a <= 1
+for every arm inside the bounds: for d = 1 the loop is then stable whenever
+a (1 - r) < 1, i.e. for every a < 1 / (1 - r_min), about 1.8 on the paper's arm (r_min
+about 0.45, the lightest arm the bounds admit against the heaviest); for d = 2, 3 the
+roots stay inside the unit circle over the paper's range of a (the tests compute them
+along case 1).
 
 What the prediction does not know. Unmodelled joint and surface friction, the
 disturbance f~ and the inertia error leave an acceleration error; on the paper's arm
@@ -50,27 +52,36 @@ torque w (n,) is therefore estimated from the last period (``observe``: what (1)
 prediction model misses between the last two samples) and low-pass filtered with gain
 DISTURBANCE_GAIN per sample (an unfiltered estimate differentiates q' and, under
 jittered delay, the wrong belief about which command acted, and destabilises the loop);
-w is held over the horizon. The rest, the change of w over d T plus the filter lag,
-bounded by the rate of the terms delta_r of (25) bounds, leaves s^ off by about
-d T |H^-1| |dw|; it acts through K_L as a further disturbance of size |K_L (s^ - s)| and
-widens the layer by about |s^ - s|, exactly as a model error of that size would in
-Remark 2 (a few per cent of Delta on the paper's arm, measured by the tests).
+w is held over the horizon. What remains, the change dw of w over d T plus the filter's
+lag (w is made of the terms that delta_r of (25) bounds, so |w| <= |J_q^T| delta_r),
+leaves s^ off by about d T |H^-1| |J_q^-T dw|; it acts through K_L as a further
+disturbance of size |K_L (s^ - s)| and widens the layer by about |s^ - s|, exactly as a
+model error of that size would in Remark 2.
 
 The normal force. K_e is unknown (the controller's ^K_e = 500 N/m against a true 5000
 N/m in Section 4), so the stiffness route f_n + ^K_e (r^_f - r_f) would mispredict the force
 change by (K_e - ^K_e) dr_f, bounded by delta_Ke d T |r_f'|, the bound delta_z2 of (22)
 integrated over the horizon. The measured trend carries the true K_e: with f_n_prev (the
 previous sample's f_n) the force is extrapolated linearly,
-f_n(t + tau) = min(0, f_n + tau (f_n - f_n_prev) / T) (the contact only pushes, (8)), with error of order (d T)^2 |f_n''| / 2
-(plus (1 + 2d) times the force noise); without f_n_prev it falls back to the stiffness
+f_n(t + tau) = min(0, f_n + tau (f_n - f_n_prev) / T) (the contact only pushes, (8)), with
+error of order (d T)^2 |f_n''| / 2 (plus (1 + 2d) times the force noise); without
+f_n_prev it falls back to the stiffness
 route with the law's own ^K_e of (21) (K_e_hat, or ^K_f^-1 for K_e_hat_mode 'from_K_f').
 Either error reaches s through z_f (16) as D_f |f_n^ - f_n| and T_r through ^L_r f_n.
 
 Integration: the zero-order-held torque of each period, ``substeps`` constant-acceleration
 sub-steps per period (q+ = q + h q' + h^2/2 q'', q'+ = q' + h q''; forward dynamics by
 Pinocchio's ABA on one Pinocchio model of the prediction inertia, the force term
-J^T N f_n re-evaluated per sub-step). Cost, measured on the paper's arm: about 25 us per
-predict for d = 1 and 2 sub-steps, plus about 10 us for ``observe`` (README).
+J^T N f_n re-evaluated per sub-step). Cost, measured on the paper's arm
+(benchmarks/bench_delay_prediction.py): about 27 us per predict for d = 1 and 2
+sub-steps, 19 us with one, plus about 15 us for ``observe``.
+
+Measured limits (vsa_tools.fast_run, case 1, 4 s): any constant delay d = 1, 2, 3 with
+loop_delay = d tracks as without delay; a delay jittering between 1 and 2 periods holds
+with loop_delay = 1 or 2, and with sensor noise (q' 0.002 rad/s, force 0.1 N) when the
+longer delay is rare (10 % of periods), not when it is half of them (rms e_f about 2 N),
+nor under jitter up to 3 periods with loop_delay 1 or 2. loop_delay should be the
+loop's nominal delay; a thicker Delta buys the rest.
 
 Use per control step k (what the node and vsa_tools.fast_run do), with the controller's
 own last d + 1 commands tau_{k-d-1} .. tau_{k-1} (zeros before the first):

@@ -204,6 +204,9 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                 progress(k + 1, steps)
     finally:
         world.close()
+    if supervise:
+        rec.meta['supervisor'] = {'tripped': sup.tripped, 'reason': sup.reason,
+                                  'trip_time': sup.trip_time if sup.tripped else None}
     out = rec.build()
     out.check()
     return out
@@ -216,7 +219,8 @@ def summary(rec: Recording) -> str:
             f"contact lost {int(np.sum(rec['contact_lost']))} steps, saturated {int(np.sum(rec['saturated']))} steps")
     if 'tripped' in rec.series:
         tripped = np.flatnonzero(rec['tripped'])
-        text += f", supervisor tripped at t = {rec['t'][tripped[0]]:.4f} s" if tripped.size else ', no trip'
+        reason = rec.meta.get('supervisor', {}).get('reason', '')
+        text += f", supervisor tripped at t = {rec['t'][tripped[0]]:.4f} s ({reason})" if tripped.size else ', no trip'
     if 'cmd_delay' in rec.series:
         dl = np.asarray(rec['cmd_delay'])
         text += ', applied delay ' + ', '.join(f'{int(v)}: {int(np.sum(dl == v))}' for v in np.unique(dl))
