@@ -166,9 +166,15 @@ def test_prediction_arguments():
     for bad in ({'substeps': 0}, {'inertia': 'light'}, {'disturbance_gain': 1.5}):
         with pytest.raises(ValueError, match=f'^{next(iter(bad))}:'):
             DelayCompensator(ctrl, **bad)
-    garbage = Measurement(0.1, np.array([np.nan, 0.0]), np.zeros(2), np.array([-10.0]))
-    res = comp.step(gains, ctrl.initial_state(gains), garbage, [np.zeros(2)])
-    assert res.diagnostics.fault and np.all(np.isfinite(res.tau))
+    with pytest.raises(ValueError, match='^sent:'):
+        comp.predict(gains, meas, [np.zeros(3)], 1)
+    for garbage in (Measurement(0.1, np.array([np.nan, 0.0]), np.zeros(2), np.array([-10.0])),
+                    Measurement(0.1, np.zeros(3), np.zeros(2), np.array([-10.0])),
+                    Measurement(0.1, np.zeros(2), np.array([np.inf, 1.0]), np.array([np.nan]))):
+        res = comp.step(gains, ctrl.initial_state(gains), garbage, [np.zeros(2)])
+        assert res.diagnostics.fault and np.all(np.isfinite(res.tau))
+        w = comp.observe(garbage, np.zeros(2), np.zeros(2), None, np.ones(2))
+        np.testing.assert_array_equal(w, np.ones(2))                  # the old estimate kept
     # without f_n_prev the force trend is ^K_e r_f' (21)
     moving = Measurement(0.1, paper_initial_q(), np.array([0.3, -0.2]), np.array([-10.0]))
     x, J = ctrl.model.kinematics(moving.q, moving.qd)[:2]

@@ -10,6 +10,8 @@ import math
 import numpy as np
 import pytest
 from core_support import paper_initial_q
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.gains import GAIN_NAMES
@@ -214,3 +216,19 @@ def test_a_diverging_loop_trips_and_the_safe_hold_rests_off_the_surface():
     assert np.abs(held['qd'][-20:]).max() < 0.05                          # at rest
     assert np.abs(held['qd'][trip:]).max() <= 1.05 * np.abs(held['qd'][trip - 3:trip + 4]).max()
     assert np.all(np.isfinite(held['tau'])) and np.all(np.abs(held['tau'][trip:]) < 5.0)
+
+
+_any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@pytest.fixture(scope='module')
+def ctrl():
+    return controller()[0]
+
+
+@settings(max_examples=200, deadline=None)
+@given(q=st.lists(_any_float, min_size=0, max_size=4), qd=st.lists(_any_float, min_size=0, max_size=4),
+       t=st.floats(-1e6, 1e6))
+def test_safe_torque_is_finite_for_any_input(ctrl, q, qd, t):
+    tau = safe_torque(ctrl, np.array(q), np.array(qd), t, LIMITS)
+    assert tau.shape == (2,) and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= ctrl.effort_limits)

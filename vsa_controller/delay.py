@@ -175,6 +175,13 @@ class DelayCompensator:
         if isinstance(ctrl.surface, StaticPlanes):
             self._static_N = ctrl.surface.J_r[:ctrl.surface.m].T.copy()
 
+    def _well_formed(self, meas: Measurement) -> bool:
+        """q, q' (n,) and f_n (m,) of the right shapes, all finite."""
+        n, m = self.ctrl.dims.n, self.ctrl.dims.m
+        return (np.shape(meas.q) == (n,) and np.shape(meas.qd) == (n,) and np.shape(meas.f_n) == (m,)
+                and bool(np.all(np.isfinite(meas.q)) and np.all(np.isfinite(meas.qd))
+                         and np.all(np.isfinite(meas.f_n))))
+
     def _normals(self, x: np.ndarray, t: float) -> np.ndarray:
         """N (d, m), the unit normals at (x, t); closed forms for the shipped surfaces (cheap)."""
         surf = self.ctrl.surface
@@ -226,8 +233,8 @@ class DelayCompensator:
         sample (the measured force trend), or None for ^K_e r_f'; state: the controller
         state (only for K_e_hat_mode 'from_K_f' without f_n_prev); w_hat (n,) [N m]: the
         lumped unmodelled joint torque from ``observe`` (None: only the gravity correction
-        of the 'upper' inertia). d = 0 returns meas. Non-finite input gives non-finite
-        output (the step then faults as usual).
+        of the 'upper' inertia). d = 0 returns meas. A malformed or non-finite measurement is
+        passed on unpredicted at t + d T (the step then faults on it as usual).
         """
         d = check_loop_delay(d)
         if len(sent) != d:
@@ -235,6 +242,15 @@ class DelayCompensator:
         if d == 0:
             return meas
         n, T = self.ctrl.dims.n, self.ctrl.T
+        for tau in sent:
+            if np.shape(tau) != (n,):
+                raise ValueError(f'sent: commands must be {n} values each, got shape {np.shape(tau)}')
+        if not self._well_formed(meas):              # passed on: the step faults on it as usual
+            return Measurement(t=float(meas.t) + d * T, q=meas.q, qd=meas.qd, f_n=meas.f_n)
+        if f_n_prev is not None and not (np.shape(f_n_prev) == np.shape(meas.f_n) and np.all(np.isfinite(f_n_prev))):
+            f_n_prev = None                                  # a bad previous sample: no trend from it
+        if w_hat is not None and not (np.shape(w_hat) == (n,) and np.all(np.isfinite(w_hat))):
+            w_hat = None
         f_n = np.asarray(meas.f_n, dtype=float)
         f_rate = self.force_rate(gains, meas, f_n_prev, state)
         q = self._pin(np.array(meas.q, dtype=float))
@@ -283,7 +299,8 @@ class DelayCompensator:
         belief; a wrong one under jitter is filtered like any other disturbance);
         f_n_prev: the previous f_n (m,) [N]. Non-finite results keep the old estimate.
         """
-        if self.disturbance_gain == 0.0 or qd_prev is None or tau_prev is None:
+        if self.disturbance_gain == 0.0 or qd_prev is None or tau_prev is None or not self._well_formed(meas) \
+                or np.shape(qd_prev) != (self.ctrl.dims.n,) or np.shape(tau_prev) != (self.ctrl.dims.n,):
             return w_hat
         f_n = np.asarray(meas.f_n, dtype=float)
         f_bar = f_n if f_n_prev is None else 0.5 * (f_n + np.asarray(f_n_prev, dtype=float))

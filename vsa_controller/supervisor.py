@@ -233,6 +233,12 @@ def safe_torque(ctrl: VSAController, q: np.ndarray, qd: np.ndarray, t: float,
     back-off is scaled, not clipped, so its direction is kept). Gravity compensation and
     damping are passive. Non-finite q gives the damping alone; garbage gives zeros.
     """
+    with np.errstate(all='ignore'):              # overflow on garbage ends in nan_to_num / the fallback
+        return _safe_torque(ctrl, q, qd, t, limits)
+
+
+def _safe_torque(ctrl: VSAController, q: np.ndarray, qd: np.ndarray, t: float,
+                 limits: SupervisorLimits) -> np.ndarray:
     n = ctrl.dims.n
     lim = np.asarray(ctrl.effort_limits, dtype=float)
     q = np.asarray(q, dtype=float)
