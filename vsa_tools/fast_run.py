@@ -16,7 +16,6 @@ comparison tests treat a fast run and a run through the nodes alike.
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 import time
 from pathlib import Path
@@ -28,63 +27,17 @@ import yaml
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.controller import Measurement
+from vsa_controller.laws import DEFAULT_LAW, build_law, parameter_names
 from vsa_controller.delay import DelayCompensator, check_loop_delay, measured_errors
 from vsa_controller.supervisor import initial_supervisor_state, input_from_step, make_limits, safe_torque
 from vsa_controller.supervisor import supervise as supervise_step
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
-from vsa_shared.paths import resolve
 
+from .params_file import CONTROLLER, PLANT, load_params
 from .recording import Recording, RecordingBuilder
 
-PLANT, CONTROLLER = 'vsa_plant_sim', 'vsa_controller'
 Progress = Callable[[int, int], None]
-
-
-def _flatten(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    """Nested YAML mappings to dotted ROS parameter names ({'a': {'b': 1}} -> {'a.b': 1})."""
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            out[f'{prefix}{key}'] = value
-    return out
-
-
-def _sections(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """The flat ``ros__parameters`` of each node of a params file (leading '/' ignored)."""
-    out: dict[str, dict[str, Any]] = {PLANT: {}, CONTROLLER: {}}
-    for node, body in doc.items():
-        name = str(node).lstrip('/')
-        if name not in out:
-            continue
-        if not isinstance(body, Mapping):
-            raise ValueError(f'params: section {node!r} must be a mapping, got {body!r}')
-        params = body.get('ros__parameters', body)
-        out[name] = _flatten(params)
-    return out
-
-
-def load_params(source: str | Path | Mapping[str, Any],
-                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, dict[str, Any]]:
-    """Both nodes' parameters, flat: ``{'vsa_plant_sim': {...}, 'vsa_controller': {...}}``.
-
-    source: a params YAML (path, or ``package://vsa_control/config/...``) or the same
-    structure as a mapping. overrides: ``{'vsa_controller': {'Delta': [...]}, ...}``,
-    applied on top (nested or dotted keys). ValueError names an unknown node.
-    """
-    if isinstance(source, Mapping):
-        doc = copy.deepcopy(dict(source))
-    else:
-        with open(resolve(source)) as fh:
-            doc = yaml.safe_load(fh) or {}
-    params = _sections(doc)
-    for node, values in (overrides or {}).items():
-        if node not in params:
-            raise ValueError(f'overrides: unknown node {node!r} (expected {PLANT!r} or {CONTROLLER!r})')
-        params[node].update(_flatten(values))
-    return params
 
 
 def world_config(plant_params: Mapping[str, Any]) -> tuple[WorldConfig, list[str]]:
@@ -132,12 +85,16 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     step's own are at t_k + L T) and the delay each period applied as ``cmd_delay``
     (-1: zero effort). supervise: run the safety supervisor (limits from the controller's
     ``supervisor.*`` parameters) and, once it trips, command its safe hold (``tripped``).
+    The controller parameter ``law`` picks the law (vsa_controller.laws; default 'vsa', the
+    paper's); prediction, supervisor and safe hold use the VSA configuration's model.
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
     core = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
-    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})
-    node_only = sorted(set(params[CONTROLLER]) - core)
+    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})   # the VSA configuration
+    law_name = str(params[CONTROLLER].get('law', DEFAULT_LAW))
+    law = build_law(law_name, params[CONTROLLER])
+    node_only = sorted(set(params[CONTROLLER]) - parameter_names(law_name))
     ctrl_joints = list(params[CONTROLLER].get('joints', STRUCTURAL_DEFAULTS['joints']))
     if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
         raise ValueError(f'sample_time: controller {ctrl.T!r} s differs from the plant control_period '
@@ -153,7 +110,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     sup = initial_supervisor_state()
     label = name or (Path(str(params_file_or_dict)).stem if not isinstance(params_file_or_dict, Mapping)
                      else 'scenario')
-    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'duration': duration,
+    rec = RecordingBuilder({'scenario': label, 'mode': 'fast', 'law': law_name, 'duration': duration,
                             'command_delay': command_delay if isinstance(command_delay, int) else arrival.tolist(),
                             'loop_delay': loop_delay, 'supervise': supervise,
                             'sample_time': ctrl.T, 'params': params, 'plant_params_not_in_world': unused,
@@ -161,7 +118,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     world = World(cfg)
     try:
         idx = joint_order(world.joint_names, ctrl_joints)
-        state = ctrl.initial_state(gains)
+        state = law.initial_state()
         tau_world = np.zeros(world.n)
         commands: list[np.ndarray] = []                 # tau_k of every step so far
         f_n_prev = qd_prev = w_hat = None
@@ -169,17 +126,18 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
         for k in range(steps):
             obs = world.observe()
             t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
-            f_n = ctrl.force_from_wrench(q, obs.force, t)
+            f_n = law.force_from_wrench(q, obs.force, t)
             meas = Measurement(t, q, qd, f_n)
             if compensator is None:
-                res = ctrl.step(gains, state, meas)
+                res = law.step(state, meas)
                 e_p, e_f = res.diagnostics.e_p, res.diagnostics.e_f
             else:
                 # what the controller knows: its own commands, the last L acting over [t_k, t_k+L),
                 # the one before over [t_k-1, t_k) (zero before the first)
                 sent = [commands[j] if j >= 0 else zero for j in range(k - loop_delay - 1, k)]
                 w_hat = compensator.observe(meas, qd_prev, sent[0] if k else None, f_n_prev, w_hat)
-                res = compensator.step(gains, state, meas, sent[1:], f_n_prev, w_hat)
+                pred = compensator.predict(gains, meas, sent[1:], loop_delay, f_n_prev, None, w_hat)
+                res = law.step(state, pred)
                 e_p, e_f = measured_errors(ctrl, meas)
             d, tr = res.diagnostics, obs.truth
             tau = res.tau
