@@ -9,7 +9,8 @@ commands and the period timer of the plant), takes their messages directly and c
 their callbacks, and serves everything else (parameter services, slow timers, the
 sim-time clock) with a non-blocking ``spin_once`` of the ordinary executor every
 ``service_period``, in the quiet part of a period: never just before a hot timer is due,
-and, while hot messages come, right after one was handled (the next is a period away). The node's callbacks are the same either way: a node spun by a plain
+and, while hot messages come, right after one was handled (the next is a period away).
+The node's callbacks are the same either way: a node spun by a plain
 executor (as the tests do) behaves identically, only more slowly.
 
 The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);

@@ -465,12 +465,14 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
     if nominal:
         ratios = noise_ratios(nominal)
         lines += ['', (f'Nominal plant (the paper\'s), torque total variation without and with {NOISE_CHECK_STD} '
-                       'N force noise:'), '', '| law | TV noiseless [N m/s] | TV noisy [N m/s] | ratio |', '|---|---|---|---|']
+                       'N force noise:'), '',
+              '| law | TV noiseless [N m/s] | TV noisy [N m/s] | ratio |', '|---|---|---|---|']
         for law in laws:
             tv = {round(_num(r['force_std']), 9): _num(r['tv_tau']) for r in nominal if r['law'] == law}
             if tv:
                 lines.append(f"| {law} | {_f(tv.get(0.0, math.nan), '.1f')} | "
-                             f"{_f(tv.get(NOISE_CHECK_STD, math.nan), '.1f')} | {_f(ratios.get(law, math.nan), '.1f')} |")
+                             f"{_f(tv.get(NOISE_CHECK_STD, math.nan), '.1f')} | "
+                             f"{_f(ratios.get(law, math.nan), '.1f')} |")
     lines += ['', '| claim | verdict | evidence |', '|---|---|---|']
     lines += [f'| {c.text} | {c.verdict} | {c.evidence} |' for c in check_claims(summ, nominal)]
     for p in figures:
