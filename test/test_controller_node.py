@@ -275,3 +275,64 @@ def test_supervisor_trips_once_latches_the_safe_hold_and_resets_by_service(ros_c
         assert not rig.node._sup.tripped
     finally:
         rig.close()
+
+
+def rig_with(ros_context, **params):
+    return Rig(ros_context, wrench_wait=0.02, **{'supervisor.enabled': False}, **params)
+
+
+def test_wrench_frame_and_convention_give_the_same_step_as_the_plants_own_wrench(ros_context):
+    """A wrench measured in another URDF frame (link2), reporting the force on the sensor
+    (minus the force on the surface), is the same measurement once wrench_frame and
+    wrench_convention say so."""
+    from vsa_controller.controller import Measurement
+    ctrl, gains = core()
+    R = ctrl.model.rotation_to_tool(Q, ctrl.model.frame_id('link2'))     # link2 -> tool
+    f_link2 = -(R.T @ F)                                                 # on the sensor, in link2
+    rig = rig_with(ros_context, wrench_frame='link2', wrench_convention='force_on_sensor')
+    try:
+        rig.wrench(0.5, force=f_link2, frame='link2')
+        rig.js(0.5)
+        tau, st = rig.next_command()
+        want = ctrl.step(gains, ctrl.initial_state(gains), Measurement(0.5, Q, QD, ctrl.force_from_wrench(Q, F, 0.5)))
+        np.testing.assert_allclose(tau, want.tau, rtol=1e-9, atol=1e-9)
+        assert st['wrench_stale'] == 0
+        rig.wrench(0.5025, force=f_link2, frame='tool')                  # not the configured frame: rejected
+        rig.js(0.5025)
+        _, st = rig.next_command()
+        assert st['wrench_stale'] == 1 and rig.node.counters['rejected_wrenches'] == 1
+    finally:
+        rig.close()
+
+
+def test_a_flipped_wrench_sign_is_reported_once(ros_context, capfd):
+    """Pressing with the wrong convention reads a pulling normal force: one error says so."""
+    rig = rig_with(ros_context, wrench_convention='force_on_sensor')   # but the fake plant sends force on the surface
+    try:
+        for k in range(45):
+            t = 0.0025 * (k + 1)
+            rig.wrench(t, force=np.array([8.0, 0.0, 0.0]))   # presses: f_n = -7.8 N as sent
+            rig.js(t)
+            assert rig.next_command() is not None
+        rig.spin(lambda: False, 0.1)
+    finally:
+        rig.close()
+    err = capfd.readouterr().err
+    assert err.count('Is wrench_convention right') == 1, err[-2000:]
+
+
+def test_stamp_tolerance_pairs_two_drivers_whose_stamps_differ(ros_context):
+    """Joint state and wrench from two separate drivers never share a stamp: within
+    stamp_tolerance the nearest wrench is this state's (fresh, adaptation on); without it
+    every step takes the stale path."""
+    for tolerance, stale in ((0.001, 0.0), (0.0, 1.0)):
+        rig = rig_with(ros_context, stamp_tolerance=tolerance)
+        try:
+            for k in range(3):
+                t = 0.5 + 0.0025 * k
+                rig.wrench(t - 0.0003)           # the F/T driver samples 0.3 ms earlier
+                rig.js(t)
+                _, st = rig.next_command()
+                assert st['wrench_stale'] == stale, (tolerance, k)
+        finally:
+            rig.close()

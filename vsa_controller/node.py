@@ -72,6 +72,9 @@ READY = 'vsa_controller ready'
 """Logged once the node listens (the launcher waits for it)."""
 
 MODES = ('lockstep', 'realtime')
+WRENCH_CONVENTIONS = ('force_on_environment', 'force_on_sensor')
+SIGN_CHECK_STEPS = 40
+"""Steps that want contact after which the measured normal force's sign is checked once."""
 #: The node's own parameters: default, meaning, lower bound.
 NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'wrench_timeout': (0.05, 'oldest wrench used (adaptation frozen) when the matching one is missing [sim s]; '
@@ -81,6 +84,8 @@ NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
     'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
                                    '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
+    'stamp_tolerance': (0.0, 'a wrench pairs with the joint state of the nearest stamp at most this far from it '
+                        '(0: the same stamp only; two separate drivers: e.g. half a period) [s]', 0.0),
     'state_decimation': (1.0, 'publish ~/state every this many steps (integer >= 1; ~/errors and the '
                          'commands go out every step)', 1.0),
 }
@@ -170,6 +175,13 @@ class VSAControllerNode(Node):
         if self.mode not in MODES:
             raise ValueError(f'mode: {self.mode!r} must be one of {", ".join(MODES)}')
         self._T_ns = round(self._ctrl.T * 1e9)
+        self.wrench_frame: str = self._value('wrench_frame') or self.tool_frame
+        self._wrench_frame_id = self._ctrl.model.frame_id(self.wrench_frame)
+        convention = self._value('wrench_convention')
+        if convention not in WRENCH_CONVENTIONS:
+            raise ValueError(f'wrench_convention: {convention!r} must be one of {", ".join(WRENCH_CONVENTIONS)}')
+        self._wrench_sign = 1.0 if convention == 'force_on_environment' else -1.0
+        self._sign_check: list[float] = []    # f_n of the first steps that want contact
         self._state = self._ctrl.initial_state(self._gains)
         self.loop_delay = check_loop_delay(self._value('loop_delay'))
         self._comp: DelayCompensator | None = None
@@ -258,6 +270,15 @@ class VSAControllerNode(Node):
             decl.append((PREFIX + spec.name, spec.default, ParameterDescriptor(
                 description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}',
                 dynamic_typing=not isinstance(spec.default, bool))))
+        decl.append(('wrench_frame', '', ParameterDescriptor(
+            description="URDF frame the wrench is measured in ('' = tool_frame); its force is rotated into "
+                        'the tool frame with our kinematics (only the force is used, so no lever arm)',
+            type=ParameterType.PARAMETER_STRING, read_only=True)))
+        decl.append(('wrench_convention', 'force_on_environment', ParameterDescriptor(
+            description="the wrench's sign: 'force_on_environment' (the force the tool exerts on the surface, "
+                        "this project's plant) or 'force_on_sensor' (the force acting on the sensor, common "
+                        'for F/T drivers and force_torque_sensor_broadcaster)', type=ParameterType.PARAMETER_STRING,
+            read_only=True, additional_constraints='one of: ' + ', '.join(WRENCH_CONVENTIONS))))
         decl.append(('mode', 'lockstep', ParameterDescriptor(
             description="the plant's loop: 'lockstep' (answer every state, in order) or 'realtime' (answer "
                         'the newest state, count the dropped ones)', type=ParameterType.PARAMETER_STRING,
@@ -372,10 +393,23 @@ class VSAControllerNode(Node):
             self._prev, self._w_hat = None, None
         self._last_state_t = new.t
         self._pending = new
-        if new.key in self._wrenches:
-            self._answer(self._wrenches[new.key][1], stale=False)
+        match = self._wrenches.get(new.key) or self._nearest_wrench(new.t)
+        if match is not None:
+            self._answer(match[1], stale=False)
         else:
             self._arm_wait()
+
+    @property
+    def _tolerance(self) -> float:
+        return self._value('stamp_tolerance')
+
+    def _nearest_wrench(self, t: float) -> tuple[float, np.ndarray] | None:
+        """The buffered wrench nearest in stamp to t, if within stamp_tolerance."""
+        tol = self._tolerance
+        if tol <= 0.0 or not self._wrenches:
+            return None
+        best = min(self._wrenches.values(), key=lambda w: abs(w[0] - t))
+        return best if abs(best[0] - t) <= tol else None
 
     def _arm_wait(self) -> None:
         self._grace = False
@@ -385,17 +419,19 @@ class VSAControllerNode(Node):
     def _on_wrench(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
         force = np.array([f.x, f.y, f.z], dtype=float)
-        if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
+        if msg.header.frame_id != self.wrench_frame or not np.all(np.isfinite(force)):
             self.counters['rejected_wrenches'] += 1
             self._log('error', 'wrench_rejected',
-                      f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
+                      f'wrench rejected: frame {msg.header.frame_id!r} (need {self.wrench_frame!r}), '
                                     f'force {force.tolist()}')
             return
+        force = self._wrench_sign * force
         key = stamp_key(msg.header.stamp)
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
         while len(self._wrenches) > STAMP_BUFFER:
             self._wrenches.popitem(last=False)
-        if self._pending is not None and self._pending.key == key:
+        if self._pending is not None and (self._pending.key == key or
+                                          abs(self._pending.t - self._last_wrench[0]) <= self._tolerance):
             self._answer(force, stale=False)
 
     def _on_wait_expired(self) -> None:
@@ -464,7 +500,10 @@ class VSAControllerNode(Node):
         if force is None:
             tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, self._value('hold_damping')), None, None
         else:
+            if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
+                force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
+            self._check_sign(p.t, f_n)
             res, e_p, e_f = self._law(p, k, f_n, stale)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
@@ -484,6 +523,21 @@ class VSAControllerNode(Node):
         self._steps += 1
         self.counters['steps'] = self._steps
         self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
+
+    def _check_sign(self, t: float, f_n: np.ndarray) -> None:
+        """Once, after SIGN_CHECK_STEPS steps that want contact: a normal force that is
+        mostly positive (pulling) means the wrench's sign convention is wrong, which turns
+        the force loop into positive feedback; say so (wrench_convention)."""
+        if len(self._sign_check) > SIGN_CHECK_STEPS or not np.any(self._ctrl.f_nd(t)[0] < 0):
+            return
+        self._sign_check.append(float(np.max(f_n)))
+        if len(self._sign_check) == SIGN_CHECK_STEPS + 1:
+            median = float(np.median(self._sign_check))
+            if median > self._gains.contact_threshold:
+                self.get_logger().error(
+                    f'the measured normal force is {median:+.3g} N (median of the first {SIGN_CHECK_STEPS} steps) '
+                    'while the task presses: f_n must be <= 0 in contact. Is wrench_convention right '
+                    f'({"force_on_environment" if self._wrench_sign > 0 else "force_on_sensor"})?')
 
     def _supervise(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
                    e: tuple[np.ndarray, np.ndarray] | None, stale: bool) -> np.ndarray:

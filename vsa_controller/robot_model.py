@@ -231,6 +231,18 @@ class RobotModel:
         oMf = self._kin_data.oMf[self._tool_id]
         return oMf.translation[self._rows].copy(), oMf.rotation.copy()
 
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio's id of a URDF frame (ValueError naming it when the URDF has none)."""
+        if not self._kin.existFrame(frame):
+            raise ValueError(f'frame {frame!r} is not a frame of the URDF')
+        return self._kin.getFrameId(frame)
+
+    def rotation_to_tool(self, q: np.ndarray, frame_id: int) -> np.ndarray:
+        """R (3, 3) taking a vector given in the frame ``frame_id`` to the tool frame at q:
+        R_tool^T R_frame (a wrench measured at a sensor frame up the chain, as the force)."""
+        pin.framesForwardKinematics(self._kin, self._kin_data, self._to_pin(q))
+        return self._kin_data.oMf[self._tool_id].rotation.T @ self._kin_data.oMf[frame_id].rotation
+
     def workspace_part(self, v_world: np.ndarray) -> np.ndarray:
         """The workspace components (d,) of a world vector (3,)."""
         return np.asarray(v_world, dtype=float)[self._rows]
