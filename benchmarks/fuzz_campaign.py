@@ -1,0 +1,689 @@
+"""Fuzz campaign against both nodes over DDS: bad input, absurd input, live parameter calls.
+
+Controller phase: the controller runs alone (started by vsa_tools.launch, ``plant=False``)
+and this script plays the plant, publishing ``/clock``, ``/ft_sensor/wrench`` and
+``/joint_states`` at ``--rate`` Hz, each pair valid or broken in one of many categories
+(non-finite, absurd but finite, wrong shape or names, wrong frame, negative / future /
+repeated / older stamps, zero wrench), while a second thread makes parameter calls through
+the node's ``~/set_parameters`` service (what ``ros2 param set`` does): valid and invalid
+gains, node and gate parameters, read-only and undeclared ones, names that are not names.
+Plant phase: the plant runs alone in realtime and gets effort commands at ``--rate`` Hz
+(valid, absurd 1e300, wrong length, non-finite) plus parameter calls.
+
+Printed counts (the goal is the second column of each: 0, or equal):
+crashes; commands non-finite or above the effort limits; commands computed from an
+implausible sample (a command, stamped state or ~/state answering a rejected joint state,
+or a step that used a rejected wrench as fresh); adaptation on a zero wrench; invalid
+parameters accepted; valid ones refused; the nodes' rejected counters against the bad
+inputs sent; plant joint speeds above the URDF limits.
+
+    .venv/bin/python benchmarks/fuzz_campaign.py --rate 400 --messages 10000 --params 1000
+    .venv/bin/python benchmarks/fuzz_campaign.py --rate 1000 --messages 10000 --params 1000
+    .venv/bin/python benchmarks/fuzz_campaign.py --messages 300 --params 50      # smoke test
+
+Counters are read from ``/diagnostics`` keys containing ``--reject-key`` (default
+'rejected'); the expected verdict of each parameter call comes from the project's own
+validators (make_gains, the node tables), mirrored as values are accepted.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from vsa_controller.gains import GAIN_NAMES, GAIN_TABLE, Dims, make_gains  # noqa: E402
+from vsa_controller.node_params import CONTROLLER_SPECS  # noqa: E402
+from vsa_plant_sim.command_gate import urdf_limits  # noqa: E402
+from vsa_plant_sim.params import check_node_value  # noqa: E402
+from vsa_shared.param_check import TIMER_MAX_S, check_parameter_name, check_value  # noqa: E402
+from vsa_shared.paths import resolve  # noqa: E402
+
+JOINTS = ['joint1', 'joint2']
+URDF = resolve('urdf/two_link_arm.urdf')
+LIMITS = urdf_limits(URDF, JOINTS)
+Q0 = np.array([1.0, -2.0])
+TOOL = 'tool'
+
+JS_BAD = ('q_nan', 'q_inf', 'qd_nan', 'qd_neg_inf', 'q_1e20', 'qd_1e20', 'q_beyond_limit', 'qd_beyond_limit',
+          'short_position', 'no_velocity', 'missing_joint', 'repeated_joint', 'empty', 'stamp_negative',
+          'stamp_far_future', 'stamp_repeated', 'stamp_older')
+WR_BAD = ('force_nan', 'force_inf', 'torque_nan', 'force_1e20', 'force_1e300', 'torque_1e20', 'wrong_frame')
+VALID = ('valid', 'valid_extra_joint', 'valid_zero_wrench')
+CMD_BAD = ('len0', 'len1', 'len3', 'len100', 'nan', 'inf', 'neg_inf', 'nan_and_finite')
+CMD_OK = ('valid', 'absurd_1e300', 'just_over_limit')
+
+
+def stamp_of(t: float) -> tuple[int, int]:
+    ns = round(t * 1e9)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+@dataclass
+class Tally:
+    """What was sent and what came back."""
+
+    sent: Counter = field(default_factory=Counter)
+    valid_keys: set = field(default_factory=set)            # stamps of plausible joint states sent
+    bad_wrench_stamps: set = field(default_factory=set)     # steps whose wrench must not be used fresh
+    zero_wrench_stamps: set = field(default_factory=set)
+    stamped_keys: Counter = field(default_factory=Counter)  # stamps answered on commands_stamped
+    state_keys: Counter = field(default_factory=Counter)    # stamps answered on ~/state
+    state: dict = field(default_factory=dict)               # stamp -> (names, values) of ~/state
+    commands: int = 0
+    bad_commands: int = 0
+    diag: dict = field(default_factory=dict)                # node -> {key: value}
+    params: Counter = field(default_factory=Counter)
+    param_examples: dict = field(default_factory=dict)
+    max_speed: float = 0.0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+def _check_tau(tally: Tally, tau: Any) -> None:
+    a = np.asarray(tau, dtype=float)
+    ok = a.shape == (len(JOINTS),) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= LIMITS.effort)
+    with tally.lock:
+        tally.commands += 1
+        tally.bad_commands += 0 if ok else 1
+
+
+# --- parameter calls -----------------------------------------------------------------------
+class ParamFuzzer:
+    """Random parameter writes with the verdict the node must give, for one node."""
+
+    def __init__(self, rng: np.random.Generator, node: str, current: dict[str, Any]) -> None:
+        self.rng, self.node, self.current = rng, node, dict(current)
+        self.dims = Dims(2, 1, 1)
+
+    def _bad_names(self) -> list[str]:
+        return ['', '.', 'a..b', '1abc', 'a b', 'a-b', 'K_s.', '.K_s', 'no_such_parameter', 'gate.nope']
+
+    def draw(self) -> tuple[str, Any, bool]:
+        """(name, value, expected_success)."""
+        r = self.rng
+        roll = r.random()
+        if roll < 0.06:
+            name = str(r.choice(self._bad_names()))
+            return name, float(r.uniform(0, 2)), False
+        name = str(r.choice(sorted(self.current)))
+        value = self._value(name, valid=r.random() < 0.5)
+        return name, value, self.expect(name, value)
+
+    def _value(self, name: str, valid: bool) -> Any:
+        r, cur = self.rng, self.current[name]
+        pool_bad = [math.nan, math.inf, -math.inf, -1.0, 1e300, 9.3e9, True, 'text', [1.0, 2.0, 3.0, 4.0, 5.0]]
+        if not valid:
+            return pool_bad[r.integers(len(pool_bad))]
+        if isinstance(cur, bool):
+            return bool(r.integers(2))
+        if isinstance(cur, str):
+            spec = next((g for g in GAIN_TABLE if g.name == name), None)
+            return str(r.choice(spec.choices)) if spec is not None and spec.choices else cur
+        if isinstance(cur, list):
+            return [float(v) * float(r.uniform(0.5, 2.0)) for v in cur]
+        if isinstance(cur, int):
+            return int(max(1, cur * r.uniform(0.5, 2.0)))
+        x = float(cur) * float(r.uniform(0.5, 2.0)) + (float(r.uniform(0, 1)) if cur == 0 else 0.0)
+        return int(round(x)) if r.random() < 0.2 and x >= 1 else x   # an int for a double, sometimes
+
+    def expect(self, name: str, value: Any) -> bool:
+        try:
+            check_parameter_name(name)
+        except ValueError:
+            return False
+        if name not in self.current:
+            return False
+        if isinstance(value, bool) != isinstance(self.current[name], bool):
+            return False
+        if isinstance(value, str) != isinstance(self.current[name], str):
+            return False
+        if isinstance(value, list) != isinstance(self.current[name], list):
+            return False
+        try:
+            if self.node == 'vsa_controller':
+                if name in CONTROLLER_SPECS:
+                    check_value(CONTROLLER_SPECS[name], value)
+                else:
+                    gains = {k: v for k, v in self.current.items() if k in GAIN_NAMES}
+                    make_gains({**gains, name: value}, self.dims)
+            else:
+                check_node_value(name, value)
+        except ValueError:
+            return False
+        return True
+
+    def accepted(self, name: str, value: Any) -> None:
+        if name in self.current:
+            self.current[name] = value
+
+
+def _to_parameter(name: str, value: Any):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    v = ParameterValue()
+    if isinstance(value, bool):
+        v.type, v.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, value
+    elif isinstance(value, float):
+        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, value
+    elif isinstance(value, str):
+        v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+    else:
+        v.type, v.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, [float(x) for x in value]
+    return Parameter(name=name, value=v)
+
+
+def _wait(future, timeout: float = 5.0) -> bool:
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        time.sleep(0.001)
+    return future.done()
+
+
+def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: Tally, stop: threading.Event,
+                    period: float) -> None:
+    """``calls`` SetParameters requests to ``target`` (one parameter each), counted in tally.params.
+    Only parameters the node declares are drawn (the others of our tables are listed as
+    'not declared'), plus names that are not parameters."""
+    from rcl_interfaces.srv import ListParameters, SetParameters
+    client = node.create_client(SetParameters, f'/{target}/set_parameters')
+    lister = node.create_client(ListParameters, f'/{target}/list_parameters')
+    if not (client.wait_for_service(timeout_sec=10.0) and lister.wait_for_service(timeout_sec=10.0)):
+        tally.params[f'{target}: service missing'] += 1
+        return
+    listed = lister.call_async(ListParameters.Request())
+    if _wait(listed):
+        declared = set(listed.result().result.names)
+        missing = sorted(set(fuzzer.current) - declared)
+        if missing:
+            tally.param_examples[f'{target}: in our tables, not declared'] = [(m, None, '') for m in missing]
+        fuzzer.current = {k: v for k, v in fuzzer.current.items() if k in declared}
+    for _ in range(calls):
+        if stop.is_set():
+            break
+        name, value, expected = fuzzer.draw()
+        try:
+            req = SetParameters.Request(parameters=[_to_parameter(name, value)])
+        except (AssertionError, TypeError, ValueError):   # the message itself refuses (e.g. huge int)
+            continue
+        future = client.call_async(req)
+        if not _wait(future):
+            tally.params[f'{target}: no answer'] += 1
+            continue
+        ok = bool(future.result().results[0].successful)
+        key = ('valid accepted' if ok else 'valid refused') if expected else \
+              ('invalid accepted' if ok else 'invalid refused')
+        tally.params[f'{target}: {key}'] += 1
+        if key in ('valid refused', 'invalid accepted'):
+            tally.param_examples.setdefault(f'{target}: {key}', []).append(
+                (name, value, future.result().results[0].reason))
+        if ok:
+            fuzzer.accepted(name, value)
+        time.sleep(period)
+
+
+# --- controller phase ----------------------------------------------------------------------
+def _controller_params(params_file: Path) -> dict[str, Any]:
+    import yaml
+    data = yaml.safe_load(params_file.read_text())['vsa_controller']['ros__parameters']
+    flat: dict[str, Any] = {}
+
+    def walk(prefix: str, d: dict) -> None:
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(f'{prefix}{k}.', v)
+            else:
+                flat[prefix + k] = v
+    walk('', data)
+    current = {g.name: flat.get(g.name, g.default) for g in GAIN_TABLE}
+    current.update({n: flat.get(n, s.default) for n, s in CONTROLLER_SPECS.items()})
+    return current
+
+
+def _joint_state(t: float, kind: str, rng: np.random.Generator, last_t: float):
+    from sensor_msgs.msg import JointState
+    q = Q0 + 0.05 * rng.standard_normal(2)
+    qd = 0.2 * rng.standard_normal(2)
+    names = list(JOINTS)
+    t_msg = t
+    if kind == 'q_nan':
+        q[0] = math.nan
+    elif kind == 'q_inf':
+        q[1] = math.inf
+    elif kind == 'qd_nan':
+        qd[0] = math.nan
+    elif kind == 'qd_neg_inf':
+        qd[1] = -math.inf
+    elif kind == 'q_1e20':
+        q[int(rng.integers(2))] = 1e20
+    elif kind == 'qd_1e20':
+        qd[int(rng.integers(2))] = -1e20
+    elif kind == 'q_beyond_limit':
+        q[1] = LIMITS.q_max[1] + 0.5
+    elif kind == 'qd_beyond_limit':
+        qd[0] = 3.0 * LIMITS.qd_max[0]
+    elif kind == 'stamp_negative':
+        t_msg = -5.0
+    elif kind == 'stamp_far_future':
+        t_msg = t + 1e6
+    elif kind == 'stamp_repeated':
+        t_msg = last_t
+    elif kind == 'stamp_older':
+        t_msg = max(0.0, last_t - 1.0)
+    msg = JointState()
+    sec, ns = stamp_of(t_msg) if t_msg >= 0 else (-5, 0)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, ns
+    position, velocity = [float(v) for v in q], [float(v) for v in qd]
+    if kind == 'valid_extra_joint':
+        names, position, velocity = names + ['gripper'], position + [0.3], velocity + [0.0]
+    elif kind == 'short_position':
+        position = position[:1]
+    elif kind == 'no_velocity':
+        velocity = []
+    elif kind == 'missing_joint':
+        names, position, velocity = names[:1], position[:1], velocity[:1]
+    elif kind == 'repeated_joint':
+        names = [names[0], names[0]]
+    elif kind == 'empty':
+        names, position, velocity = [], [], []
+    msg.name, msg.position, msg.velocity = names, position, velocity
+    return msg, (sec, ns)
+
+
+def _wrench(key: tuple[int, int], kind: str, rng: np.random.Generator):
+    from geometry_msgs.msg import WrenchStamped
+    w = WrenchStamped()
+    w.header.stamp.sec, w.header.stamp.nanosec = key
+    w.header.frame_id = TOOL
+    f = np.array([0.0, 10.0, 0.0]) + rng.standard_normal(3)
+    m = np.zeros(3)
+    if kind == 'valid_zero_wrench':
+        f = np.zeros(3)
+    elif kind == 'force_nan':
+        f[0] = math.nan
+    elif kind == 'force_inf':
+        f[1] = math.inf
+    elif kind == 'torque_nan':
+        m[2] = math.nan
+    elif kind == 'force_1e20':
+        f[1] = 1e20
+    elif kind == 'force_1e300':
+        f[0] = -1e300
+    elif kind == 'torque_1e20':
+        m[0] = 1e20
+    elif kind == 'wrong_frame':
+        w.header.frame_id = 'world'
+    (w.wrench.force.x, w.wrench.force.y, w.wrench.force.z) = (float(v) for v in f)
+    (w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z) = (float(v) for v in m)
+    return w
+
+
+class Spinner:
+    """A node spun by a background executor thread."""
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+        self.node = rclpy.create_node(name)
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _diag_callback(tally: Tally):
+    def on(msg) -> None:
+        for st in msg.status:
+            node = st.name.split(':')[0].strip()
+            with tally.lock:
+                tally.diag[node] = {kv.key: kv.value for kv in st.values}
+    return on
+
+
+def _publish_paced(rate: float, count: int, send, stop: threading.Event) -> float:
+    """Call send(i) ``count`` times at ``rate`` Hz (deadline-paced); returns the achieved rate."""
+    period, t0 = 1.0 / rate, time.perf_counter()
+    for i in range(count):
+        if stop.is_set():
+            break
+        send(i)
+        next_t = t0 + (i + 1) * period
+        while True:
+            left = next_t - time.perf_counter()
+            if left <= 0:
+                break
+            time.sleep(min(left, 0.0005) if left > 0.0002 else 0)
+    return count / max(time.perf_counter() - t0, 1e-9)
+
+
+def _settle_diag(tally: Tally, node: str, seconds: float) -> None:
+    """Wait until the node's diagnostics stop changing (two 1 Hz messages alike), at most ``seconds``."""
+    end, last, same = time.monotonic() + seconds, None, 0
+    while time.monotonic() < end and same < 2:
+        time.sleep(1.05)
+        with tally.lock:
+            now = dict(tally.diag.get(node, {}))
+        same = same + 1 if now == last and now else 0
+        last = now
+
+
+def rejected_count(values: dict[str, str], key: str) -> int | None:
+    found = [int(float(v)) for k, v in values.items() if key in k]
+    return sum(found) if found else None
+
+
+def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from vsa_tools.launch import Launch
+    tally = Tally()
+    launch = Launch(args.controller_params, mode='realtime', plant=False, output_dir=logs / 'controller')
+    launch.start()
+    sp = Spinner('fuzz_controller')
+    stop = threading.Event()
+    pthread = threading.Thread()
+    try:
+        n = sp.node
+        qos = QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
+        pub_clock = n.create_publisher(Clock, '/clock', qos)
+        pub_w = n.create_publisher(WrenchStamped, '/ft_sensor/wrench', qos)
+        pub_js = n.create_publisher(JointState, '/joint_states', qos)
+
+        def on_stamped(msg) -> None:
+            key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            _check_tau(tally, msg.effort)
+            with tally.lock:
+                tally.stamped_keys[key] += 1
+
+        def on_cmd(msg) -> None:
+            if not tally.sent['has_stamped']:
+                _check_tau(tally, msg.data)
+
+        def on_state(msg) -> None:
+            key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            with tally.lock:
+                tally.state_keys[key] += 1
+                tally.state[key] = (list(msg.name), list(msg.position))
+        n.create_subscription(JointState, '/effort_controller/commands_stamped', on_stamped, qos)
+        n.create_subscription(Float64MultiArray, '/effort_controller/commands', on_cmd, qos)
+        n.create_subscription(JointState, '/vsa_controller/state', on_state, qos)
+        n.create_subscription(DiagnosticArray, '/diagnostics', _diag_callback(tally), 10)
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not (pub_js.get_subscription_count() and pub_w.get_subscription_count()):
+            time.sleep(0.02)
+        time.sleep(0.5)
+        tally.sent['has_stamped'] = int(n.count_publishers('/effort_controller/commands_stamped') > 0)
+
+        fuzzer = ParamFuzzer(np.random.default_rng([args.seed, int(args.rate), 1]), 'vsa_controller',
+                             _controller_params(launch.params))
+        duration = args.messages / 2 / args.rate
+        pthread = threading.Thread(target=fuzz_parameters, daemon=True, args=(
+            n, 'vsa_controller', fuzzer, args.params, tally, stop, max(0.0, duration / max(args.params, 1) * 0.5)))
+        pthread.start()
+        kinds = list(VALID) * 3 + list(JS_BAD) + list(WR_BAD)
+        state = {'t': 0.0, 'last': 0.0}
+
+        def send(_i: int) -> None:
+            kind = kinds[int(rng.integers(len(kinds)))]
+            state['t'] += 1.0 / args.rate
+            t = state['t']
+            js, key = _joint_state(t, kind if kind in JS_BAD or kind == 'valid_extra_joint' else 'valid',
+                                   rng, state['last'])
+            wkey = stamp_of(t)
+            w = _wrench(wkey, kind if kind in WR_BAD or kind == 'valid_zero_wrench' else 'valid', rng)
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = wkey
+            pub_clock.publish(clock)
+            pub_w.publish(w)
+            pub_js.publish(js)
+            with tally.lock:
+                tally.sent[kind] += 1
+                tally.sent['messages'] += 2
+                if kind in JS_BAD:
+                    tally.sent['bad joint states'] += 1
+                else:
+                    tally.valid_keys.add(key)
+                    state['last'] = t
+                if kind in WR_BAD:
+                    tally.bad_wrench_stamps.add(wkey)
+                    tally.sent['bad wrenches'] += 1
+                if kind == 'valid_zero_wrench':
+                    tally.zero_wrench_stamps.add(wkey)
+        achieved = _publish_paced(args.rate, args.messages // 2, send, stop)
+        pthread.join(timeout=max(30.0, args.params * 0.1))
+        stop.set()
+        time.sleep(1.0)
+        _settle_diag(tally, 'vsa_controller', 5.0)
+        crashed = launch.procs['vsa_controller'].poll()
+    finally:
+        stop.set()
+        if pthread.is_alive():
+            pthread.join(timeout=10.0)
+        sp.close()
+        launch.stop()
+    def from_implausible(keys: Counter) -> int:
+        # each plausible state is answered at most once; any other answer came from an implausible one
+        return sum(c if k not in tally.valid_keys else c - 1 for k, c in keys.items() if k not in tally.valid_keys
+                   or c > 1)
+    from_bad = max(from_implausible(tally.state_keys), from_implausible(tally.stamped_keys))
+    answered = len(set(tally.state_keys) | set(tally.stamped_keys))
+    used_bad_wrench = zero_adapt = 0
+    for key, (names, values) in tally.state.items():
+        if key in tally.bad_wrench_stamps and key in tally.valid_keys:
+            if 'wrench_stale' in names and values[names.index('wrench_stale')] < 0.5:
+                used_bad_wrench += 1
+    beta_idx = None
+    keys = sorted(tally.state)
+    for a, b in zip(keys, keys[1:]):
+        names = tally.state[a][0]
+        beta_idx = beta_idx or [i for i, nm in enumerate(names) if nm.startswith('beta_hat')]
+        if a in tally.zero_wrench_stamps and beta_idx:
+            if [tally.state[a][1][i] for i in beta_idx] != [tally.state[b][1][i] for i in beta_idx]:
+                zero_adapt += 1
+    diag = tally.diag.get('vsa_controller', {})
+    return dict(phase='controller', rate=args.rate, achieved_rate=achieved, crashed=crashed, sent=tally.sent,
+                commands=tally.commands, bad_commands=tally.bad_commands, from_implausible=from_bad,
+                used_rejected_wrench=used_bad_wrench, adapted_on_zero_wrench=zero_adapt,
+                bad_inputs=tally.sent['bad joint states'] + tally.sent['bad wrenches'],
+                rejected_counter=rejected_count(diag, args.reject_key), diagnostics=diag,
+                params=tally.params, param_examples=tally.param_examples,
+                answered=answered, has_stamped=bool(tally.sent['has_stamped']))
+
+
+# --- plant phase ---------------------------------------------------------------------------
+def _command(kind: str, rng: np.random.Generator) -> list[float]:
+    u = [float(v) for v in rng.uniform(-5, 5, 2)]
+    return {'len0': [], 'len1': u[:1], 'len3': u + [0.0], 'len100': [0.0] * 100, 'nan': [math.nan, 0.0],
+            'inf': [0.0, math.inf], 'neg_inf': [-math.inf, -math.inf], 'nan_and_finite': [1.0, math.nan],
+            'absurd_1e300': [1e300, -1e300], 'just_over_limit': list(LIMITS.effort * 1.01)}.get(kind, u)
+
+
+def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from vsa_tools.launch import PACKAGE_ROOT, die_with_parent, params_path
+    tally = Tally()
+    logs.mkdir(parents=True, exist_ok=True)
+    log = open(logs / 'vsa_plant_sim.log', 'w')
+    env = dict(os.environ, PYTHONUNBUFFERED='1', PYTHONPATH=os.pathsep.join(
+        filter(None, [str(PACKAGE_ROOT), os.environ.get('PYTHONPATH')])))
+    proc = subprocess.Popen([sys.executable, '-m', args.plant_module, '--ros-args', '--params-file',
+                             str(params_path(args.plant_params)), '-p', 'mode:=realtime', '-p', 'start_timeout:=0.0'],
+                            stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                            preexec_fn=die_with_parent(signal.SIGTERM))
+    sp = Spinner('fuzz_plant')
+    stop = threading.Event()
+    pthread = threading.Thread()
+    try:
+        n = sp.node
+        qos = QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
+        pub = n.create_publisher(Float64MultiArray, '/effort_controller/commands', qos)
+
+        def on_js(msg) -> None:
+            if msg.velocity:
+                with tally.lock:
+                    tally.max_speed = max(tally.max_speed, *[abs(v) / l for v, l in zip(msg.velocity, LIMITS.qd_max)])
+        n.create_subscription(JointState, '/joint_states', on_js, qos)
+        n.create_subscription(DiagnosticArray, '/diagnostics', _diag_callback(tally), 10)
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and not pub.get_subscription_count():
+            time.sleep(0.02)
+        time.sleep(0.5)
+        current = {'lockstep_timeout': 0.5, 'command_timeout': 0.05, 'mode': 'realtime', 'duration': 0.0,
+                   'start_timeout': 0.0, 'wait_for_observers': 0.0}
+        fuzzer = ParamFuzzer(np.random.default_rng([args.seed, int(args.rate), 2]), 'vsa_plant_sim', current)
+        expect_plant = fuzzer.expect
+
+        def expect(name: str, value: Any) -> bool:       # only the two timeouts are live
+            return name in ('lockstep_timeout', 'command_timeout') and expect_plant(name, value)
+        fuzzer.expect = expect
+        n_params = max(1, args.params // 5)
+        duration = args.messages / args.rate
+        pthread = threading.Thread(target=fuzz_parameters, daemon=True, args=(
+            n, 'vsa_plant_sim', fuzzer, n_params, tally, stop, max(0.0, duration / n_params * 0.5)))
+        pthread.start()
+        kinds = list(CMD_OK) * 2 + list(CMD_BAD)
+
+        def send(_i: int) -> None:
+            kind = kinds[int(rng.integers(len(kinds)))]
+            pub.publish(Float64MultiArray(data=_command(kind, rng)))
+            with tally.lock:
+                tally.sent[kind] += 1
+                tally.sent['messages'] += 1
+                tally.sent['bad commands'] += kind in CMD_BAD
+        achieved = _publish_paced(args.rate, args.messages, send, stop)
+        pthread.join(timeout=max(30.0, n_params * 0.1))
+        stop.set()
+        _settle_diag(tally, 'vsa_plant_sim', 6.0)
+        crashed = proc.poll()
+    finally:
+        stop.set()
+        if pthread.is_alive():
+            pthread.join(timeout=10.0)
+        sp.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        log.close()
+    diag = tally.diag.get('vsa_plant_sim', {})
+    return dict(phase='plant', rate=args.rate, achieved_rate=achieved, crashed=crashed, sent=tally.sent,
+                bad_inputs=tally.sent['bad commands'], rejected_counter=rejected_count(diag, args.reject_key),
+                diagnostics=diag, params=tally.params, param_examples=tally.param_examples,
+                max_speed_over_limit=tally.max_speed)
+
+
+# --- report --------------------------------------------------------------------------------
+def summary(res: dict[str, Any]) -> dict[str, int | None]:
+    """The counts that must be 0 (or, for the counter, equal), per phase."""
+    p = res['params']
+    out = {'crashes': int(res['crashed'] is not None),
+           'invalid params accepted': sum(v for k, v in p.items() if k.endswith('invalid accepted')),
+           'valid params refused': sum(v for k, v in p.items() if k.endswith('valid refused')
+                                       and not k.endswith('invalid refused')),
+           'rejected counter - bad inputs sent': (None if res['rejected_counter'] is None
+                                                  else res['rejected_counter'] - res['bad_inputs'])}
+    if res['phase'] == 'controller':
+        out.update({'non-finite or over-limit commands': res['bad_commands'],
+                    'commands from implausible joint states': res['from_implausible'],
+                    'steps that used a rejected wrench as fresh': res['used_rejected_wrench'],
+                    'adaptation on a zero wrench': res['adapted_on_zero_wrench']})
+    else:
+        out['joint speed above the URDF limit'] = int(res['max_speed_over_limit'] > 1.0)
+    return out
+
+
+def print_report(res: dict[str, Any]) -> None:
+    print(f"\n== {res['phase']} at {res['rate']:g} Hz (achieved {res['achieved_rate']:.0f} Hz) ==")
+    sent = {k: v for k, v in res['sent'].items() if k != 'has_stamped'}
+    print('sent:', ', '.join(f'{k} {v}' for k, v in sorted(sent.items())))
+    if res['phase'] == 'controller':
+        print(f"answered steps {res['answered']}, commands checked {res['commands']} "
+              f"({'commands_stamped' if res['has_stamped'] else 'commands (no commands_stamped publisher)'})")
+    else:
+        print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}")
+    print(f"rejected counter {res['rejected_counter']} vs bad inputs sent {res['bad_inputs']} "
+          f"(diagnostics: {res['diagnostics'] or 'none received'})")
+    print('parameter calls:', ', '.join(f'{k} {v}' for k, v in sorted(res['params'].items())) or 'none')
+    for k, examples in res['param_examples'].items():
+        print(f'  {k}, e.g.:', '; '.join(f'{n!r}={v!r} ({why})' for n, v, why in examples[:3]))
+    for k, v in summary(res).items():
+        print(f'  {k}: {"not reported by the node" if v is None else v}')
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--rate', type=float, action='append', help='Hz (repeatable; default 400 and 1000)')
+    ap.add_argument('--messages', type=int, default=10_000, help='messages per node and rate (default 10000)')
+    ap.add_argument('--params', type=int, default=1000, help='parameter calls to the controller per rate '
+                    '(the plant gets a fifth as many; default 1000)')
+    ap.add_argument('--phase', choices=('controller', 'plant', 'both'), default='both')
+    ap.add_argument('--controller-params', default='realtime_case1')
+    ap.add_argument('--plant-params', default='realtime_case1')
+    ap.add_argument('--reject-key', default='rejected', help='diagnostics keys summed as the rejected counter')
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--depth', type=int, default=100, help='history depth of our publishers (reliable; '
+                    'default 100, the nodes\' own depth)')
+    ap.add_argument('--plant-module', default='vsa_plant_sim.node', help='module run as the plant (an '
+                    'instrumented variant, for experiments)')
+    ap.add_argument('--logs', type=Path, help='node logs (default: a temporary directory)')
+    ap.add_argument('--strict', action='store_true', help='exit 3 when a count is not zero')
+    a = ap.parse_args(argv)
+    if a.messages < 2 or a.params < 0 or any(r <= 0 or r > 5000 for r in a.rate or []):
+        ap.error('need --messages >= 2, --params >= 0 and 0 < --rate <= 5000')
+    import rclpy
+    rclpy.init()
+    logs = a.logs or Path(tempfile.mkdtemp(prefix='vsa_fuzz_'))
+    results = []
+    try:
+        for rate in a.rate or [400.0, 1000.0]:
+            run = argparse.Namespace(**{**vars(a), 'rate': rate})
+            rng = np.random.default_rng([a.seed, int(rate)])
+            if a.phase in ('controller', 'both'):
+                results.append(controller_phase(run, rng, logs / f'{rate:g}Hz'))
+                print_report(results[-1])
+            if a.phase in ('plant', 'both'):
+                results.append(plant_phase(run, rng, logs / f'{rate:g}Hz' / 'plant'))
+                print_report(results[-1])
+    finally:
+        rclpy.try_shutdown()
+    print(f'\nlogs in {logs}')
+    bad = [(r['phase'], r['rate'], k, v) for r in results for k, v in summary(r).items() if v]
+    print('all counts zero' if not bad else f'{len(bad)} nonzero counts: {bad}')
+    return 3 if bad and a.strict else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
+
+
+__all__ = ['TIMER_MAX_S', 'controller_phase', 'main', 'plant_phase', 'summary']
