@@ -21,8 +21,10 @@ inputs sent; plant joint speeds above the URDF limits.
     .venv/bin/python benchmarks/fuzz_campaign.py --rate 1000 --messages 10000 --params 1000
     .venv/bin/python benchmarks/fuzz_campaign.py --messages 300 --params 50      # smoke test
 
-Counters are read from ``/diagnostics`` keys containing ``--reject-key`` (default
-'rejected'); the expected verdict of each parameter call comes from the project's own
+The nodes' rejected counters are read from their ``/diagnostics`` status values (the keys of
+``--controller-reject-keys`` summed, default rejected_joint_states + rejected_wrenches, as
+vsa_controller.input_gate counts them; ``--plant-reject-keys``, default rejected_commands);
+the expected verdict of each parameter call comes from the project's own
 validators (make_gains, the node tables), mirrored as values are accepted.
 """
 from __future__ import annotations
@@ -36,7 +38,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections import Counter, defaultdict
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,7 +52,7 @@ from vsa_controller.gains import GAIN_NAMES, GAIN_TABLE, Dims, make_gains  # noq
 from vsa_controller.node_params import CONTROLLER_SPECS  # noqa: E402
 from vsa_plant_sim.command_gate import urdf_limits  # noqa: E402
 from vsa_plant_sim.params import check_node_value  # noqa: E402
-from vsa_shared.param_check import TIMER_MAX_S, check_parameter_name, check_value  # noqa: E402
+from vsa_shared.param_check import check_parameter_name, check_value  # noqa: E402
 from vsa_shared.paths import resolve  # noqa: E402
 
 JOINTS = ['joint1', 'joint2']
@@ -385,8 +387,9 @@ def _settle_diag(tally: Tally, node: str, seconds: float) -> None:
         last = now
 
 
-def rejected_count(values: dict[str, str], key: str) -> int | None:
-    found = [int(float(v)) for k, v in values.items() if key in k]
+def rejected_count(values: dict[str, str], keys: str) -> int | None:
+    """The sum of the comma-separated ``keys`` among diagnostics ``values`` (None: none there)."""
+    found = [int(float(values[k])) for k in keys.split(',') if k in values]
     return sum(found) if found else None
 
 
@@ -508,7 +511,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 commands=tally.commands, bad_commands=tally.bad_commands, from_implausible=from_bad,
                 used_rejected_wrench=used_bad_wrench, adapted_on_zero_wrench=zero_adapt,
                 bad_inputs=tally.sent['bad joint states'] + tally.sent['bad wrenches'],
-                rejected_counter=rejected_count(diag, args.reject_key), diagnostics=diag,
+                rejected_counter=rejected_count(diag, args.controller_reject_keys), diagnostics=diag,
                 params=tally.params, param_examples=tally.param_examples,
                 answered=answered, has_stamped=bool(tally.sent['has_stamped']))
 
@@ -597,7 +600,8 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         log.close()
     diag = tally.diag.get('vsa_plant_sim', {})
     return dict(phase='plant', rate=args.rate, achieved_rate=achieved, crashed=crashed, sent=tally.sent,
-                bad_inputs=tally.sent['bad commands'], rejected_counter=rejected_count(diag, args.reject_key),
+                bad_inputs=tally.sent['bad commands'],
+                rejected_counter=rejected_count(diag, args.plant_reject_keys),
                 diagnostics=diag, params=tally.params, param_examples=tally.param_examples,
                 max_speed_over_limit=tally.max_speed)
 
@@ -649,7 +653,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--phase', choices=('controller', 'plant', 'both'), default='both')
     ap.add_argument('--controller-params', default='realtime_case1')
     ap.add_argument('--plant-params', default='realtime_case1')
-    ap.add_argument('--reject-key', default='rejected', help='diagnostics keys summed as the rejected counter')
+    ap.add_argument('--controller-reject-keys', default='rejected_joint_states,rejected_wrenches',
+                    help="the controller's diagnostics keys summed as its rejected counter")
+    ap.add_argument('--plant-reject-keys', default='rejected_commands',
+                    help="the plant's diagnostics keys summed as its rejected counter")
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--depth', type=int, default=100, help='history depth of our publishers (reliable; '
                     'default 100, the nodes\' own depth)')
@@ -684,6 +691,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
-
-
-__all__ = ['TIMER_MAX_S', 'controller_phase', 'main', 'plant_phase', 'summary']

@@ -204,3 +204,27 @@ def test_no_adaptation_on_zero_untrusted_stale_or_missing_wrench():
     assert not adaptation_allowed(LIMITS, None, 1.0, 1.0, [np.nan], 0.2)
     aged = GateLimits(JOINTS, LIMITS.q_min, LIMITS.q_max, LIMITS.qd_max, wrench_max_age=0.005)
     assert adaptation_allowed(aged, None, 0.9975, 1.0, [-10.0], 0.2)
+
+
+# --- the stateful input gate -----------------------------------------------------------
+def test_input_gate_counts_every_rejection_and_keeps_the_last_accepted_stamp():
+    from vsa_controller.input_gate import InputGate
+    limits = GateLimits(JOINTS, LIMITS.q_min, LIMITS.q_max, LIMITS.qd_max, max_consecutive_rejects=3)
+    g = InputGate(limits)
+    assert g.joint_state(0.0025, [1.0, -2.0], [0.0, 0.0], 0.0025) is None
+    assert g.joint_state(0.0025, [1.0, -2.0], [0.0, 0.0], 0.0025).startswith('stamp')      # repeated
+    assert g.joint_state(0.005, [1e20, -2.0], [0.0, 0.0], 0.005).startswith('q[joint1]')
+    assert g.joint_state(0.0075, [1.0, -2.0], [0.0, 0.0], 0.0075 - 1.0).startswith('stamp')  # far ahead
+    assert g.take_failure_news() == ['joint_state'] and g.failed['joint_state']
+    assert g.take_failure_news() == []                                                    # once
+    assert g.joint_state(0.01, [1.0, -2.0], [0.0, 0.0], 0.01) is None
+    assert not g.failed['joint_state'] and g.t_last['joint_state'] == 0.01
+    assert g.wrench(0.01, [0.0, 1e20, 0.0], [0.0] * 3, 0.01).startswith('force[y]')
+    assert g.wrench(0.01, [0.0, 10.0, 0.0], [0.0] * 3, 0.01, frame_ok=False).startswith('frame')
+    assert g.wrench(0.01, [0.0, 10.0, 0.0], [0.0] * 3, 0.01) is None
+    c = g.counts()
+    assert c['rejected_joint_states'] == 3 and c['rejected_wrenches'] == 2
+    assert c['rejected_joint_state_stamp'] == 2 and c['rejected_joint_state_q'] == 1
+    assert c['rejected_wrench_force'] == 1 and c['rejected_wrench_frame'] == 1
+    g.reset()
+    assert g.counts()['rejected_joint_states'] == 0 and g.t_last['joint_state'] is None
