@@ -15,7 +15,8 @@ crashes; commands non-finite or above the effort limits; commands computed from 
 implausible sample (a command, stamped state or ~/state answering a rejected joint state,
 or a step that used a rejected wrench as fresh); adaptation on a zero wrench; invalid
 parameters accepted; valid ones refused; the nodes' rejected counters against the bad
-inputs sent; plant joint speeds above the URDF limits.
+inputs sent; plant joint states that still moved after the first one beyond the URDF limits
+(the plant must stop integrating there).
 
     .venv/bin/python benchmarks/fuzz_campaign.py --rate 400 --messages 10000 --params 1000
     .venv/bin/python benchmarks/fuzz_campaign.py --rate 1000 --messages 10000 --params 1000
@@ -92,6 +93,8 @@ class Tally:
     params: Counter = field(default_factory=Counter)
     param_examples: dict = field(default_factory=dict)
     max_speed: float = 0.0
+    first_over: tuple | None = None                         # the first joint state beyond the URDF limits
+    integrated_past_limit: int = 0                          # later states that still moved
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -376,14 +379,16 @@ def _publish_paced(rate: float, count: int, send, stop: threading.Event) -> floa
     return count / max(time.perf_counter() - t0, 1e-9)
 
 
-def _settle_diag(tally: Tally, node: str, seconds: float) -> None:
-    """Wait until the node's diagnostics stop changing (two 1 Hz messages alike), at most ``seconds``."""
+def _settle_diag(tally: Tally, node: str, keys: str, seconds: float) -> None:
+    """Wait until the node's counters ``keys`` (comma-separated) stop changing over two 1 Hz
+    diagnostics, at most ``seconds`` (a backlog still in the node's queue is counted first)."""
     end, last, same = time.monotonic() + seconds, None, 0
     while time.monotonic() < end and same < 2:
         time.sleep(1.05)
         with tally.lock:
-            now = dict(tally.diag.get(node, {}))
-        same = same + 1 if now == last and now else 0
+            values = tally.diag.get(node, {})
+            now = {k: values.get(k) for k in keys.split(',')}
+        same = same + 1 if now == last and values else 0
         last = now
 
 
@@ -479,7 +484,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         pthread.join(timeout=max(30.0, args.params * 0.1))
         stop.set()
         time.sleep(1.0)
-        _settle_diag(tally, 'vsa_controller', 5.0)
+        _settle_diag(tally, 'vsa_controller', args.controller_reject_keys, 6.0)
         crashed = launch.procs['vsa_controller'].poll()
     finally:
         stop.set()
@@ -549,9 +554,17 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         pub = n.create_publisher(Float64MultiArray, '/effort_controller/commands', qos)
 
         def on_js(msg) -> None:
-            if msg.velocity:
-                with tally.lock:
-                    tally.max_speed = max(tally.max_speed, *[abs(v) / l for v, l in zip(msg.velocity, LIMITS.qd_max)])
+            if len(msg.velocity) != len(JOINTS) or len(msg.position) != len(JOINTS):
+                return
+            speed = max(abs(v) / lim for v, lim in zip(msg.velocity, LIMITS.qd_max))
+            q = tuple(msg.position)
+            outside = speed > 1.0 or any(not lo <= x <= hi for x, lo, hi in zip(q, LIMITS.q_min, LIMITS.q_max))
+            with tally.lock:
+                tally.max_speed = max(tally.max_speed, speed)
+                if tally.first_over is None and outside:
+                    tally.first_over = q
+                elif tally.first_over is not None and q != tally.first_over:
+                    tally.integrated_past_limit += 1
         n.create_subscription(JointState, '/joint_states', on_js, qos)
         n.create_subscription(DiagnosticArray, '/diagnostics', _diag_callback(tally), 10)
         end = time.monotonic() + 30.0
@@ -583,7 +596,7 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         achieved = _publish_paced(args.rate, args.messages, send, stop)
         pthread.join(timeout=max(30.0, n_params * 0.1))
         stop.set()
-        _settle_diag(tally, 'vsa_plant_sim', 6.0)
+        _settle_diag(tally, 'vsa_plant_sim', args.plant_reject_keys, 6.0)
         crashed = proc.poll()
     finally:
         stop.set()
@@ -603,7 +616,7 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
                 bad_inputs=tally.sent['bad commands'],
                 rejected_counter=rejected_count(diag, args.plant_reject_keys),
                 diagnostics=diag, params=tally.params, param_examples=tally.param_examples,
-                max_speed_over_limit=tally.max_speed)
+                max_speed_over_limit=tally.max_speed, integrated_past_limit=tally.integrated_past_limit)
 
 
 # --- report --------------------------------------------------------------------------------
@@ -622,7 +635,7 @@ def summary(res: dict[str, Any]) -> dict[str, int | None]:
                     'steps that used a rejected wrench as fresh': res['used_rejected_wrench'],
                     'adaptation on a zero wrench': res['adapted_on_zero_wrench']})
     else:
-        out['joint speed above the URDF limit'] = int(res['max_speed_over_limit'] > 1.0)
+        out['joint states integrated past the URDF limits'] = res['integrated_past_limit']
     return out
 
 
@@ -634,7 +647,8 @@ def print_report(res: dict[str, Any]) -> None:
         print(f"answered steps {res['answered']}, commands checked {res['commands']} "
               f"({'commands_stamped' if res['has_stamped'] else 'commands (no commands_stamped publisher)'})")
     else:
-        print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}")
+        print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}; joint states that still moved "
+              f"after the first one beyond the limits: {res['integrated_past_limit']}")
     print(f"rejected counter {res['rejected_counter']} vs bad inputs sent {res['bad_inputs']} "
           f"(diagnostics: {res['diagnostics'] or 'none received'})")
     print('parameter calls:', ', '.join(f'{k} {v}' for k, v in sorted(res['params'].items())) or 'none')
