@@ -71,6 +71,10 @@ CMD_BAD = ('len0', 'len1', 'len3', 'len100', 'nan', 'inf', 'neg_inf', 'nan_and_f
 CMD_OK = ('valid', 'absurd_1e300', 'just_over_limit')
 
 
+BETA_PARAMS = ('adaptation', 'beta_hat_0', 'beta_min', 'beta_max', 'projection')
+"""Gains whose change may move beta_hat at the next step by itself (not an adaptation)."""
+
+
 def stamp_of(t: float) -> tuple[int, int]:
     ns = round(t * 1e9)
     return ns // 1_000_000_000, ns % 1_000_000_000
@@ -91,6 +95,8 @@ class Tally:
     bad_commands: int = 0
     diag: dict = field(default_factory=dict)                # node -> {key: value}
     params: Counter = field(default_factory=Counter)
+    beta_changes: list = field(default_factory=list)        # wall [sent, answered] of accepted calls that move beta_hat
+    state_wall: dict = field(default_factory=dict)          # stamp -> wall time the ~/state message came
     param_examples: dict = field(default_factory=dict)
     max_speed: float = 0.0
     first_over: tuple | None = None                         # the first joint state beyond the URDF limits
@@ -225,6 +231,7 @@ def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: T
             req = SetParameters.Request(parameters=[_to_parameter(name, value)])
         except (AssertionError, TypeError, ValueError):   # the message itself refuses (e.g. huge int)
             continue
+        sent_at = time.monotonic()
         future = client.call_async(req)
         if not _wait(future):
             tally.params[f'{target}: no answer'] += 1
@@ -238,6 +245,9 @@ def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: T
                 (name, value, future.result().results[0].reason))
         if ok:
             fuzzer.accepted(name, value)
+            if name in BETA_PARAMS:
+                with tally.lock:
+                    tally.beta_changes.append((sent_at, time.monotonic()))
         time.sleep(period)
 
 
@@ -435,6 +445,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
             with tally.lock:
                 tally.state_keys[key] += 1
                 tally.state[key] = (list(msg.name), list(msg.position))
+                tally.state_wall[key] = time.monotonic()
         n.create_subscription(JointState, '/effort_controller/commands_stamped', on_stamped, qos)
         n.create_subscription(Float64MultiArray, '/effort_controller/commands', on_cmd, qos)
         n.create_subscription(JointState, '/vsa_controller/state', on_state, qos)
@@ -509,6 +520,9 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         names = tally.state[a][0]
         beta_idx = beta_idx or [i for i, nm in enumerate(names) if nm.startswith('beta_hat')]
         if a in tally.zero_wrench_stamps and beta_idx:
+            w0, w1 = tally.state_wall[a] - 0.1, tally.state_wall[b]
+            if any(s0 <= w1 and s1 >= w0 for s0, s1 in tally.beta_changes):
+                continue   # a gain change in between may move beta_hat by itself
             if [tally.state[a][1][i] for i in beta_idx] != [tally.state[b][1][i] for i in beta_idx]:
                 zero_adapt += 1
     diag = tally.diag.get('vsa_controller', {})

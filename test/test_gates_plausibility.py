@@ -226,5 +226,8 @@ def test_input_gate_counts_every_rejection_and_keeps_the_last_accepted_stamp():
     assert c['rejected_joint_states'] == 3 and c['rejected_wrenches'] == 2
     assert c['rejected_joint_state_stamp'] == 2 and c['rejected_joint_state_q'] == 1
     assert c['rejected_wrench_force'] == 1 and c['rejected_wrench_frame'] == 1
+    assert g.reject('joint_state', 'joint state: joints [joint2] missing') == 'joint state: joints [joint2] missing'
+    assert g.counts()['rejected_joint_states'] == 4 and g.counts()['rejected_joint_state_shape'] == 1
+    assert g.t_last['joint_state'] == 0.01
     g.reset()
     assert g.counts()['rejected_joint_states'] == 0 and g.t_last['joint_state'] is None

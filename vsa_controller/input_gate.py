@@ -83,6 +83,13 @@ class InputGate:
         reason = None if frame_ok else 'frame: not the tool frame'
         return self._verdict('wrench', t, reason or check_wrench(self.limits, force, torque), t_now)
 
+    def reject(self, stream: str, reason: str) -> str:
+        """Count a sample the node refused before the gates (a JointState whose names and
+        arrays do not match); returns the reason."""
+        if stream not in STREAMS:
+            raise ValueError(f'stream: {stream!r} must be one of {", ".join(STREAMS)}')
+        return self._verdict(stream, 0.0, reason, None)
+
     def take_failure_news(self) -> list[str]:
         """Streams that failed since the last call (each failure reported once)."""
         with self._lock:
