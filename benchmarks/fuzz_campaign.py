@@ -7,8 +7,11 @@ and this script plays the plant, publishing ``/clock``, ``/ft_sensor/wrench`` an
 repeated / older stamps, zero wrench), while a second thread makes parameter calls through
 the node's ``~/set_parameters`` service (what ``ros2 param set`` does): valid and invalid
 gains, node and gate parameters, read-only and undeclared ones, names that are not names.
-Plant phase: the plant runs alone in realtime and gets effort commands at ``--rate`` Hz
-(valid, absurd 1e300, wrong length, non-finite) plus parameter calls.
+Plant phase: the plant runs alone in realtime and gets effort commands at ``--rate`` Hz, as
+arrays and as stamped commands (valid, absurd 1e300, wrong length or names, non-finite,
+stamps of no published state, old stamps) plus parameter calls. The controller runs in the
+mode of its params file (default paper_case1: lockstep, reliable deep queues, every sample
+read, so its counters can be exact; in realtime it reads only the newest sample).
 
 Printed counts (the goal is the second column of each: 0, or equal):
 crashes; commands non-finite or above the effort limits; commands computed from an
@@ -67,8 +70,11 @@ JS_BAD = ('q_nan', 'q_inf', 'qd_nan', 'qd_neg_inf', 'q_1e20', 'qd_1e20', 'q_beyo
           'stamp_far_future', 'stamp_repeated', 'stamp_older')
 WR_BAD = ('force_nan', 'force_inf', 'torque_nan', 'force_1e20', 'force_1e300', 'torque_1e20', 'wrong_frame')
 VALID = ('valid', 'valid_extra_joint', 'valid_zero_wrench')
-CMD_BAD = ('len0', 'len1', 'len3', 'len100', 'nan', 'inf', 'neg_inf', 'nan_and_finite')
-CMD_OK = ('valid', 'absurd_1e300', 'just_over_limit')
+CMD_BAD = ('len0', 'len1', 'len3', 'len100', 'nan', 'inf', 'neg_inf', 'nan_and_finite',
+           'stamped_wrong_names', 'stamped_missing_joint', 'stamped_len_mismatch', 'stamped_nan', 'stamped_future')
+CMD_OK = ('valid', 'absurd_1e300', 'just_over_limit', 'stamped_valid', 'stamped_absurd_1e300')
+CMD_LATE = ('stamped_old', 'stamped_negative')
+"""Stamped commands answering a state older than the newest: counted as late, not rejected."""
 
 
 BETA_PARAMS = ('adaptation', 'beta_hat_0', 'beta_min', 'beta_max', 'projection')
@@ -217,7 +223,9 @@ def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: T
         tally.params[f'{target}: service missing'] += 1
         return
     listed = lister.call_async(ListParameters.Request())
-    if _wait(listed):
+    if not _wait(listed, 10.0):
+        tally.params[f'{target}: list_parameters unanswered'] += 1
+    else:
         declared = set(listed.result().result.names)
         missing = sorted(set(fuzzer.current) - declared)
         if missing:
@@ -408,6 +416,40 @@ def rejected_count(values: dict[str, str], keys: str) -> int | None:
     return sum(found) if found else None
 
 
+def _warm_up(tally: Tally, state: dict, pub_clock, pub_w, pub_js, rng: np.random.Generator, rate: float,
+             timeout: float = 60.0) -> int:
+    """Valid pairs at 20 Hz until the controller has answered one and then 5 more (its first
+    step may compile for seconds, and a queue that overflows meanwhile would lose the
+    campaign's samples); they are left out of every count. Returns the pairs sent."""
+    from rosgraph_msgs.msg import Clock
+    end, sent, first = time.monotonic() + timeout, 0, None
+    while time.monotonic() < end:
+        state['t'] += 1.0 / rate
+        js, key = _joint_state(state['t'], 'valid', rng, state['last'])
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = key
+        pub_clock.publish(clock)
+        pub_w.publish(_wrench(key, 'valid', rng))
+        pub_js.publish(js)
+        state['last'], sent = state['t'], sent + 1
+        time.sleep(0.05)
+        with tally.lock:
+            answered = len(tally.state_keys) + len(tally.stamped_keys)
+        if answered and first is None:
+            first = sent
+        if first is not None and sent >= first + 5:
+            break
+    time.sleep(0.3)
+    with tally.lock:   # forget the warm-up
+        tally.state_keys.clear()
+        tally.stamped_keys.clear()
+        tally.state.clear()
+        tally.state_wall.clear()
+        tally.commands = tally.bad_commands = 0
+        tally.diag.clear()
+    return sent
+
+
 def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
@@ -418,7 +460,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
 
     from vsa_tools.launch import Launch
     tally = Tally()
-    launch = Launch(args.controller_params, mode='realtime', plant=False, output_dir=logs / 'controller')
+    launch = Launch(args.controller_params, plant=False, output_dir=logs / 'controller')  # its file's mode
     launch.start()
     sp = Spinner('fuzz_controller')
     stop = threading.Event()
@@ -456,6 +498,8 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         time.sleep(0.5)
         tally.sent['has_stamped'] = int(n.count_publishers('/effort_controller/commands_stamped') > 0)
 
+        state = {'t': 0.0, 'last': 0.0}
+        warm = _warm_up(tally, state, pub_clock, pub_w, pub_js, rng, args.rate)
         fuzzer = ParamFuzzer(np.random.default_rng([args.seed, int(args.rate), 1]), 'vsa_controller',
                              _controller_params(launch.params))
         duration = args.messages / 2 / args.rate
@@ -463,7 +507,6 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
             n, 'vsa_controller', fuzzer, args.params, tally, stop, max(0.0, duration / max(args.params, 1) * 0.5)))
         pthread.start()
         kinds = list(VALID) * 3 + list(JS_BAD) + list(WR_BAD)
-        state = {'t': 0.0, 'last': 0.0}
 
         def send(_i: int) -> None:
             kind = kinds[int(rng.integers(len(kinds)))]
@@ -532,10 +575,30 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 bad_inputs=tally.sent['bad joint states'] + tally.sent['bad wrenches'],
                 rejected_counter=rejected_count(diag, args.controller_reject_keys), diagnostics=diag,
                 params=tally.params, param_examples=tally.param_examples,
-                answered=answered, has_stamped=bool(tally.sent['has_stamped']))
+                answered=answered, warm_up_pairs=warm, has_stamped=bool(tally.sent['has_stamped']))
 
 
 # --- plant phase ---------------------------------------------------------------------------
+def _stamped(kind: str, rng: np.random.Generator, last_ns: int):
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=list(JOINTS), effort=[float(v) for v in rng.uniform(-5, 5, 2)])
+    ns = {'stamped_future': last_ns + 10_000_000_000, 'stamped_old': max(0, last_ns - 1_000_000_000)}.get(kind, last_ns)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    if kind == 'stamped_negative':
+        msg.header.stamp.sec, msg.header.stamp.nanosec = -5, 0
+    elif kind == 'stamped_wrong_names':
+        msg.name = ['a', 'b']
+    elif kind == 'stamped_missing_joint':
+        msg.name, msg.effort = msg.name[:1], msg.effort[:1]
+    elif kind == 'stamped_len_mismatch':
+        msg.effort = msg.effort[:1]
+    elif kind == 'stamped_nan':
+        msg.effort = [math.nan, 0.0]
+    elif kind == 'stamped_absurd_1e300':
+        msg.effort = [1e300, -1e300]
+    return msg
+
+
 def _command(kind: str, rng: np.random.Generator) -> list[float]:
     u = [float(v) for v in rng.uniform(-5, 5, 2)]
     return {'len0': [], 'len1': u[:1], 'len3': u + [0.0], 'len100': [0.0] * 100, 'nan': [math.nan, 0.0],
@@ -556,7 +619,8 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
     env = dict(os.environ, PYTHONUNBUFFERED='1', PYTHONPATH=os.pathsep.join(
         filter(None, [str(PACKAGE_ROOT), os.environ.get('PYTHONPATH')])))
     proc = subprocess.Popen([sys.executable, '-m', args.plant_module, '--ros-args', '--params-file',
-                             str(params_path(args.plant_params)), '-p', 'mode:=realtime', '-p', 'start_timeout:=0.0'],
+                             str(params_path(args.plant_params)), '-p', 'mode:=realtime', '-p', 'start_timeout:=0.0',
+                             '-p', 'command_input:=auto'],   # both command topics read and checked
                             stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
                             preexec_fn=die_with_parent(signal.SIGTERM))
     sp = Spinner('fuzz_plant')
@@ -566,10 +630,13 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         n = sp.node
         qos = QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
         pub = n.create_publisher(Float64MultiArray, '/effort_controller/commands', qos)
+        pub_stamped = n.create_publisher(JointState, '/effort_controller/commands_stamped', qos)
+        last_ns = [0]
 
         def on_js(msg) -> None:
             if len(msg.velocity) != len(JOINTS) or len(msg.position) != len(JOINTS):
                 return
+            last_ns[0] = max(last_ns[0], msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
             speed = max(abs(v) / lim for v, lim in zip(msg.velocity, LIMITS.qd_max))
             q = tuple(msg.position)
             outside = speed > 1.0 or any(not lo <= x <= hi for x, lo, hi in zip(q, LIMITS.q_min, LIMITS.q_max))
@@ -598,15 +665,19 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         pthread = threading.Thread(target=fuzz_parameters, daemon=True, args=(
             n, 'vsa_plant_sim', fuzzer, n_params, tally, stop, max(0.0, duration / n_params * 0.5)))
         pthread.start()
-        kinds = list(CMD_OK) * 2 + list(CMD_BAD)
+        kinds = list(CMD_OK) * 2 + list(CMD_BAD) + list(CMD_LATE)
 
         def send(_i: int) -> None:
             kind = kinds[int(rng.integers(len(kinds)))]
-            pub.publish(Float64MultiArray(data=_command(kind, rng)))
+            if kind.startswith('stamped'):
+                pub_stamped.publish(_stamped(kind, rng, last_ns[0]))
+            else:
+                pub.publish(Float64MultiArray(data=_command(kind, rng)))
             with tally.lock:
                 tally.sent[kind] += 1
                 tally.sent['messages'] += 1
                 tally.sent['bad commands'] += kind in CMD_BAD
+                tally.sent['late commands'] += kind in CMD_LATE
         achieved = _publish_paced(args.rate, args.messages, send, stop)
         pthread.join(timeout=max(30.0, n_params * 0.1))
         stop.set()
@@ -663,6 +734,9 @@ def print_report(res: dict[str, Any]) -> None:
     else:
         print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}; joint states that still moved "
               f"after the first one beyond the limits: {res['integrated_past_limit']}")
+    if res['phase'] == 'plant':
+        print(f"late_commands counter {res['diagnostics'].get('late_commands')} vs late stamped commands sent "
+              f"{res['sent']['late commands']} (a late one may also be superseded by the plant's own count)")
     print(f"rejected counter {res['rejected_counter']} vs bad inputs sent {res['bad_inputs']} "
           f"(diagnostics: {res['diagnostics'] or 'none received'})")
     print('parameter calls:', ', '.join(f'{k} {v}' for k, v in sorted(res['params'].items())) or 'none')
@@ -679,7 +753,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--params', type=int, default=1000, help='parameter calls to the controller per rate '
                     '(the plant gets a fifth as many; default 1000)')
     ap.add_argument('--phase', choices=('controller', 'plant', 'both'), default='both')
-    ap.add_argument('--controller-params', default='realtime_case1')
+    ap.add_argument('--controller-params', default='paper_case1',
+                    help="params file of the controller (its mode: lockstep reads every sample)")
     ap.add_argument('--plant-params', default='realtime_case1')
     ap.add_argument('--controller-reject-keys', default='rejected_joint_states,rejected_wrenches',
                     help="the controller's diagnostics keys summed as its rejected counter")
