@@ -73,7 +73,18 @@ def test_the_parent_death_signal_survives_exec_and_python_start_up(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.skipif(not sys.platform.startswith('linux'), reason='/proc and PR_SET_PDEATHSIG are Linux')
-def test_sigkill_of_the_launcher_leaves_no_node_and_the_recording_is_written(tmp_path):
+def test_sigkill_of_the_launcher_leaves_no_node_and_the_recording_is_written(tmp_path, ros_context):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+
+    from vsa_tools.recording import Recording
+    now = [-1.0]
+    clock_node = rclpy.create_node('test_orphans_clock', context=ros_context)
+    clock_node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
+                                   10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(clock_node)
     record = tmp_path / 'run.npz'
     launcher = subprocess.Popen([sys.executable, '-m', 'vsa_tools.launch', '--params', 'paper_case1',
                                  '--mode', 'lockstep', '--duration', '60', '--record', str(record)],
@@ -81,26 +92,26 @@ def test_sigkill_of_the_launcher_leaves_no_node_and_the_recording_is_written(tmp
     logs = tmp_path / 'run_logs'
     nodes: list[int] = []
     try:
-        # the loop runs once the controller is ready and the plant has started
-        from vsa_tools.launch import READY
-        ctrl_log = logs / 'vsa_controller.log'
-        assert wait_for(lambda: ctrl_log.exists() and READY['vsa_controller'] in ctrl_log.read_text(), 90.0), \
-            'the run did not start'
+        end = time.monotonic() + 90
+        while time.monotonic() < end and now[0] < 0.25:   # the loop runs (sim time advances)
+            executor.spin_once(timeout_sec=0.05)
+        assert now[0] >= 0.25, 'the loop did not run'
         nodes += children(launcher.pid)
         assert len(nodes) == 3, nodes
-        time.sleep(1.0)                       # some steps to record
         launcher.send_signal(signal.SIGKILL)
         launcher.wait()
         t0 = time.monotonic()
-        left = [p for p in nodes if running(p)]
         gone = wait_for(lambda: not [p for p in nodes if running(p)], GONE_WITHIN_S)
         elapsed = time.monotonic() - t0
-        assert gone, f'orphans after {GONE_WITHIN_S} s: {[p for p in nodes if running(p)]} (of {left})'
-        assert wait_for(record.exists, GONE_WITHIN_S - elapsed), 'no recording written'
-        from vsa_tools.recording import Recording
-        assert len(Recording.load(record)) > 0
-        print(f'nodes gone {elapsed:.2f} s after the SIGKILL; {len(Recording.load(record))} steps recorded')
+        assert gone, f'orphans after {GONE_WITHIN_S} s: {[p for p in nodes if running(p)]} (of {nodes})'
+        assert wait_for(record.exists, GONE_WITHIN_S - elapsed), \
+            'no recording written; recorder log:\n' + (logs / 'vsa_recorder.log').read_text()[-3000:]
+        steps = len(Recording.load(record))
+        assert steps > 0
+        print(f'nodes gone {elapsed:.2f} s after the SIGKILL; {steps} steps recorded')
     finally:
+        executor.shutdown()
+        clock_node.destroy_node()
         launcher.kill()
         for pid in nodes:                      # a failed run must not leave its nodes behind either
             if running(pid):
