@@ -77,6 +77,8 @@ CMD_LATE = ('stamped_old', 'stamped_negative')
 """Stamped commands answering a state older than the newest: counted as late, not rejected."""
 
 
+LIVE_PLANT = ('lockstep_timeout', 'command_timeout', 'max_command_delay')
+"""The plant's parameters that may change while it runs."""
 BETA_PARAMS = ('adaptation', 'beta_hat_0', 'beta_min', 'beta_max', 'projection')
 """Gains whose change may move beta_hat at the next step by itself (not an adaptation)."""
 
@@ -652,13 +654,14 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         while time.monotonic() < end and not pub.get_subscription_count():
             time.sleep(0.02)
         time.sleep(0.5)
-        current = {'lockstep_timeout': 0.5, 'command_timeout': 0.05, 'mode': 'realtime', 'duration': 0.0,
-                   'start_timeout': 0.0, 'wait_for_observers': 0.0}
+        current = {'lockstep_timeout': 0.5, 'command_timeout': 0.05, 'max_command_delay': 4.0, 'mode': 'realtime',
+                   'duration': 0.0, 'start_timeout': 0.0, 'wait_for_observers': 0.0, 'command_input': 'auto',
+                   'clock_decimation': 1.0}
         fuzzer = ParamFuzzer(np.random.default_rng([args.seed, int(args.rate), 2]), 'vsa_plant_sim', current)
         expect_plant = fuzzer.expect
 
-        def expect(name: str, value: Any) -> bool:       # only the two timeouts are live
-            return name in ('lockstep_timeout', 'command_timeout') and expect_plant(name, value)
+        def expect(name: str, value: Any) -> bool:       # the others are read-only
+            return name in LIVE_PLANT and expect_plant(name, value)
         fuzzer.expect = expect
         n_params = max(1, args.params // 5)
         duration = args.messages / args.rate

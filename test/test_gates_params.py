@@ -68,7 +68,8 @@ def test_bad_times_are_refused_naming_the_field(v):
 def test_kinds_and_ranges():
     k = ParamSpec('k', 'int', 3, low=1, high=10)
     assert check_value(k, 7) == 7
-    for bad in (0, 11, 2.0, True):
+    assert check_value(k, 2.0) == 2 and isinstance(check_value(k, 2.0), int)   # a whole double from YAML
+    for bad in (0, 11, 2.5, True, math.inf, math.nan):
         with pytest.raises(ValueError, match='^k'):
             check_value(k, bad)
     arr = ParamSpec('a', 'double_array', [1.0, 2.0], low=0.0, size=2)
@@ -152,3 +153,12 @@ def test_emissions_are_at_least_a_period_apart(period, gaps):
             last = t
         else:
             assert last is not None and t - last < period
+
+
+def test_the_table_covers_the_controller_nodes_own_parameters():
+    """Every parameter the node declares as its own (NODE_PARAMS) has a row here, same default."""
+    node = pytest.importorskip('vsa_controller.node')
+    own = getattr(node, 'NODE_PARAMS', {})
+    for name, row in own.items():
+        assert name in CONTROLLER_SPECS, name
+        assert check_value(CONTROLLER_SPECS[name], row[0]) == CONTROLLER_SPECS[name].default, name

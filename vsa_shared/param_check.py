@@ -6,8 +6,8 @@ module, so a value that passes here cannot crash a node later:
 - a parameter name must be a valid ROS 2 name (:func:`check_parameter_name`); rclpy's own
   check lets ``''`` through;
 - a double accepts an int (YAML ``k: 5``; the parameter must be declared with
-  ``dynamic_typing`` for rclpy to hand it over), never a bool or a string, and must be
-  finite and inside its range;
+  ``dynamic_typing`` for rclpy to hand it over), an int a whole double (``2.0``), neither
+  a bool or a string; numbers must be finite and inside their range;
 - a time that becomes a timer period (rclpy timers take int nanoseconds, and a period
   above about 9.2e9 s overflows int64 and crashes at the next ``timer.reset()``) is at most
   :data:`TIMER_MAX_S`.
@@ -100,8 +100,8 @@ class ParamSpec:
 def _number(spec: ParamSpec, value: Any, label: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f'{label}: {value!r} must be a number')
-    if spec.kind == 'int' and not isinstance(value, int):
-        raise ValueError(f'{label}: {value!r} must be an integer')
+    if spec.kind == 'int' and not isinstance(value, int) and not (math.isfinite(value) and value == int(value)):
+        raise ValueError(f'{label}: {value!r} must be an integer')   # 2.0 from a YAML file is a whole number
     x = float(value) if not isinstance(value, int) or abs(value) < 2 ** 1000 else math.inf
     if not math.isfinite(x):
         raise ValueError(f'{label}: {value!r} must be finite')
@@ -139,7 +139,7 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
             return items
         return [_number(spec, v, f'{name}[{i}]') for i, v in enumerate(items)]
     x = _number(spec, value, name)
-    return int(value) if spec.kind == 'int' else x
+    return int(x) if spec.kind == 'int' else x
 
 
 def validate_parameters(specs: Mapping[str, ParamSpec], updates: Mapping[str, Any],
