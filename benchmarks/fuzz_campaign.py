@@ -242,7 +242,11 @@ def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: T
         except (AssertionError, TypeError, ValueError):   # the message itself refuses (e.g. huge int)
             continue
         sent_at = time.monotonic()
-        future = client.call_async(req)
+        try:
+            future = client.call_async(req)
+        except Exception:   # noqa: BLE001 - the request cannot be serialized (e.g. an infinite double)
+            tally.params[f'{target}: not sendable'] += 1
+            continue
         if not _wait(future):
             tally.params[f'{target}: no answer'] += 1
             continue
@@ -460,7 +464,9 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
+    from vsa_tools.launch import READY as READY_LINES
     from vsa_tools.launch import Launch
+    READY = READY_LINES['vsa_controller']
     tally = Tally()
     launch = Launch(args.controller_params, plant=False, output_dir=logs / 'controller')  # its file's mode
     launch.start()
@@ -542,6 +548,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         time.sleep(1.0)
         _settle_diag(tally, 'vsa_controller', args.controller_reject_keys, 6.0)
         crashed = launch.procs['vsa_controller'].poll()
+        lockstep = 'lockstep' in launch.log('vsa_controller').split(READY, 1)[-1][:40]
     finally:
         stop.set()
         if pthread.is_alive():
@@ -553,7 +560,9 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         return sum(c if k not in tally.valid_keys else c - 1 for k, c in keys.items() if k not in tally.valid_keys
                    or c > 1)
     from_bad = max(from_implausible(tally.state_keys), from_implausible(tally.stamped_keys))
-    answered = len(set(tally.state_keys) | set(tally.stamped_keys))
+    answered_keys = set(tally.state_keys) | set(tally.stamped_keys)
+    answered = len(answered_keys)
+    unanswered = len(tally.valid_keys - answered_keys)
     used_bad_wrench = zero_adapt = 0
     for key, (names, values) in tally.state.items():
         if key in tally.bad_wrench_stamps and key in tally.valid_keys:
@@ -577,7 +586,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 bad_inputs=tally.sent['bad joint states'] + tally.sent['bad wrenches'],
                 rejected_counter=rejected_count(diag, args.controller_reject_keys), diagnostics=diag,
                 params=tally.params, param_examples=tally.param_examples,
-                answered=answered, warm_up_pairs=warm, has_stamped=bool(tally.sent['has_stamped']))
+                lockstep=lockstep, answered=answered, unanswered=unanswered, warm_up_pairs=warm, has_stamped=bool(tally.sent['has_stamped']))
 
 
 # --- plant phase ---------------------------------------------------------------------------
@@ -719,6 +728,7 @@ def summary(res: dict[str, Any]) -> dict[str, int | None]:
                                                   else res['rejected_counter'] - res['bad_inputs'])}
     if res['phase'] == 'controller':
         out.update({'non-finite or over-limit commands': res['bad_commands'],
+                    'plausible joint states unanswered': res['unanswered'] if res['lockstep'] else 0,
                     'commands from implausible joint states': res['from_implausible'],
                     'steps that used a rejected wrench as fresh': res['used_rejected_wrench'],
                     'adaptation on a zero wrench': res['adapted_on_zero_wrench']})
@@ -732,7 +742,9 @@ def print_report(res: dict[str, Any]) -> None:
     sent = {k: v for k, v in res['sent'].items() if k != 'has_stamped'}
     print('sent:', ', '.join(f'{k} {v}' for k, v in sorted(sent.items())))
     if res['phase'] == 'controller':
-        print(f"answered steps {res['answered']}, commands checked {res['commands']} "
+        print(f"answered steps {res['answered']} ({res['unanswered']} plausible joint states unanswered; "
+              f"{'lockstep: must be 0' if res['lockstep'] else 'realtime: the newest only'}), "
+              f"commands checked {res['commands']} "
               f"({'commands_stamped' if res['has_stamped'] else 'commands (no commands_stamped publisher)'})")
     else:
         print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}; joint states that still moved "
