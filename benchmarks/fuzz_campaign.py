@@ -387,12 +387,22 @@ def _diag_callback(tally: Tally):
     return on
 
 
-def _publish_paced(rate: float, count: int, send, stop: threading.Event) -> float:
-    """Call send(i) ``count`` times at ``rate`` Hz (deadline-paced); returns the achieved rate."""
+def _publish_paced(rate: float, count: int, send, stop: threading.Event, stall: tuple[int, float] | None = None
+                   ) -> float:
+    """Call send(i) ``count`` times at ``rate`` Hz (deadline-paced); returns the achieved rate.
+    ``stall`` = (pid, seconds): SIGSTOP that process halfway through for that long, then SIGCONT
+    (a node descheduled or stopped in a debugger: its queues must hold what comes meanwhile)."""
     period, t0 = 1.0 / rate, time.perf_counter()
+    stopped_at = None
     for i in range(count):
         if stop.is_set():
             break
+        if stall and stall[1] > 0 and i == count // 2:
+            os.kill(stall[0], signal.SIGSTOP)
+            stopped_at = time.perf_counter()
+        if stopped_at is not None and time.perf_counter() - stopped_at >= stall[1]:
+            os.kill(stall[0], signal.SIGCONT)
+            stopped_at = None
         send(i)
         next_t = t0 + (i + 1) * period
         while True:
@@ -400,6 +410,8 @@ def _publish_paced(rate: float, count: int, send, stop: threading.Event) -> floa
             if left <= 0:
                 break
             time.sleep(min(left, 0.0005) if left > 0.0002 else 0)
+    if stopped_at is not None:
+        os.kill(stall[0], signal.SIGCONT)
     return count / max(time.perf_counter() - t0, 1e-9)
 
 
@@ -542,7 +554,8 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                     tally.sent['bad wrenches'] += 1
                 if kind == 'valid_zero_wrench':
                     tally.zero_wrench_stamps.add(wkey)
-        achieved = _publish_paced(args.rate, args.messages // 2, send, stop)
+        achieved = _publish_paced(args.rate, args.messages // 2, send, stop,
+                                  (launch.procs['vsa_controller'].pid, args.stall))
         pthread.join(timeout=max(30.0, args.params * 0.1))
         stop.set()
         time.sleep(1.0)
@@ -690,7 +703,7 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
                 tally.sent['messages'] += 1
                 tally.sent['bad commands'] += kind in CMD_BAD
                 tally.sent['late commands'] += kind in CMD_LATE
-        achieved = _publish_paced(args.rate, args.messages, send, stop)
+        achieved = _publish_paced(args.rate, args.messages, send, stop, (proc.pid, args.stall))
         pthread.join(timeout=max(30.0, n_params * 0.1))
         stop.set()
         _settle_diag(tally, 'vsa_plant_sim', args.plant_reject_keys, 6.0)
@@ -782,6 +795,8 @@ def main(argv: list[str] | None = None) -> int:
                     'instrumented variant, for experiments)')
     ap.add_argument('--logs', type=Path, help='node logs (default: a temporary directory)')
     ap.add_argument('--strict', action='store_true', help='exit 3 when a count is not zero')
+    ap.add_argument('--stall', type=float, default=0.0, metavar='S', help='SIGSTOP the node under test for S '
+                    'seconds halfway through (a fault test: its queues must hold what comes meanwhile)')
     a = ap.parse_args(argv)
     if a.messages < 2 or a.params < 0 or any(r <= 0 or r > 5000 for r in a.rate or []):
         ap.error('need --messages >= 2, --params >= 0 and 0 < --rate <= 5000')
