@@ -38,6 +38,9 @@ class Rig:
         self.peer.create_subscription(JointState, '/vsa_controller/errors', self.errors.append, QOS)
         self.pub_js = self.peer.create_publisher(JointState, '/joint_states', QOS)
         self.pub_w = self.peer.create_publisher(WrenchStamped, '/ft_sensor/wrench', QOS)
+        from rosgraph_msgs.msg import Clock
+        self.Clock = Clock
+        self.pub_clock = self.peer.create_publisher(Clock, '/clock', QOS)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
         self.ex.add_node(self.peer)
@@ -60,6 +63,14 @@ class Rig:
         m = self.JointState(name=list(names), position=[float(v) for v in q], velocity=[float(v) for v in qd])
         self.stamp(m, t)
         self.pub_js.publish(m)
+
+    def clock(self, t):
+        """Publish /clock = t and spin until the node's sim clock reads it."""
+        m = self.Clock()
+        ns = round(t * 1e9)
+        m.clock.sec, m.clock.nanosec = ns // 10**9, ns % 10**9
+        self.pub_clock.publish(m)
+        self.spin(lambda: self.node.get_clock().now().nanoseconds == ns, 5.0)
 
     def wrench(self, t, force=F, frame='tool'):
         m = self.WrenchStamped()
@@ -86,7 +97,7 @@ class Rig:
 @pytest.fixture
 def rig(ros_context):
     # the fake plant's states are far from the task: the supervisor would trip (tested apart)
-    r = Rig(ros_context, wrench_wait=0.02, **{'supervisor.enabled': False})
+    r = Rig(ros_context, wrench_wait=0.02, **{'supervisor.enabled': False, 'gate.stamp_check_clock': False})
     try:
         yield r
     finally:
@@ -138,7 +149,7 @@ def test_state_topic_layout():
         'q0', 'q1', 'qd0', 'qd1', 'f_n0', 'e_p0', 'e_f0', 'r0', 'r1', 'r_dot0', 'r_dot1', 's0', 's1', 'z0', 'z1',
         'delta_r0', 'delta_r1', 'T_r0', 'T_r1', 'tau_raw0', 'tau_raw1', 'tau0', 'tau1', 'beta_hat0',
         'saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time', 'dropped_states',
-        'delay_estimate', 'safe_mode']
+        'delay_estimate', 'safe_mode', 'adaptation_frozen', 'rejected_inputs']
 
 
 def test_extra_joints_are_ignored_and_order_is_by_name(rig):
@@ -207,28 +218,43 @@ def test_missing_wrench_uses_the_last_one_frozen_then_holds(rig):
     np.testing.assert_array_equal(rig.node._state.beta_hat, beta_1)
 
 
-def test_wrenches_running_ahead_still_match_and_a_step_back_in_time_is_a_reset(rig):
+@pytest.fixture
+def clocked_rig(ros_context):
+    """A rig whose node runs on the fake plant's /clock (so a plant reset moves the clock back too)."""
+    r = Rig(ros_context, wrench_wait=0.02, use_sim_time=True, **{'supervisor.enabled': False})
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def test_wrenches_running_ahead_still_match_and_a_step_back_in_time_is_a_reset(clocked_rig):
     """A backlog delivers wrenches ahead of their joint states: each state must still find
     its own wrench (this used to be taken for a plant reset and clear the buffer). A joint
-    state earlier than the previous one is a reset: later-stamped wrenches are dropped."""
+    state earlier than the previous one is a reset (the plant's clock went back with it):
+    later-stamped wrenches are dropped."""
+    rig = clocked_rig
     F2 = np.array([0.0, 9.0, 0.0])
-    rig.wrench(0.0025)
-    rig.wrench(0.005, force=F2)
+    rig.clock(0.105)
+    rig.wrench(0.1025)
+    rig.wrench(0.105, force=F2)
     rig.spin(lambda: False, 0.05)
-    rig.js(0.0025)
+    rig.js(0.1025)
     first = rig.next_command()
-    rig.js(0.005)
+    rig.js(0.105)
     second = rig.next_command()
     assert first is not None and second is not None
     assert first[1]['wrench_stale'] == 0.0 and second[1]['wrench_stale'] == 0.0
     ctrl, _ = core()
-    assert first[1]['f_n0'] == pytest.approx(ctrl.force_from_wrench(Q, F, 0.0025)[0], abs=1e-12)
-    assert second[1]['f_n0'] == pytest.approx(ctrl.force_from_wrench(Q, F2, 0.005)[0], abs=1e-12)
-    # reset: back to t = 0; the old wrench of t = 0.005 must not serve a new state stamped 0.005
+    assert first[1]['f_n0'] == pytest.approx(ctrl.force_from_wrench(Q, F, 0.1025)[0], abs=1e-12)
+    assert second[1]['f_n0'] == pytest.approx(ctrl.force_from_wrench(Q, F2, 0.105)[0], abs=1e-12)
+    # reset: back to t = 0; the old wrench of t = 0.105 must not serve a new state stamped 0.105
+    rig.clock(0.0)
     rig.wrench(0.0)
     rig.js(0.0)
     assert rig.next_command() is not None
-    rig.js(0.005)
+    rig.clock(0.105)
+    rig.js(0.105)
     stale = rig.next_command()
     assert stale is not None and stale[1]['wrench_stale'] == 1.0
 
@@ -252,7 +278,7 @@ def test_supervisor_trips_once_latches_the_safe_hold_and_resets_by_service(ros_c
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from std_srvs.srv import Trigger
     from vsa_controller.supervisor import make_limits, safe_torque
-    rig = Rig(ros_context, wrench_wait=0.02, **{'supervisor.max_e_p': 0.001})
+    rig = Rig(ros_context, wrench_wait=0.02, **{'supervisor.max_e_p': 0.001, 'gate.stamp_check_clock': False})
     try:
         diags = []
         rig.peer.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
@@ -278,7 +304,8 @@ def test_supervisor_trips_once_latches_the_safe_hold_and_resets_by_service(ros_c
 
 
 def rig_with(ros_context, **params):
-    return Rig(ros_context, wrench_wait=0.02, **{'supervisor.enabled': False}, **params)
+    return Rig(ros_context, wrench_wait=0.02, **{'supervisor.enabled': False, 'gate.stamp_check_clock': False},
+               **params)
 
 
 def test_wrench_frame_and_convention_give_the_same_step_as_the_plants_own_wrench(ros_context):

@@ -92,7 +92,6 @@ def test_plant_section_keys_are_plant_parameters():
 
 @pytest.mark.ros
 def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_context):
-    from rcl_interfaces.msg import ParameterType
 
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)
@@ -101,8 +100,8 @@ def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_cont
             d = node.describe_parameter(spec.name)
             assert spec.meaning in d.description and spec.valid_range() in d.description and spec.unit in d.description
             assert not d.read_only
-            if spec.kind.startswith('scalar_'):
-                assert d.type == ParameterType.PARAMETER_DOUBLE and d.floating_point_range[0].from_value == 0.0
+            if spec.kind not in ('choice', 'bool'):
+                assert d.dynamic_typing, spec.name      # integers accepted; make_gains validates
         for name in STRUCTURAL_DEFAULTS:
             assert node.describe_parameter(name).read_only, name
         for name in ('K_e', 'k_e', 'mu', 'r_fe', 'surface.k_e'):
@@ -129,8 +128,13 @@ def test_live_change_is_validated_applied_and_keeps_the_adaptation_state(ros_con
         for name, value in bad.items():
             res = node.set_parameters([Parameter(name, value=value)])[0]
             assert not res.successful and res.reason.startswith(f'{name}:'), (name, res.reason)
-        typed = node.set_parameters([Parameter('K_s', value=[1, 2])])[0]   # integers: wrong type
-        assert not typed.successful
+        ints = node.set_parameters([Parameter('K_s', value=[60, 70])])[0]   # integers: fine
+        assert ints.successful, ints.reason
+        np.testing.assert_array_equal(node._gains.K_s, np.diag([60.0, 70.0]))
+        for value in ('fast', [True, False], True):                        # not numbers: refused
+            res = node.set_parameters([Parameter('K_s', value=value)])[0]
+            assert not res.successful and 'K_s' in res.reason, value
+        assert node.set_parameters([Parameter('K_s', value=[50.0, 50.0])])[0].successful
         ro = node.set_parameters([Parameter('sample_time', value=0.001)])[0]
         assert not ro.successful and 'read-only' in ro.reason
         np.testing.assert_array_equal(node._gains.K_s, np.diag([50.0, 50.0]))

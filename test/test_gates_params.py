@@ -161,4 +161,5 @@ def test_the_table_covers_the_controller_nodes_own_parameters():
     own = getattr(node, 'NODE_PARAMS', {})
     for name, row in own.items():
         assert name in CONTROLLER_SPECS, name
-        assert check_value(CONTROLLER_SPECS[name], row[0]) == CONTROLLER_SPECS[name].default, name
+        default = row.default if hasattr(row, 'default') else row[0]
+        assert check_value(CONTROLLER_SPECS[name], default) == CONTROLLER_SPECS[name].default, name

@@ -43,7 +43,7 @@ import rclpy
 import rclpy.logging
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -55,6 +55,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from vsa_shared.param_check import ParamSpec
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
@@ -64,6 +65,9 @@ from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
 from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
+from .input_gate import InputGate
+from .node_params import CONTROLLER_SPECS, validate_controller_parameters
+from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
                          make_limits, safe_torque, supervise)
 
@@ -75,20 +79,9 @@ MODES = ('lockstep', 'realtime')
 WRENCH_CONVENTIONS = ('force_on_environment', 'force_on_sensor')
 SIGN_CHECK_STEPS = 40
 """Steps that want contact after which the measured normal force's sign is checked once."""
-#: The node's own parameters: default, meaning, lower bound.
-NODE_PARAMS: dict[str, tuple[float, str, float]] = {
-    'wrench_timeout': (0.05, 'oldest wrench used (adaptation frozen) when the matching one is missing [sim s]; '
-                       'older: hold_torque', 0.0),
-    'wrench_wait': (0.05, 'how long a joint state waits for its wrench before the stale policy applies [wall s]', 0.0),
-    'hold_damping': (2.0, 'joint damping of hold_torque [N m s/rad]', 0.0),
-    'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
-    'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
-                                   '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
-    'stamp_tolerance': (0.0, 'a wrench pairs with the joint state of the nearest stamp at most this far from it '
-                        '(0: the same stamp only; two separate drivers: e.g. half a period) [s]', 0.0),
-    'state_decimation': (1.0, 'publish ~/state every this many steps (integer >= 1; ~/errors and the '
-                         'commands go out every step)', 1.0),
-}
+NODE_PARAMS: dict[str, ParamSpec] = CONTROLLER_SPECS
+"""The node's own parameters (vsa_controller.node_params.NODE_TABLE) and the input gates'
+(gate.*, vsa_controller.plausibility.GATE_TABLE), validated by their specs."""
 EXIT_SAFE_MODE = 3
 """Exit status of a controller that ended in the supervisor's safe mode (the launcher reports it)."""
 GRACE_NS = 1_000_000
@@ -103,7 +96,6 @@ joint_states publisher cannot push the plant's real state out of our reader queu
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 """Realtime inputs (REP 2003 sensor data): only the newest sample matters; a late one is
 worth less than the next."""
-_BIG = sys.float_info.max
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
           bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
 
@@ -136,23 +128,42 @@ def gain_descriptor(spec: GainSpec) -> tuple[Any, ParameterDescriptor]:
         if spec.kind == 'choice':
             desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
         return spec.default, desc
+    # numbers: dynamic typing, so `ros2 param set ... K_s "[50, 50]"` (integers) works; make_gains
+    # validates the value (and _validate_parameters its type)
+    desc.dynamic_typing = True
     if spec.kind.startswith('scalar_'):
-        desc.type = ParameterType.PARAMETER_DOUBLE
-        desc.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=_BIG, step=0.0)]
         return float(spec.default), desc
-    desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
     return [float(v) for v in spec.default], desc
 
 
 def structural_descriptor(name: str, default: Any) -> tuple[Any, ParameterDescriptor]:
-    """Default and read-only descriptor of one structural parameter."""
+    """Default and read-only descriptor of one structural parameter (numbers: dynamic typing,
+    so an integer in a params file or on the command line is accepted; build() validates)."""
     desc = ParameterDescriptor(description=STRUCTURAL_DOC.get(name, name), read_only=True)
     if isinstance(default, (list, tuple)):
         is_str = bool(default) and isinstance(default[0], str)
-        desc.type = ParameterType.PARAMETER_STRING_ARRAY if is_str else ParameterType.PARAMETER_DOUBLE_ARRAY
-        return (list(default) if is_str else [float(v) for v in default]), desc
-    desc.type = _TYPES[type(default) if isinstance(default, (str, bool, int)) else float]
-    return (float(default) if desc.type == ParameterType.PARAMETER_DOUBLE else default), desc
+        if is_str:
+            desc.type = ParameterType.PARAMETER_STRING_ARRAY
+            return list(default), desc
+        desc.dynamic_typing = True
+        return [float(v) for v in default], desc
+    if isinstance(default, (str, bool)):
+        desc.type = _TYPES[type(default)]
+        return default, desc
+    desc.dynamic_typing = True
+    return default, desc
+
+
+GAIN_KINDS = {spec.name: spec.kind for spec in GAIN_TABLE}
+
+
+def _check_number_type(name: str, value: Any, kind: str) -> None:
+    """A numeric gain must be numbers (int or float), never a bool or a string."""
+    if kind in ('choice', 'bool'):
+        return
+    items = value if isinstance(value, (list, tuple)) else [value]
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in items):
+        raise ValueError(f'{name}: {value!r} must be a number or a list of numbers')
 
 
 def _plain(value: Any) -> Any:
@@ -165,9 +176,11 @@ class VSAControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._declare()
-        structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS}
-        structural['effort_limits'] = structural['effort_limits'] or []
-        self._ctrl, self._gains = build({**structural, **self._gain_values()})
+        structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS if k != 'effort_limits'}
+        self._ctrl, self._gains = build({**structural, **self._gain_values(), 'effort_limits': []})
+        limits = self._declare_effort_limits(self._ctrl.effort_limits)
+        if not np.array_equal(limits, self._ctrl.effort_limits):
+            self._ctrl, self._gains = build({**structural, **self._gain_values(), 'effort_limits': limits})
         self.dims = self._ctrl.dims
         self.joints: list[str] = list(structural['joints'])
         self.tool_frame: str = structural['tool_frame']
@@ -192,6 +205,12 @@ class VSAControllerNode(Node):
         self._sup = initial_supervisor_state()
         self.trips: list[str] = []
         self._throttler = Throttle(self._value('log_throttle'))
+        self._input_gate = InputGate(make_gate_limits(self._gate_values(), structural['robot_description_file'],
+                                                      self.joints))
+        self._last_arrival = time.monotonic()
+        self._silent = False
+        self._frozen = True
+        self._clock_seen = False
         self._pending: _Pending | None = None
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
@@ -208,6 +227,9 @@ class VSAControllerNode(Node):
         n, m = self.dims.n, self.dims.m
         self._names_errors = indexed('e_p', n - m, True) + indexed('e_f', m, True)
 
+        self._other_names = frozenset(GAIN_NAMES) | frozenset(STRUCTURAL_DEFAULTS) | frozenset(DELAY_PARAMS) | {
+            PREFIX + spec.name for spec in SUPERVISOR_TABLE} | {
+            'mode', 'wrench_frame', 'wrench_convention', 'use_sim_time', 'start_type_description_service'}
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._sensor_qos = QOS if self.mode == 'lockstep' else SENSOR_QOS
@@ -221,6 +243,7 @@ class VSAControllerNode(Node):
         self._window = dict(steps=0, dropped=0, stale=0, hold=0, saturated=0, contact_lost=0, fault=0)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_status, clock=steady)
+        self.create_timer(0.05, self._watch_plant, clock=steady)
         self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
                                              autostart=False)
         self._warm_up()
@@ -245,7 +268,12 @@ class VSAControllerNode(Node):
         self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
         self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
         self._msg_cmd = JointState(name=list(self.joints))
-        # the wrench first: a pair that arrived together is matched in one turn of the loop
+        # the clock first (the stamp gate compares with it), then the wrench: a pair that arrived
+        # together is matched in one turn of the loop. (rclpy's sim-time subscription is private:
+        # without it the executor's turns serve /clock, tens of ms late.)
+        clock_sub = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
+        if clock_sub is not None:
+            self.hot_subscriptions.append(clock_sub)
         self.hot_subscriptions += [
             self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench, self._sensor_qos),
             self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
@@ -257,13 +285,13 @@ class VSAControllerNode(Node):
     def _declare(self) -> None:
         decl = [(s.name, *gain_descriptor(s)) for s in GAIN_TABLE]
         for name, default in STRUCTURAL_DEFAULTS.items():
+            if name == 'effort_limits':
+                continue        # declared once the URDF is read, with its limits (_declare_effort_limits)
             value, desc = structural_descriptor(name, default)
-            # An empty list has no type of its own: declare by type, read with a default.
-            decl.append((name, Parameter.Type(desc.type) if value == [] else value, desc))
-        for name, (default, meaning, low) in NODE_PARAMS.items():
-            decl.append((name, default, ParameterDescriptor(
-                description=meaning, type=ParameterType.PARAMETER_DOUBLE,
-                floating_point_range=[FloatingPointRange(from_value=low, to_value=_BIG, step=0.0)])))
+            decl.append((name, value, desc))
+        for spec in NODE_PARAMS.values():
+            decl.append((spec.name, spec.default, ParameterDescriptor(
+                description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}', dynamic_typing=True)))
         for name, (default, meaning, _low) in DELAY_PARAMS.items():
             decl.append((name, default, ParameterDescriptor(description=meaning, dynamic_typing=True)))
         for spec in SUPERVISOR_TABLE:
@@ -285,21 +313,40 @@ class VSAControllerNode(Node):
             read_only=True, additional_constraints='one of: ' + ', '.join(MODES))))
         self.declare_parameters('', decl)
 
+    def _declare_effort_limits(self, urdf_limits: np.ndarray) -> list[float]:
+        """effort_limits, declared with the URDF's limits as its value (so `ros2 param dump`
+        shows what is used and a dump starts the node unchanged); read-only."""
+        value, desc = structural_descriptor('effort_limits', [float(v) for v in urdf_limits])
+        return [float(v) for v in self.declare_parameter('effort_limits', value, desc).value]
+
     def _value(self, name: str) -> Any:
         return _plain(self.get_parameter_or(name, Parameter(name, value=[])).value)
 
     def _gain_values(self) -> dict[str, Any]:
         return {name: self._value(name) for name in GAIN_NAMES}
 
+    def _gate_values(self) -> dict[str, Any]:
+        return {name: self._value(name) for name in GATE_SPECS}
+
     def _supervisor_values(self) -> dict[str, Any]:
         return {spec.name: self._value(PREFIX + spec.name) for spec in SUPERVISOR_TABLE}
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changed = {p.name: _plain(p.value) for p in params if p.name in GAIN_NAMES}
-        limits = {p.name[len(PREFIX):]: _plain(p.value) for p in params if p.name.startswith(PREFIX)}
+        """Every write, by its table: names (no '' or other non-names), types (an int for a
+        double is fine, a bool or a string for a number is not), ranges, times that must fit a
+        timer; gains, supervisor limits and gates as a whole. A refusal changes nothing."""
+        updates = {p.name: _plain(p.value) for p in params}
+        changed = {k: v for k, v in updates.items() if k in GAIN_NAMES}
+        limits = {k[len(PREFIX):]: v for k, v in updates.items() if k.startswith(PREFIX)}
+        gates = {k: v for k, v in updates.items() if k in GATE_SPECS}
         try:
+            validate_controller_parameters(updates, self._other_names)
+            for name, value in changed.items():
+                _check_number_type(name, value, GAIN_KINDS[name])
             if changed:
                 make_gains({**self._gain_values(), **changed}, self.dims)
+            if gates:
+                make_gate_limits({**self._gate_values(), **gates}, self._value('robot_description_file'), self.joints)
             if limits:
                 make_limits({**self._supervisor_values(), **limits})
             for p in params:
@@ -315,6 +362,9 @@ class VSAControllerNode(Node):
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
         if any(p.name.startswith(PREFIX) for p in params):
             self._limits = make_limits(self._supervisor_values())   # validated just before
+        if any(p.name in GATE_SPECS for p in params):
+            self._input_gate.set_limits(make_gate_limits(self._gate_values(), self._value('robot_description_file'),
+                                                         self.joints))
         for p in params:
             if p.name == 'log_throttle':
                 self._throttler.period = float(p.value)
@@ -371,9 +421,16 @@ class VSAControllerNode(Node):
         return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
 
     def _on_joint_state(self, msg: JointState, info: dict[str, int]) -> None:
+        self._arrived()
         new = self._parse_joint_state(msg)
         if new is None:
-            self.counters['rejected_joint_states'] += 1
+            self._input_gate.reject('joint_state', 'shape: names, positions and velocities do not match')
+            self._count_rejections()
+            return
+        reason = self._input_gate.joint_state(new.t, new.q, new.qd, self._clock_now())
+        if reason is not None:          # implausible: answered like a missing sample (no command)
+            self._count_rejections()
+            self._log('error', 'js_implausible', f'joint state at t = {new.t:.4f} s rejected: {reason}')
             return
         new = new._replace(sent_ns=int(info.get('source_timestamp', 0)),
                            received_ns=int(info.get('received_timestamp', 0)))
@@ -399,6 +456,36 @@ class VSAControllerNode(Node):
         else:
             self._arm_wait()
 
+    def _clock_now(self) -> float | None:
+        """The node's clock [s] for the stamp window (sim time from /clock; None before it runs)."""
+        ns = self.get_clock().now().nanoseconds
+        self._clock_seen = self._clock_seen or ns > 0     # (a plant reset takes sim time back to 0)
+        return 1e-9 * ns if self._clock_seen else None
+
+    def _count_rejections(self) -> None:
+        counts = self._input_gate.counts()
+        self.counters['rejected_joint_states'] = counts['rejected_joint_states']
+        self.counters['rejected_wrenches'] = counts['rejected_wrenches']
+        for stream in self._input_gate.take_failure_news():
+            self.get_logger().error(f'{stream} input failed: {self._input_gate.limits.max_consecutive_rejects} '
+                                    'implausible samples in a row (answered like missing ones)')
+
+    def _arrived(self) -> None:
+        self._last_arrival = time.monotonic()
+        if self._silent:
+            self._silent = False
+            self.get_logger().info('the plant is back: joint states arrive again')
+
+    def _watch_plant(self) -> None:
+        """Watchdog: no joint state for silent_plant_timeout wall seconds once the loop ran
+        says so once (log, /diagnostics) until states arrive again."""
+        if self._steps and not self._silent and \
+                time.monotonic() - self._last_arrival > float(self._value('silent_plant_timeout')):
+            self._silent = True
+            self.get_logger().warning('the plant is silent: no joint state for '
+                                      f'{self._value("silent_plant_timeout")} s')
+            self._publish_status()
+
     @property
     def _tolerance(self) -> float:
         return self._value('stamp_tolerance')
@@ -417,13 +504,15 @@ class VSAControllerNode(Node):
         self._wait_timer.reset()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        f = msg.wrench.force
+        f, tq = msg.wrench.force, msg.wrench.torque
         force = np.array([f.x, f.y, f.z], dtype=float)
-        if msg.header.frame_id != self.wrench_frame or not np.all(np.isfinite(force)):
-            self.counters['rejected_wrenches'] += 1
-            self._log('error', 'wrench_rejected',
-                      f'wrench rejected: frame {msg.header.frame_id!r} (need {self.wrench_frame!r}), '
-                                    f'force {force.tolist()}')
+        t_w = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        reason = self._input_gate.wrench(t_w, force, [tq.x, tq.y, tq.z], self._clock_now(),
+                                         frame_ok=msg.header.frame_id == self.wrench_frame)
+        if reason is not None:          # never used: the stale path takes the last trusted one
+            self._count_rejections()
+            self._log('error', 'wrench_rejected', f'wrench at t = {t_w:.4f} s in frame {msg.header.frame_id!r} '
+                      f'(need {self.wrench_frame!r}) rejected: {reason}')
             return
         force = self._wrench_sign * force
         key = stamp_key(msg.header.stamp)
@@ -497,14 +586,19 @@ class VSAControllerNode(Node):
         beta_used = self._state.beta_hat
         k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
         e = None
+        self._frozen = True
         if force is None:
-            tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, self._value('hold_damping')), None, None
+            tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, float(self._value('hold_damping'))), None, None
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
                 force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
             self._check_sign(p.t, f_n)
-            res, e_p, e_f = self._law(p, k, f_n, stale)
+            # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
+            frozen = stale or not adaptation_allowed(self._input_gate.limits, None, p.t, p.t, f_n,
+                                                     self._gains.contact_threshold)
+            self._frozen = frozen
+            res, e_p, e_f = self._law(p, k, f_n, frozen)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
         tau = self._supervise(p, tau, diag, f_n, e, stale)
@@ -569,7 +663,7 @@ class VSAControllerNode(Node):
                  ('z', n), ('delta_r', n), ('T_r', n), ('tau_raw', n), ('tau', n), ('beta_hat', k)]
         return ([name for prefix, size in sizes for name in indexed(prefix, size)]
                 + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time',
-                   'dropped_states', 'delay_estimate', 'safe_mode'])
+                   'dropped_states', 'delay_estimate', 'safe_mode', 'adaptation_frozen', 'rejected_inputs'])
 
     def delay_estimate(self) -> float:
         """The loop delay d [periods] this node measures: lockstep 0; realtime the number of
@@ -604,7 +698,8 @@ class VSAControllerNode(Node):
         if self._steps % max(1, int(self._value('state_decimation'))) == 0:
             values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
                                      [self.counters['dropped_states'], self.delay_estimate(),
-                                      float(self._sup.tripped)]])
+                                      float(self._sup.tripped), float(self._frozen),
+                                      self.counters['rejected_joint_states'] + self.counters['rejected_wrenches']]])
             self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
                                                position=values.tolist()))
         if d is not None and d.fault:
@@ -632,13 +727,15 @@ class VSAControllerNode(Node):
         status = DiagnosticStatus(name=f'{self.get_name()}: control loop', hardware_id=self.get_namespace())
         if self._sup.tripped or win['fault']:
             status.level = DiagnosticStatus.ERROR
-        elif win['stale'] or win['hold'] or win['saturated'] or win['contact_lost'] or win['dropped']:
+        elif win['stale'] or win['hold'] or win['saturated'] or win['contact_lost'] or win['dropped'] or self._silent:
             status.level = DiagnosticStatus.WARN
         else:
             status.level = DiagnosticStatus.OK
         status.message = (f'SAFE MODE: {self._sup.reason}' if self._sup.tripped
+                          else 'the plant is silent' if self._silent
                           else f'{self.mode}, t = {self._last_t:.3f} s, loop delay {self.loop_delay}')
-        values = {**self.counters, **{f'{k}_last_s': v for k, v in win.items()},
+        values = {**self.counters, **self._input_gate.counts(), **{f'{k}_last_s': v for k, v in win.items()},
+                  'plant_silent': self._silent,
                   'delay_estimate': self.delay_estimate(), 'safe_mode': self._sup.tripped}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

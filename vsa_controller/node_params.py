@@ -26,6 +26,9 @@ NODE_TABLE: tuple[ParamSpec, ...] = (
               low=0.0, timer=True),
     ParamSpec('wait_for_state_subscribers', 'double', 0.0, 'listen and command only once ~/state has this many '
               'subscribers', '-', low=0.0, high=1000.0),
+    ParamSpec('stamp_tolerance', 'double', 0.0, 'a wrench pairs with the joint state of the nearest stamp at '
+              'most this far from it (0: the same stamp only; two separate drivers: e.g. half a period)', 's',
+              low=0.0, high=1.0),
     ParamSpec('state_decimation', 'int', 1, 'publish ~/state every this many steps (~/errors and the commands go '
               'out every step)', '-', low=1, high=1_000_000),
     ParamSpec('silent_plant_timeout', 'double', 0.5, 'no joint state for this long: the plant counts as silent '
