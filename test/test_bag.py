@@ -239,37 +239,52 @@ def test_launcher_stops_the_recorder_after_the_loop(tmp_path):
 def test_a_recorder_that_lags_at_the_end_of_a_run_loses_no_ground_truth(tmp_path, ros_context):
     """The paper runs' lost rows: a recorder descheduled just before the plant reached ``duration``
     had not yet got the plant's last samples when the plant process exited, and nothing was left
-    to resend them (the controller, still alive, resent its own). Reproduced with SIGSTOP: the
-    recorder stops at t = 0.95 s of 1 s and resumes once the plant has exited or 1 s wall passed
-    (a plant that waits for its readers' acknowledgements before exiting is still there then)."""
+    to resend them (the controller, still alive, resent its own). Made deterministic with
+    SIGSTOP: at t = 0.9 s of 1 s the controller is stopped (the lockstep loop waits), then the
+    recorder; the controller resumes and the loop runs to its end while the recorder is stopped.
+    The plant must then still be there, waiting for the recorder's acknowledgements, and end
+    once the recorder resumes, with every row recorded."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
 
+    from vsa_plant_sim.node import STATE_QOS
     from vsa_tools.launch import Launch
     from vsa_tools.recording import Recording
     now = [-1.0]
-    node = rclpy.create_node('test_clock', context=ros_context)
-    node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec), 10)
+
+    def on_state(m):
+        now[0] = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+    node = rclpy.create_node('test_observer', context=ros_context)
+    # an observer the lockstep plant waits for (like the recorder), so it hears state 0 on
+    for topic in ('joint_states', 'vsa_plant_sim/ground_truth'):
+        node.create_subscription(JointState, topic, on_state, STATE_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     launch = Launch('paper_case1', mode='lockstep', duration=1.0, record=tmp_path / 'r.npz',
-                    output_dir=tmp_path / 'logs')
+                    output_dir=tmp_path / 'logs', observers=2)
     try:
         launch.start()
-        plant, rec = launch.procs['vsa_plant_sim'], launch.procs['vsa_recorder']
+        plant, rec, ctrl = (launch.procs[n] for n in ('vsa_plant_sim', 'vsa_recorder', 'vsa_controller'))
         end = time.monotonic() + 60
-        while now[0] < 0.95 and plant.poll() is None and time.monotonic() < end:
+        while now[0] < 0.9 and plant.poll() is None and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.001)
-        assert now[0] >= 0.95, f'the run did not reach t = 0.95 s (t = {now[0]})'
-        os.kill(rec.pid, signal.SIGSTOP)
+        os.kill(ctrl.pid, signal.SIGSTOP)
         try:
-            stopped = time.monotonic()
-            while plant.poll() is None and time.monotonic() - stopped < 1.0:
-                time.sleep(0.005)
+            assert 0.9 <= now[0] < 0.99 and plant.poll() is None, f'the loop is not near its end (t = {now[0]})'
+            time.sleep(0.3)   # the recorder catches up with everything so far
+            os.kill(rec.pid, signal.SIGSTOP)
+        finally:
+            os.kill(ctrl.pid, signal.SIGCONT)
+        try:
+            while now[0] < 0.997 and time.monotonic() < end:   # the last state (t_399 = 0.9975 s) is out
+                ex.spin_once(timeout_sec=0.001)
+            time.sleep(0.5)
+            waited = plant.poll() is None
         finally:
             os.kill(rec.pid, signal.SIGCONT)
-        plant.wait(timeout=30)
+        assert waited, 'the plant exited while its reader (the stopped recorder) had not acknowledged its samples'
+        assert plant.wait(timeout=30) == 0
     finally:
         launch.stop()
         ex.shutdown()
