@@ -50,9 +50,9 @@ their publishers exist (the controller starts after the recorder)."""
 LOOP_NODES = ('vsa_plant_sim', 'vsa_controller')
 """Nodes whose other published topics (found in the graph) are recorded too."""
 TRUTH = ('r_f', 'r_p', 'f_n', 'f_t', 'phi')
+"""Ground-truth names that become the truth_* series (r_f, r_p [m], f_n, f_t [N], phi [rad])."""
 OPTIONAL_TRUTH = ('cmd_delay',)
 """Ground-truth names taken when the plant publishes them (NaN otherwise): the delay of the applied command."""
-"""Ground-truth names that become the truth_* series (r_f, r_p [m], f_n, f_t [N], phi [rad])."""
 FROM_STATE = ('q', 'qd', 'f_n', 'tau', 'e_p', 'e_f', 's', 'delta_r', 'beta_hat')
 """Recording series taken from the controller's state topic ('q0', 'q1', ... in its names)."""
 FLAGS = ('saturated', 'contact_lost', 'wrench_stale')

@@ -12,9 +12,10 @@ burst of a running loop delay a match by seconds, so every match is made before 
 markers), started before the controller and waited for like the recorder.
 When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
 after ``stop_timeout``; the recorder last, once the loop's nodes have exited: it keeps reading
-(and acknowledging) while they shut down, and nothing is published after its final drain. ``--record out.npz`` writes
-the bag ``out_bag/`` (rosbag2, MCAP) and the table ``out.npz`` + ``out.csv`` derived from it. Ctrl-C is forwarded as SIGINT to every
-child (children run in their own session, so a terminal's Ctrl-C reaches them once).
+(and acknowledging) while they shut down, and nothing is published after its final drain.
+``--record out.npz`` writes the bag ``out_bag/`` (rosbag2, MCAP) and the table ``out.npz`` +
+``out.csv`` derived from it. Ctrl-C is forwarded as SIGINT to every child (children run in
+their own session, so a terminal's Ctrl-C reaches them once).
 No orphans: on Linux every child asks the kernel for SIGTERM when the launcher dies
 (``prctl(PR_SET_PDEATHSIG)``, set between fork and exec; it survives the rclpy wheels'
 re-exec of Python, an ``execve`` in the same process), so even a SIGKILL of the launcher

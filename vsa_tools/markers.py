@@ -94,7 +94,8 @@ def surface_line(geom: SurfaceGeometry, phi: float, z: float = 0.0) -> np.ndarra
     return np.array([c + geom.r_fe * normal(phi) + r_p * tangent(phi) for r_p in geom.r_p_range])
 
 
-def surface_slab(geom: SurfaceGeometry, phi: float, z: float = 0.0) -> tuple[np.ndarray, float, tuple[float, float, float]]:
+def surface_slab(geom: SurfaceGeometry, phi: float,
+                 z: float = 0.0) -> tuple[np.ndarray, float, tuple[float, float, float]]:
     """The material behind the face as a box: centre (3,) [m], yaw [rad] (= phi: its x axis
     along t_hat) and size (along t_hat, along n_hat, along z) [m]."""
     lo, hi = geom.r_p_range

@@ -105,7 +105,8 @@ class VisualizerNode(Node):
             self.joints = list(section['joints'])
             tool = section.get('tool_frame', 'tool')
         except KeyError as err:
-            raise ValueError(f'params_file: {v["params_file"]!r} has no {err} for vsa_plant_sim or vsa_controller') from None
+            raise ValueError(f'params_file: {v["params_file"]!r} has no {err} for vsa_plant_sim or '
+                             'vsa_controller') from None
         self.arm = ArmKinematics(urdf, self.joints, tool)
         self.geom = SurfaceGeometry.from_params(section)
         self.force_scale = float(v['force_scale'])
