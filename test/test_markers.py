@@ -12,7 +12,7 @@ FK_TOL = 1e-9
 """[m] Pinocchio (double) against PyBullet's tool point, which the plant computes from the
 centre-of-mass frame in double precision (its link frames are single precision)."""
 GEOM_TOL = 1e-12
-"""[m] the same closed forms evaluated two ways."""
+"""[m] (or relative) the same closed forms evaluated two ways."""
 
 
 @pytest.fixture(scope='module')
@@ -136,3 +136,16 @@ def test_the_readme_figure_markers_follow_the_run(world_steps):
     f_nd = rec['f_n'][-1, 0] - rec['e_f'][-1, 0]
     assert np.linalg.norm(np.diff(by_ns['f_nd'].points, axis=0)) == pytest.approx(0.01 * abs(f_nd), rel=1e-12)
     assert len(by_ns['tool_path'].points) == len(rec) == 20
+
+
+def test_normal_force_from_the_wrench_is_the_plants_truth(world_steps):
+    """The plant's wrench (the force on the surface in the tool frame, analytic contact, no noise)
+    rotated by the model's tool frame gives the truth's f_n."""
+    from vsa_tools.markers import normal_force
+    plant, _, rows = world_steps
+    arm = kinematics(plant)
+    pressed = [(o, t) for o, t in rows if o.truth.f_n < -1.0]
+    assert len(pressed) > 5
+    for obs, _ in pressed:
+        f_n = normal_force(arm.frame_rotation(obs.q, 'tool'), obs.force, obs.truth.phi)
+        assert abs(f_n - obs.truth.f_n) <= GEOM_TOL * abs(obs.truth.f_n)   # observed: 2.5e-16 relative

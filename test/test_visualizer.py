@@ -18,6 +18,7 @@ def test_visualizer_publishes_description_and_markers_of_what_it_hears(ros_conte
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
+    from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import String
     from visualization_msgs.msg import Marker, MarkerArray
 
@@ -41,7 +42,8 @@ def test_visualizer_publishes_description_and_markers_of_what_it_hears(ros_conte
         peer.create_subscription(MarkerArray, 'vsa_visualizer/markers', got['markers'].append, 10)
         pubs = {t: peer.create_publisher(JointState, t, 10)
                 for t in ('joint_states', 'vsa_plant_sim/ground_truth', 'vsa_controller/state')}
-        assert spin_until(lambda: got['urdf'] and all(p.get_subscription_count() for p in pubs.values()))
+        pub_wrench = peer.create_publisher(WrenchStamped, 'ft_sensor/wrench', 10)
+        assert spin_until(lambda: got['urdf'] and all(p.get_subscription_count() for p in [*pubs.values(), pub_wrench]))
         q, phi, f_n, e_f = [1.1, -1.9], 1.0, -12.0, -2.0
         for k in range(3):
             stamp = (0, 2_500_000 * k)
@@ -52,6 +54,17 @@ def test_visualizer_publishes_description_and_markers_of_what_it_hears(ros_conte
                 msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
                 pubs[topic].publish(msg)
             assert spin_until(lambda s=stamp: viz._drawn_stamp == s)
+        n = len(got['markers'])
+        assert spin_until(lambda: len(got['markers']) > n)
+        frame_state = {m.ns: m for m in got['markers'][-1].markers}   # f_n from the controller's state
+        w = WrenchStamped()   # the same push measured by the sensor: -12 N along n_hat, in the tool frame
+        w.header.frame_id = 'tool'
+        R = ArmKinematics(resolve('package://vsa_control/urdf/two_link_arm.urdf'),
+                          ['joint1', 'joint2']).frame_rotation(np.array([q[0] + 0.02, q[1]]))
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in R.T @ (-24.0 * np.array(
+            [-np.sin(phi), np.cos(phi), 0.0])))
+        pub_wrench.publish(w)
+        assert spin_until(lambda: viz._wrench is not None)
         n = len(got['markers'])
         assert spin_until(lambda: len(got['markers']) > n)
     finally:
@@ -71,8 +84,10 @@ def test_visualizer_publishes_description_and_markers_of_what_it_hears(ros_conte
     geom = SurfaceGeometry(center=(0.0, 0.0), r_fe=0.0008)   # paper_case1's plant surface
     np.testing.assert_allclose(xyz['surface_face'], surface_line(geom, phi), rtol=0, atol=1e-12)
     n_hat = np.array([-np.sin(phi), np.cos(phi), 0.0])
-    for name, f in (('f_n', f_n), ('f_nd', f_n - e_f)):
+    for name, f in (('f_n', -24.0), ('f_nd', f_n - e_f)):   # measured: the sensor's, once it is heard
         np.testing.assert_allclose(xyz[name], [pts[-1], pts[-1] + 0.004 * f * n_hat], rtol=0, atol=1e-12)
+    before = np.array([[p.x, p.y, p.z] for p in frame_state['f_n'].points])
+    np.testing.assert_allclose(before, [pts[-1], pts[-1] + 0.004 * f_n * n_hat], rtol=0, atol=1e-12)
     yaw = 2 * np.arctan2(frame['surface'].pose.orientation.z, frame['surface'].pose.orientation.w)
     assert yaw == pytest.approx(phi, abs=1e-12)
 

@@ -117,7 +117,8 @@ class ArmKinematics:
 
     ``joints``: the n joint names, the order of q; ``tool_frame``: the frame whose origin is
     the contact point. :meth:`points` (q) -> (n + 1, 3) [m]: each joint's origin from the
-    base outwards, then the tool origin."""
+    base outwards, then the tool origin; :meth:`frame_rotation` (q, frame) -> R (3, 3), a URDF
+    frame (default the tool's) in the world."""
 
     def __init__(self, urdf_path: str | Path, joints: Sequence[str], tool_frame: str = 'tool') -> None:
         import pinocchio as pin
@@ -141,6 +142,20 @@ class ArmKinematics:
         self._pin.framesForwardKinematics(self.model, self.data, q_pin)
         chain = [self.data.oMi[self._ids[i]].translation for i in self._order]
         return np.array([*chain, self.data.oMf[self._tool].translation])
+
+    def has_frame(self, frame: str) -> bool:
+        return bool(self.model.existFrame(frame))
+
+    def frame_rotation(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
+        self.points(q)
+        return self.data.oMf[self._tool if frame is None else self.model.getFrameId(frame)].rotation.copy()
+
+
+def normal_force(R_tool: np.ndarray, force_tool: np.ndarray, phi: float) -> float:
+    """f_n = n_hat . (R_tool F) [N]: the normal component of the force F (3,) [N] the tool exerts
+    on the surface, measured in the tool frame (the wrench), R_tool (3, 3) the tool frame in
+    the world."""
+    return float(normal(phi) @ (np.asarray(R_tool, dtype=float) @ np.asarray(force_tool, dtype=float)))
 
 
 COLORS = {'surface': (0.55, 0.55, 0.6, 0.6), 'face': (0.1, 0.1, 0.1, 1.0), 'f_n': (0.85, 0.1, 0.1, 1.0),

@@ -9,8 +9,12 @@ desired f_nd normal force as ARROWs at the tool, the tool path (LINE_STRIP of th
 forward kinematics of ``joint_states``. Geometry: :mod:`vsa_tools.markers`.
 
 Subscribes (best effort, newest only: a slow viewer never slows the loop) ``joint_states``,
-``vsa_plant_sim/ground_truth`` (phi; without it phi(t) of (33) at the joint state's stamp)
-and ``vsa_controller/state`` (f_n0, e_f0; f_nd = f_n - e_f). Names relative.
+``vsa_plant_sim/ground_truth`` (phi; without it phi(t) of (33) at the joint state's stamp),
+``ft_sensor/wrench`` (the measured f_n = n_hat . R F, F the force the tool exerts on the
+surface as the plant publishes it, R its frame_id's rotation, a URDF frame; without it the
+controller's f_n0) and ``vsa_controller/state``
+(f_nd = f_n0 - e_f0). Like the recorder, it reads joint_states, ground_truth and the wrench:
+the launcher counts both among the observers the lockstep plant waits for. Names relative.
 
 Parameters: ``params_file`` (the scenario: URDF, joints, tool frame and surface from its
 vsa_plant_sim section, else its vsa_controller section), ``rate`` [Hz], ``path_length``,
@@ -27,7 +31,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -41,7 +45,7 @@ from vsa_shared.paths import resolve
 from vsa_shared.signals import StopFlag
 
 from .fast_run import load_params
-from .markers import ArmKinematics, MarkerSpec, SurfaceGeometry, scene
+from .markers import ArmKinematics, MarkerSpec, SurfaceGeometry, normal_force, scene
 
 NODE_NAME = 'vsa_visualizer'
 READY = 'vsa_visualizer ready'
@@ -113,7 +117,8 @@ class VisualizerNode(Node):
         self.path: deque[np.ndarray] = deque(maxlen=int(v['path_length']))
         self._js: JointState | None = None
         self._phi: float | None = None
-        self._f: tuple[float, float] | None = None
+        self._f: tuple[float, float] | None = None      # the controller's f_n, f_nd [N]
+        self._wrench: tuple[str, np.ndarray] | None = None   # frame_id, F (3,) [N] in it
         self._drawn_stamp: tuple[int, int] | None = None
         self.frames = 0
         if v['publish_robot_description']:
@@ -123,6 +128,7 @@ class VisualizerNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_js, NEWEST)
         self.create_subscription(JointState, 'vsa_plant_sim/ground_truth', self._on_truth, NEWEST)
         self.create_subscription(JointState, 'vsa_controller/state', self._on_state, NEWEST)
+        self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench, NEWEST)
         self.create_timer(1.0 / float(v['rate']), self._draw)
         self.get_logger().info(f'{READY}: {urdf.name}, markers on {self.resolve_topic_name("~/markers")} '
                                f'at {v["rate"]:g} Hz')
@@ -133,6 +139,14 @@ class VisualizerNode(Node):
     def _on_truth(self, msg: JointState) -> None:
         if 'phi' in msg.name:
             self._phi = float(msg.position[list(msg.name).index('phi')])
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        if not self.arm.has_frame(msg.header.frame_id):
+            self.get_logger().warning(f'wrench frame {msg.header.frame_id!r} is not a URDF frame: not drawn',
+                                      throttle_duration_sec=10.0)
+            return
+        f = msg.wrench.force
+        self._wrench = (msg.header.frame_id, np.array([f.x, f.y, f.z]))
 
     def _on_state(self, msg: JointState) -> None:
         names = list(msg.name)
@@ -157,6 +171,8 @@ class VisualizerNode(Node):
             self._drawn_stamp = stamp
         phi = self._phi if self._phi is not None else self.geom.phi(stamp[0] + 1e-9 * stamp[1])
         f_n, f_nd = self._f if self._f is not None else (None, None)
+        if self._wrench is not None:   # measured: straight from the sensor
+            f_n = normal_force(self.arm.frame_rotation(q, self._wrench[0]), self._wrench[1], phi)
         return scene(self.geom, phi, pts, f_n, f_nd, np.array(self.path), self.force_scale)
 
     def _draw(self) -> None:
