@@ -245,6 +245,7 @@ def test_a_recorder_that_lags_at_the_end_of_a_run_loses_no_ground_truth(tmp_path
     The plant must then still be there, waiting for the recorder's acknowledgements, and end
     once the recorder resumes, with every row recorded."""
     import rclpy
+    from geometry_msgs.msg import WrenchStamped
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
@@ -256,9 +257,10 @@ def test_a_recorder_that_lags_at_the_end_of_a_run_loses_no_ground_truth(tmp_path
     def on_state(m):
         now[0] = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
     node = rclpy.create_node('test_observer', context=ros_context)
-    # an observer the lockstep plant waits for (like the recorder), so it hears state 0 on
+    # an observer the lockstep plant waits for (it reads what the recorder reads), so it hears state 0 on
     for topic in ('joint_states', 'vsa_plant_sim/ground_truth'):
         node.create_subscription(JointState, topic, on_state, STATE_QOS)
+    node.create_subscription(WrenchStamped, 'ft_sensor/wrench', lambda _m: None, STATE_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     launch = Launch('paper_case1', mode='lockstep', duration=1.0, record=tmp_path / 'r.npz',
