@@ -93,6 +93,7 @@ class FakeLoop:
 
 
 def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, tmp_path):
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rosbags.rosbag2 import Reader
@@ -103,10 +104,14 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
     ns = '/arm1'
     out = tmp_path / 'run.npz'
     rec = RecorderNode(context=ros_context, namespace=ns,
-                       parameter_overrides=[Parameter('output', value=str(out)), Parameter('scenario', value='fake')])
+                       parameter_overrides=[Parameter('output', value=str(out)), Parameter('scenario', value='fake'),
+                                            Parameter('topics', value='custom/thing')])   # configured: any node's
     loop, decoy = FakeLoop(ros_context, ns), FakeLoop(ros_context, '/arm2')   # another arm: not recorded
+    other = rclpy.create_node('other', namespace=ns, context=ros_context)
+    from std_msgs.msg import String
+    pub_thing = other.create_publisher(String, 'custom/thing', 10)
     ex = SingleThreadedExecutor(context=ros_context)
-    for node in (rec, loop.plant, loop.ctrl, decoy.plant, decoy.ctrl):
+    for node in (rec, loop.plant, loop.ctrl, decoy.plant, decoy.ctrl, other):
         ex.add_node(node)
     try:
         def spin_until(pred, timeout=20.0):
@@ -115,21 +120,25 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
                 ex.spin_once(timeout_sec=0.01)
             return pred()
         extra = f'{ns}/vsa_controller/extra'
-        assert spin_until(lambda: extra in rec.counts and all(
+        thing = f'{ns}/custom/thing'
+        assert spin_until(lambda: extra in rec.counts and pub_thing.get_subscription_count() and all(
             p.get_subscription_count() >= 1 for p in [*loop.pubs.values(), decoy.pubs['clock']])), rec.counts
         assert all(p.get_subscription_count() == 0 for n, p in decoy.pubs.items() if n not in ('clock', 'diag'))
         for k in range(N_STEPS):
             loop.publish_step(k, truth=k != N_STEPS - 1)   # the last step lacks its ground truth
             decoy.publish_step(k)
+            pub_thing.publish(String(data=f'step {k}'))
             ex.spin_once(timeout_sec=0.0)
         assert spin_until(lambda: rec.counts[f'{ns}/vsa_controller/state'] == N_STEPS
-                          and rec.counts[extra] == N_STEPS and rec.counts['/clock'] == 2 * N_STEPS), rec.counts
+                          and rec.counts[extra] == N_STEPS and rec.counts['/clock'] == 2 * N_STEPS
+                          and rec.counts[thing] == N_STEPS), rec.counts
         ex.remove_node(rec)
         path = rec.save()
     finally:
         ex.shutdown()
         loop.destroy()
         decoy.destroy()
+        other.destroy_node()
         rec.destroy_node()
     assert rec.bag_path == bag_path(out) == tmp_path / 'run_bag'
     assert (tmp_path / 'run_bag' / 'metadata.yaml').is_file() and list((tmp_path / 'run_bag').glob('*.mcap'))
@@ -148,7 +157,8 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
                       f'{ns}/effort_controller/commands_stamped': 'sensor_msgs/msg/JointState',
                       f'{ns}/vsa_controller/errors': 'sensor_msgs/msg/JointState',
                       f'{ns}/vsa_controller/state': 'sensor_msgs/msg/JointState',
-                      '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', extra: 'std_msgs/msg/Float64'}
+                      '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', extra: 'std_msgs/msg/Float64',
+                      thing: 'std_msgs/msg/String'}
     # both arms publish /clock (global): twice the steps; everything else of this arm once per step
     assert counts.pop('/clock') == 2 * N_STEPS and counts.pop('/diagnostics') == 0
     assert counts.pop(f'{ns}/vsa_plant_sim/ground_truth') == N_STEPS - 1

@@ -13,7 +13,8 @@ SIGKILL: the launcher also asks the kernel for a SIGTERM then) stops it the same
 
 Parameters: ``output`` (the table, '' for none), ``bag`` (the bag directory; default
 ``<output stem>_bag`` beside it, a temporary directory without either; an existing bag there
-is replaced), ``scenario`` and ``params_file`` (stored in the bag's metadata), ``topics``.
+is replaced), ``scenario`` and ``params_file`` (stored in the bag's metadata), ``topics``
+(more topic names to record, separated by spaces or commas; their types come from the graph).
 """
 from __future__ import annotations
 
@@ -86,7 +87,7 @@ class RecorderNode(Node):
         self.scenario = self.declare_parameter('scenario', '').value
         self.params_file = self.declare_parameter('params_file', '').value
         bag = self.declare_parameter('bag', '').value
-        extra = self.declare_parameter('topics', ['']).value
+        extra = str(self.declare_parameter('topics', '').value).replace(',', ' ').split()
         if bag:
             self.bag_path = Path(bag)
         elif self.output:
@@ -103,8 +104,8 @@ class RecorderNode(Node):
         """Stamps of the controller states received so far (a live progress view)."""
         self._subs: dict[str, Any] = {}
         self._wanted = {self.resolve_topic_name(n): t for n, t in LOOP_TOPICS}
-        self._wanted.update({self.resolve_topic_name(n): '' for n in extra if n and
-                             self.resolve_topic_name(n) not in self._wanted})
+        self._wanted.update({self.resolve_topic_name(n): '' for n in extra
+                             if self.resolve_topic_name(n) not in self._wanted})
         self._state_topic = self.resolve_topic_name('vsa_controller/state')
         self._plant_topics = [self.resolve_topic_name(n) for n in ('joint_states', 'vsa_plant_sim/ground_truth')]
         self._discover()
