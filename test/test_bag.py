@@ -244,8 +244,6 @@ def test_launcher_stops_the_recorder_after_the_loop(tmp_path):
                                                          for n in ('vsa_plant_sim', 'vsa_controller'))
 
 
-@pytest.mark.xfail(strict=True, reason='the plant exits at `duration` before a lagging recorder has its last '
-                   'samples: needs Publisher.wait_for_all_acked in the plant node before it exits (lead)')
 def test_a_recorder_that_lags_at_the_end_of_a_run_loses_no_ground_truth(tmp_path, ros_context):
     """The paper runs' lost rows: a recorder descheduled just before the plant reached ``duration``
     had not yet got the plant's last samples when the plant process exited, and nothing was left

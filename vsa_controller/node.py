@@ -45,6 +45,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -793,6 +794,10 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
             if node._sup.tripped:
                 summary += '; ended in SAFE MODE'
                 code = EXIT_SAFE_MODE
+            if rclpy.ok() and hasattr(node, '_pub_cmd'):   # what we published reaches every reader
+                end = time.monotonic() + 2.0                   # (a lagging recorder) before we go
+                for pub in (node._pub_cmd_stamped, node._pub_cmd, node._pub_state, node._pub_err):
+                    pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()

@@ -67,6 +67,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -77,16 +78,25 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from vsa_shared.param_check import check_parameter_name, check_value
+from vsa_shared.paths import resolve
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle
 
+from .command_gate import STATE_LIMIT_TABLE, gate_command, state_within_limits, urdf_limits
 from .config import WorldConfig
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
 
 STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
+"""The command readers' queue: deep, so a burst (a 1 kHz stream of garbage from a second
+publisher while the loop is busy) is counted message by message instead of being
+overwritten unseen in a 100-deep queue; the lean loop drains it every turn."""
+EXIT_DIVERGED = 4
+"""Exit status of a plant that stopped integrating because the arm left its URDF limits."""
 """Reliable, with a deep history: a momentarily slow subscriber (a recorder on a loaded
 machine) gets every sample instead of losing the ones a 10-deep writer history drops."""
 THROTTLE_S = 1.0
@@ -126,6 +136,13 @@ class PlantNode(Node):
         self._wrench_gap = tuple(float(v) for v in values['fault.wrench_gap'])
         self._stiffness_jump = tuple(float(v) for v in values['fault.stiffness_jump'])
         self._clock_every = int(values['clock_decimation'])
+        sl = {spec.name: check_value(spec, self._declare(spec.name, spec.default,
+                                                          f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}',
+                                                          True, True))
+              for spec in STATE_LIMIT_TABLE}
+        self._state_limits = urdf_limits(resolve(self.world.config.robot_description_file), self.world.joint_names,
+                                         sl['state_limit.position_margin'], sl['state_limit.velocity_factor'])
+        self.diverged = ''                       # why the plant stopped integrating ('' while it runs)
         self.T = self.world.control_period
         self._T_ns = round(self.T * 1e9)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -140,15 +157,15 @@ class PlantNode(Node):
         self.hot_subscriptions = []
         if self.command_input in ('auto', 'stamped'):
             self.hot_subscriptions.append(self.create_subscription(
-                JointState, 'effort_controller/commands_stamped', self._on_stamped_command, STATE_QOS))
+                JointState, 'effort_controller/commands_stamped', self._on_stamped_command, COMMAND_QOS))
         if self.command_input in ('auto', 'array'):
             self.hot_subscriptions.append(self.create_subscription(
-                Float64MultiArray, 'effort_controller/commands', self._on_command, STATE_QOS))
+                Float64MultiArray, 'effort_controller/commands', self._on_command, COMMAND_QOS))
         self.hot_timers: list[Any] = []
         self.create_service(Trigger, '~/reset', self._on_reset)
 
-        self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, late_commands=0, stale_steps=0,
-                             saturated_steps=0, late_ticks=0, overruns=0)
+        self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, clamped_commands=0, late_commands=0,
+                             stale_steps=0, saturated_steps=0, late_ticks=0, overruns=0)
         self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
         self._cmd = np.zeros(self.world.n)      # the effort latched for the current period, world order
@@ -180,6 +197,11 @@ class PlantNode(Node):
         return self.declare_parameter(name, default, descriptor).value
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
+        for p in params:
+            try:
+                check_parameter_name(p.name)
+            except ValueError as e:
+                return SetParametersResult(successful=False, reason=str(e))
         for p in params:
             if p.name in self._live:
                 try:
@@ -217,7 +239,7 @@ class PlantNode(Node):
     def _try_start(self) -> None:
         # The controller reads the wrench and joint_states and writes commands; observers read
         # joint_states and the ground truth. Matched on our writers' side, so state 0 reaches all.
-        peers = (self._pub_wrench.get_subscription_count() > 0
+        peers = (self._pub_wrench.get_subscription_count() >= 1 + self.observers
                  and self._pub_js.get_subscription_count() >= 1 + self.observers
                  and self._pub_truth.get_subscription_count() >= self.observers
                  and any(self.count_publishers(s.topic_name) > 0 for s in self.hot_subscriptions))
@@ -243,14 +265,20 @@ class PlantNode(Node):
     def _reject_future(self, ns: int) -> None:
         self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
 
-    def _check_effort(self, u: np.ndarray, what: str) -> np.ndarray | None:
-        if u.shape != (self.world.n,) or not np.all(np.isfinite(u)):
-            self._reject(f'{what} {u.tolist()!r}: need {self.world.n} finite efforts for {self.joints}')
+    def _check_effort(self, u: Any, what: str, limits: np.ndarray) -> np.ndarray | None:
+        """The command clamped to the effort limits (``limits`` in the command's joint order),
+        or None when rejected (wrong length, non-finite); both counted."""
+        verdict = gate_command(u, limits)
+        if not verdict.accepted:
+            self._reject(f'{what}: {verdict.reason} for {self.joints}')
             return None
-        return u
+        if verdict.clamped.any():
+            self.counters['clamped_commands'] += 1
+            self._log('warning', 'clamped', f'{what} beyond the effort limits: clamped to them')
+        return verdict.tau
 
     def _on_command(self, msg: Float64MultiArray) -> None:
-        u = self._check_effort(np.asarray(msg.data, dtype=float), 'efforts')
+        u = self._check_effort(msg.data, 'efforts', self.world.effort_limits[self._perm])
         if u is None or (self.command_input == 'auto' and self._seen_stamped):
             return
         cmd = np.empty(self.world.n)
@@ -268,11 +296,12 @@ class PlantNode(Node):
             self._reject(f'stamped command names {names} with {len(msg.effort)} efforts: need each of '
                          f'{self.world.joint_names} once')
             return
-        u = self._check_effort(np.asarray(msg.effort, dtype=float), 'stamped efforts')
+        order = [self.world.joint_names.index(j) for j in names]
+        u = self._check_effort(msg.effort, 'stamped efforts', self.world.effort_limits[order])
         if u is None:
             return
         cmd = np.empty(self.world.n)
-        cmd[[self.world.joint_names.index(j) for j in names]] = u
+        cmd[order] = u
         ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         self._seen_stamped = True
         if self.mode == 'lockstep':
@@ -303,7 +332,7 @@ class PlantNode(Node):
 
     def _realtime_tick(self) -> None:
         """Publish the state of now, latch the newest command, integrate one period (docstring)."""
-        if self.done:
+        if self.done or self.diverged:
             return
         now = self._now()
         if self._last_tick:
@@ -343,6 +372,8 @@ class PlantNode(Node):
     def _advance(self) -> None:
         """One control period with the latched command, then (lockstep) the next state or the end."""
         self._awaiting = False
+        if self.diverged:
+            return
         t_jump, k_jump = self._stiffness_jump
         if k_jump > 0 and self.world.t <= t_jump < self.world.t + self.T:
             self.world.set_surface_stiffness(k_jump)
@@ -350,6 +381,14 @@ class PlantNode(Node):
         info = self.world.step(self._cmd)
         self.counters['steps'] += 1
         self.counters['saturated_steps'] += int(np.any(info.saturated))
+        why = state_within_limits(*self.world.joint_state(), self._state_limits)
+        if why is not None:     # a diverged simulation is no plant to control: stop, say so, exit 4
+            self.diverged = f'at t = {self.world.t:.4f} s the arm left its URDF limits: {why}'
+            self.get_logger().error(f'DIVERGED: {self.diverged}; stopped integrating (~/reset starts again)')
+            self._publish_diagnostics()
+            self._awaiting = False
+            self.done = self.duration > 0.0      # a run with an end ends now; otherwise wait, frozen
+            return
         if self.duration > 0.0 and self.world.t >= self.duration - 0.5 * self.world.config.physics_step:
             self._finish()
             return
@@ -401,6 +440,7 @@ class PlantNode(Node):
         self._array = self._stamped = None
         self._published_ns = -1
         self.done = False
+        self.diverged = ''
         if not self._start_timer.is_canceled():
             response.success, response.message = True, f'reset to t = 0 ({self.mode} loop not started yet)'
             return response
@@ -419,8 +459,10 @@ class PlantNode(Node):
         status = DiagnosticStatus(name='vsa_plant_sim: loop', hardware_id='pybullet')
         events = win['stale'] + win['late_ticks'] + win['overruns'] + win['rejected']
         waiting = self._awaiting and self._warned_wait
-        status.level = DiagnosticStatus.WARN if events or waiting else DiagnosticStatus.OK
-        status.message = f'{self.mode}, t = {self.world.t:.3f} s' + (', waiting for the controller' if waiting else '')
+        status.level = (DiagnosticStatus.ERROR if self.diverged else
+                        DiagnosticStatus.WARN if events or waiting else DiagnosticStatus.OK)
+        running = f'{self.mode}, t = {self.world.t:.3f} s' + (', waiting for the controller' if waiting else '')
+        status.message = f'DIVERGED {self.diverged}' if self.diverged else running
         d = np.asarray(win['delays'])
         window = {'delay_median_periods': float(np.median(d)) if d.size else math.nan,
                   'delay_max_periods': float(d.max()) if d.size else math.nan,
@@ -430,6 +472,12 @@ class PlantNode(Node):
         ns = round(self.world.t * 1e9)
         msg.header.stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         self._pub_diag.publish(msg)
+
+    def wait_for_readers(self, timeout: float) -> None:
+        """Wait (at most ``timeout`` s) until every reader acknowledged what we published: a
+        process that exits first takes its unsent samples with it."""
+        for pub in (self._pub_clock, self._pub_wrench, self._pub_truth, self._pub_js):
+            pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def destroy_node(self) -> None:
         if self.world is not None:
@@ -466,9 +514,11 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
         if node is not None:
             if not node.done:  # SIGINT or shutdown: the context may be gone, so no rosout
                 print(f'vsa_plant_sim stopped at t = {node.world.t:.4f} s: {node.summary()}', file=sys.stderr)
+            elif rclpy.ok():   # the end: what we published reaches every reader (a lagging recorder)
+                node.wait_for_readers(5.0)
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return EXIT_DIVERGED if node is not None and node.diverged else 0
 
 
 if __name__ == '__main__':

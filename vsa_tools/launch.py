@@ -51,6 +51,8 @@ READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller
 MODES = ('lockstep', 'realtime')
 EXIT_SAFE_MODE = 3
 """The controller's exit status when it ended in the supervisor's safe mode (vsa_controller.node)."""
+EXIT_DIVERGED = 4
+"""The plant's exit status when it stopped because the arm left its URDF limits (vsa_plant_sim.node)."""
 SAFE_MODE_LINE = re.compile(r'SAFE MODE at (t = [0-9.]+ s: [^;\n]*)')
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 PR_SET_PDEATHSIG = 1
@@ -314,6 +316,8 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
     trips = SAFE_MODE_LINE.findall(launch.log('vsa_controller'))
     if trips:
         why += f'; the supervisor tripped {len(trips)} time(s), first at {trips[0]}'
+    if codes.get('vsa_plant_sim') == EXIT_DIVERGED:
+        why += '; the loop DIVERGED: the plant stopped when the arm left its URDF limits'
     if not interrupted and codes.get('vsa_controller') == EXIT_SAFE_MODE:
         rc = EXIT_SAFE_MODE
         why += '; the controller ENDED IN SAFE MODE'
