@@ -46,6 +46,11 @@ def test_launcher_runs_one_second_and_records_every_step(tmp_path):
     assert rec.meta['unanswered_joint_states'] == 0 and rec.meta['commands'] == STEPS_1S
     assert rec.meta['rows_without_truth'] == 0 and not np.isnan(rec['truth_f_n']).any(), rec.meta
     assert (tmp_path / 'run.csv').exists()
+    from vsa_tools.bag import recording_from_bag
+    assert f'bag {tmp_path / "run_bag"}' in out
+    bag = recording_from_bag(tmp_path / 'run_bag')   # the table is the bag's, row for row
+    for name in REQUIRED:
+        np.testing.assert_array_equal(bag[name], rec[name], err_msg=name)
     assert {f.name for f in (tmp_path / 'run_logs').iterdir()} == {
         'vsa_plant_sim.log', 'vsa_controller.log', 'vsa_recorder.log'}
 
@@ -99,12 +104,26 @@ def test_a_failing_node_gives_a_nonzero_result(tmp_path):
     assert 'surface.k_e' in (tmp_path / 'logs' / 'vsa_plant_sim.log').read_text()
 
 
+def test_a_supervisor_trip_is_reported_and_gives_exit_status_3(tmp_path):
+    """A loop that trips the supervisor (here a tracking limit no run can meet) ends with the
+    controller in safe mode: the launcher says so and returns 3."""
+    from vsa_tools.launch import EXIT_SAFE_MODE, run
+    doc = yaml.safe_load((SOURCE_ROOT / 'config' / 'paper_case1.yaml').read_text())
+    doc['vsa_controller']['ros__parameters']['supervisor.max_e_p'] = 1e-9
+    params = tmp_path / 'trip.yaml'
+    params.write_text(yaml.safe_dump(doc))
+    res = run(params, duration=0.1, output_dir=tmp_path / 'logs', timeout=120)
+    assert res.returncode == EXIT_SAFE_MODE, res.message
+    assert 'supervisor tripped' in res.message and 'SAFE MODE' in res.message and 'e_p' in res.message
+
+
 def test_launcher_arguments_and_ready_markers():
     from vsa_controller.node import READY as CONTROLLER_READY
     from vsa_tools.launch import READY, Launch, params_path
     from vsa_tools.recorder import HEARS_PLANT, READY as RECORDER_READY
+    from vsa_tools.visualizer import READY as VISUALIZER_READY
     assert READY == {'vsa_controller': CONTROLLER_READY, 'vsa_recorder': RECORDER_READY,
-                     'vsa_recorder_plant': HEARS_PLANT}
+                     'vsa_recorder_plant': HEARS_PLANT, 'vsa_visualizer': VISUALIZER_READY}
     assert params_path('paper_case3').name == 'paper_case3.yaml'
     with pytest.raises(ValueError, match='paper_case9'):
         params_path('paper_case9')

@@ -1,10 +1,22 @@
 """ROS 2 node around the VSA core (Yao, Chan and Wang, Automatica 30(9), 1994).
 
-One control step of the core per joint state: ``/joint_states`` + ``/ft_sensor/wrench``
-(matched by stamp; whichever of the pair arrives second triggers the step) in,
-``/effort_controller/commands`` (ordered by ``joints``) out, computed at t = the stamp of
-the answered joint state, never the node's own clock. ``~/errors`` and ``~/state`` carry
-e_p, e_f and the step's diagnostics (layout: docs/topics.md).
+One control step of the core per answered joint state: ``joint_states`` +
+``ft_sensor/wrench`` (matched by stamp) in; ``effort_controller/commands_stamped``
+(sensor_msgs/JointState: header.stamp = the answered joint state's stamp, name = ``joints``,
+effort [N m]) and ``effort_controller/commands`` (std_msgs/Float64MultiArray ordered by
+``joints``, the ros2_control JointGroupEffortController convention) out, computed at t = the
+stamp of the answered joint state, never the node's own clock. ``~/errors`` and ``~/state``
+carry e_p, e_f and the step's diagnostics (layout: docs/topics.md). All names relative.
+
+Loop modes (``mode``, docs/architecture.md "Time"). ``lockstep``: every joint state is
+answered, in order, from reliable deep queues; a joint state whose wrench is not there
+waits up to ``wrench_wait`` wall seconds for it (plus a 1 ms grace for a wrench already
+queued behind the deadline). ``realtime``: the node reads sensor-data QoS (best effort,
+depth 1) and answers the newest joint state; states it never saw are counted
+(``dropped_states``, from the stamps), never silently lost; a joint state whose wrench of
+the same stamp is not there within ``wrench_wait`` (realtime params: 0.5 ms, as the plant
+sends the pair back to back) uses the newest wrench at most ``wrench_timeout`` old with the
+adaptation frozen.
 
 Parameters: every gain of ``gains.GAIN_TABLE`` under its paper symbol (live; validated
 with ``make_gains`` on the merged values, refused with the ValueError text), every
@@ -14,21 +26,22 @@ structural key of ``config.STRUCTURAL_DEFAULTS`` (read-only) and the node's own
 Input policy: a JointState must name every joint of ``joints`` exactly once, with as many
 positions and velocities as names and finite values for our joints; extra joints (e.g. a
 gripper) are ignored. Anything else is rejected (throttled error) and answered with
-nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench after
-``wrench_wait`` wall seconds (or when the next joint state comes first) the step uses the
-last wrench if it is at most ``wrench_timeout`` sim seconds old, with the adaptation
-frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench the step
+uses the last wrench if it is at most ``wrench_timeout`` sim seconds old, with the
+adaptation frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+``main`` spins the two sensor subscriptions with :class:`vsa_shared.ros_loop.LeanLoop`.
 """
 from __future__ import annotations
 
 import sys
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
 import rclpy.logging
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -41,16 +54,23 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from vsa_shared.ros_loop import LeanLoop
+from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
+from vsa_shared.throttle import Throttle
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
+from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
+from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
+                         make_limits, safe_torque, supervise)
 
 NODE_NAME = 'vsa_controller'
 READY = 'vsa_controller ready'
 """Logged once the node listens (the launcher waits for it)."""
 
+MODES = ('lockstep', 'realtime')
 #: The node's own parameters: default, meaning, lower bound.
 NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'wrench_timeout': (0.05, 'oldest wrench used (adaptation frozen) when the matching one is missing [sim s]; '
@@ -60,7 +80,11 @@ NODE_PARAMS: dict[str, tuple[float, str, float]] = {
     'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
     'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
                                    '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
+    'state_decimation': (1.0, 'publish ~/state every this many steps (integer >= 1; ~/errors and the '
+                         'commands go out every step)', 1.0),
 }
+EXIT_SAFE_MODE = 3
+"""Exit status of a controller that ended in the supervisor's safe mode (the launcher reports it)."""
 GRACE_NS = 1_000_000
 """When wrench_wait expires, one more millisecond in which a wrench already queued (the
 process was descheduled past the deadline) is taken before the stale policy applies."""
@@ -69,7 +93,10 @@ STAMP_BUFFER = 32
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable with a deep history on both sides: a momentarily slow reader (a recorder on a
 loaded machine) still gets every sample we write, and a burst from a second, broken
-/joint_states publisher cannot push the plant's real state out of our reader queue."""
+joint_states publisher cannot push the plant's real state out of our reader queue."""
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""Realtime inputs (REP 2003 sensor data): only the newest sample matters; a late one is
+worth less than the next."""
 _BIG = sys.float_info.max
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
           bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
@@ -81,6 +108,8 @@ class _Pending(NamedTuple):
     q: np.ndarray
     qd: np.ndarray
     stamp: Any
+    sent_ns: int = 0        # the joint state's source timestamp (the plant's wall clock) [ns]
+    received_ns: int = 0    # when our middleware received it [ns]
 
 
 def stamp_key(stamp: Any) -> tuple[int, int]:
@@ -136,23 +165,49 @@ class VSAControllerNode(Node):
         self.dims = self._ctrl.dims
         self.joints: list[str] = list(structural['joints'])
         self.tool_frame: str = structural['tool_frame']
+        self.mode: str = self._value('mode')
+        if self.mode not in MODES:
+            raise ValueError(f'mode: {self.mode!r} must be one of {", ".join(MODES)}')
+        self._T_ns = round(self._ctrl.T * 1e9)
         self._state = self._ctrl.initial_state(self._gains)
+        self.loop_delay = check_loop_delay(self._value('loop_delay'))
+        self._comp: DelayCompensator | None = None
+        self._history: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)  # (state index, tau)
+        self._prev: tuple[int, np.ndarray, np.ndarray] | None = None   # last answered: index, f_n, q'
+        self._w_hat: np.ndarray | None = None
+        self._limits = make_limits(self._supervisor_values())
+        self._sup = initial_supervisor_state()
+        self.trips: list[str] = []
+        self._throttler = Throttle(self._value('log_throttle'))
         self._pending: _Pending | None = None
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
         self._last_state_t = -np.inf   # joint states come in order from one writer: a step back is a reset
+        self._last_state_ns: int | None = None
+        self.counters = dict(steps=0, dropped_states=0, rejected_joint_states=0, rejected_wrenches=0,
+                             stale_wrench_steps=0, hold_steps=0)
+        self._steps = 0
+        self._age_ns = 0               # realtime: how old the answered state was when we published [ns]
         self.step_times: list[float] = []
+        self.answer_times: list[float] = []
         self._names_state = self._state_names()
         n, m = self.dims.n, self.dims.m
         self._names_errors = indexed('e_p', n - m, True) + indexed('e_f', m, True)
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self._sensor_qos = QOS if self.mode == 'lockstep' else SENSOR_QOS
+        self.hot_subscriptions: list[Any] = []
         self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
         self._pub_state = self.create_publisher(JointState, '~/state', QOS)
         self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
+        self.create_service(Trigger, '~/reset_supervisor', self._reset_supervisor)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._last_t = 0.0
+        self._window = dict(steps=0, dropped=0, stale=0, hold=0, saturated=0, contact_lost=0, fault=0)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_status, clock=steady)
         self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
                                              autostart=False)
         self._gate = self.create_timer(0.02, self._listen, clock=steady)
@@ -165,11 +220,16 @@ class VSAControllerNode(Node):
         self._gate.cancel()
         if hasattr(self, '_pub_cmd'):
             return
-        self._pub_cmd = self.create_publisher(Float64MultiArray, '/effort_controller/commands', QOS)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_state, QOS)
-        self.create_subscription(WrenchStamped, '/ft_sensor/wrench', self._on_wrench, QOS)
-        self.get_logger().info(f'{READY}: joints {self.joints}, n={self.dims.n} m={self.dims.m} k={self.dims.k}, '
-                               f'switching {self._gains.switching}, adaptation {self._gains.adaptation}')
+        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
+        self._msg_cmd = JointState(name=list(self.joints))
+        # the wrench first: a pair that arrived together is matched in one turn of the loop
+        self.hot_subscriptions += [
+            self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench, self._sensor_qos),
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
+        self.get_logger().info(f'{READY}: {self.mode}, joints {self.joints}, n={self.dims.n} m={self.dims.m} '
+                               f'k={self.dims.k}, switching {self._gains.switching}, '
+                               f'adaptation {self._gains.adaptation}')
 
     # --- parameters ------------------------------------------------------------------
     def _declare(self) -> None:
@@ -182,6 +242,16 @@ class VSAControllerNode(Node):
             decl.append((name, default, ParameterDescriptor(
                 description=meaning, type=ParameterType.PARAMETER_DOUBLE,
                 floating_point_range=[FloatingPointRange(from_value=low, to_value=_BIG, step=0.0)])))
+        for name, (default, meaning, _low) in DELAY_PARAMS.items():
+            decl.append((name, default, ParameterDescriptor(description=meaning, dynamic_typing=True)))
+        for spec in SUPERVISOR_TABLE:
+            decl.append((PREFIX + spec.name, spec.default, ParameterDescriptor(
+                description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}',
+                dynamic_typing=not isinstance(spec.default, bool))))
+        decl.append(('mode', 'lockstep', ParameterDescriptor(
+            description="the plant's loop: 'lockstep' (answer every state, in order) or 'realtime' (answer "
+                        'the newest state, count the dropped ones)', type=ParameterType.PARAMETER_STRING,
+            read_only=True, additional_constraints='one of: ' + ', '.join(MODES))))
         self.declare_parameters('', decl)
 
     def _value(self, name: str) -> Any:
@@ -190,12 +260,20 @@ class VSAControllerNode(Node):
     def _gain_values(self) -> dict[str, Any]:
         return {name: self._value(name) for name in GAIN_NAMES}
 
+    def _supervisor_values(self) -> dict[str, Any]:
+        return {spec.name: self._value(PREFIX + spec.name) for spec in SUPERVISOR_TABLE}
+
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changed = {p.name: _plain(p.value) for p in params if p.name in GAIN_NAMES}
-        if not changed:
-            return SetParametersResult(successful=True)
+        limits = {p.name[len(PREFIX):]: _plain(p.value) for p in params if p.name.startswith(PREFIX)}
         try:
-            make_gains({**self._gain_values(), **changed}, self.dims)
+            if changed:
+                make_gains({**self._gain_values(), **changed}, self.dims)
+            if limits:
+                make_limits({**self._supervisor_values(), **limits})
+            for p in params:
+                if p.name == 'loop_delay':
+                    check_loop_delay(p.value)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -204,7 +282,23 @@ class VSAControllerNode(Node):
         if any(p.name in GAIN_NAMES for p in params):
             self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
+        if any(p.name.startswith(PREFIX) for p in params):
+            self._limits = make_limits(self._supervisor_values())   # validated just before
+        for p in params:
+            if p.name == 'log_throttle':
+                self._throttler.period = float(p.value)
+            if p.name == 'loop_delay':
+                self.loop_delay = check_loop_delay(p.value)
         # (a new wrench_wait applies from the next joint state on: _arm_wait reads it)
+
+    def _reset_supervisor(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        """Leave the safe mode (the only way out of it): the law commands again from the next step."""
+        was = self._sup.reason
+        self._sup = initial_supervisor_state()
+        resp.success = True
+        resp.message = f'supervisor reset (was: {was})' if was else 'supervisor reset (was not tripped)'
+        self.get_logger().info(resp.message)
+        return resp
 
     def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._state = self._ctrl.initial_state(self._gains)
@@ -213,35 +307,49 @@ class VSAControllerNode(Node):
         return resp
 
     # --- input -----------------------------------------------------------------------
-    @property
-    def _throttle(self) -> float:
-        return self._value('log_throttle')
+    def _log(self, level: str, key: str, text: str) -> None:
+        """A warning or error at most once per ``log_throttle`` seconds per key (our own
+        throttle: rclpy's per-call-site filter cannot change its period and inspects the
+        caller's frame on every call, suppressed or not)."""
+        if self._throttler.ready(key, time.monotonic()):
+            n = self._throttler.suppressed(key)
+            text += f' (and {n} more since the last)' if n else ''
+            if level == 'error':     # one call site per severity: rclpy refuses a site that changes it
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     def _parse_joint_state(self, msg: JointState) -> _Pending | None:
         names = list(msg.name)
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            self.get_logger().error(f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
-                                    f'{len(msg.velocity)} velocities', throttle_duration_sec=self._throttle)
+            self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, '
+                      f'{len(msg.position)} positions, '
+                                    f'{len(msg.velocity)} velocities')
             return None
         bad = [j for j in self.joints if names.count(j) != 1]
         if bad:
-            self.get_logger().error(f'joint state rejected: joints {bad} missing or repeated in {names}',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'js_names', f'joint state rejected: joints {bad} missing or repeated in {names}')
             return None
         idx = [names.index(j) for j in self.joints]
         q = np.array([msg.position[i] for i in idx], dtype=float)
         qd = np.array([msg.velocity[i] for i in idx], dtype=float)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            self.get_logger().error(f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'js_nonfinite', f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}')
             return None
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, msg: JointState, info: dict[str, int]) -> None:
         new = self._parse_joint_state(msg)
         if new is None:
+            self.counters['rejected_joint_states'] += 1
             return
+        new = new._replace(sent_ns=int(info.get('source_timestamp', 0)),
+                           received_ns=int(info.get('received_timestamp', 0)))
+        ns = new.key[0] * 1_000_000_000 + new.key[1]
+        if self.mode == 'realtime' and self._last_state_ns is not None and ns > self._last_state_ns:
+            self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)
+        self._last_state_ns = ns
         if self._pending is not None:  # its wrench did not come within a whole period
             self._answer_stale()
         if new.t < self._last_state_t - 1e-12:
@@ -250,6 +358,8 @@ class VSAControllerNode(Node):
             for key in [k for k, (t_w, _) in self._wrenches.items() if t_w > new.t + 1e-12]:
                 del self._wrenches[key]
             self._last_wrench = None
+            self._history.clear()
+            self._prev, self._w_hat = None, None
         self._last_state_t = new.t
         self._pending = new
         if new.key in self._wrenches:
@@ -266,8 +376,10 @@ class VSAControllerNode(Node):
         f = msg.wrench.force
         force = np.array([f.x, f.y, f.z], dtype=float)
         if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
-            self.get_logger().error(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
-                                    f'force {force.tolist()}', throttle_duration_sec=self._throttle)
+            self.counters['rejected_wrenches'] += 1
+            self._log('error', 'wrench_rejected',
+                      f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
+                                    f'force {force.tolist()}')
             return
         key = stamp_key(msg.header.stamp)
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
@@ -277,7 +389,7 @@ class VSAControllerNode(Node):
             self._answer(force, stale=False)
 
     def _on_wait_expired(self) -> None:
-        if self._pending is not None and not self._grace:
+        if self._pending is not None and not self._grace and self.mode == 'lockstep':
             # A deadline seen late (the process was descheduled) may find the wrench already
             # queued behind this timer: let the executor take it first.
             self._grace = True
@@ -291,90 +403,215 @@ class VSAControllerNode(Node):
     def _answer_stale(self) -> None:
         t = self._pending.t
         last = self._last_wrench
+        self.counters['stale_wrench_steps'] += 1
         if last is not None and 0.0 <= t - last[0] <= self._value('wrench_timeout'):
-            self.get_logger().warning(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
-                                      'adaptation frozen', throttle_duration_sec=self._throttle)
+            self._log('warning', 'wrench_stale', f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
+                                      'adaptation frozen')
             self._answer(last[1], stale=True)
         else:
-            self.get_logger().error(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)',
-                                    throttle_duration_sec=self._throttle)
+            self.counters['hold_steps'] += 1
+            self._log('error', 'wrench_hold',
+                      f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)')
             self._answer(None, stale=True)
 
     # --- the step --------------------------------------------------------------------
+    def _acting(self, j: int) -> np.ndarray:
+        """The command that acts over [t_j, t_j+1) when every answer acts loop_delay periods
+        after its state: the newest one sent for a state index <= j - loop_delay (zeros before any)."""
+        for i, tau in reversed(self._history):
+            if i <= j - self.loop_delay:
+                return tau
+        return np.zeros(self.dims.n)
+
+    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool) -> tuple[Any, np.ndarray, np.ndarray]:
+        """One step of the law for the pending state k; with loop_delay L > 0 computed for the
+        measurement predicted L periods ahead (vsa_controller.delay). Returns the step result
+        and e_p, e_f at the measurement."""
+        meas = Measurement(p.t, p.q, p.qd, f_n)
+        L = self.loop_delay
+        if not L:
+            res = self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale)
+            return res, res.diagnostics.e_p, res.diagnostics.e_f
+        if self._comp is None:
+            self._comp = DelayCompensator(self._ctrl)
+        prev = self._prev if self._prev is not None and self._prev[0] == k - 1 else None
+        f_prev = prev[1] if prev is not None else None
+        if prev is not None:
+            self._w_hat = self._comp.observe(meas, prev[2], self._acting(k - 1), f_prev, self._w_hat)
+        sent = [self._acting(j) for j in range(k, k + L)]
+        res = self._comp.step(self._gains, self._state, meas, sent, f_prev, self._w_hat, freeze_adaptation=stale)
+        e_p, e_f = measured_errors(self._ctrl, meas)
+        return res, e_p, e_f
+
     def _answer(self, force: np.ndarray | None, stale: bool) -> None:
         """One control step for the pending joint state; ``force`` None = hold."""
         p, self._pending = self._pending, None
         self._wait_timer.cancel()
         c0 = time.perf_counter()
         beta_used = self._state.beta_hat
+        k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
+        e = None
         if force is None:
             tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, self._value('hold_damping')), None, None
         else:
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
-            res = self._ctrl.step(self._gains, self._state, Measurement(p.t, p.q, p.qd, f_n), freeze_adaptation=stale)
-            tau, diag, self._state = res.tau, res.diagnostics, res.state
+            res, e_p, e_f = self._law(p, k, f_n, stale)
+            tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
+            self._prev = (k, f_n, p.qd)
+        tau = self._supervise(p, tau, diag, f_n, e, stale)
         compute = time.perf_counter() - c0
+        tau_list = tau.tolist()
+        cmd = self._msg_cmd
+        cmd.header.stamp = p.stamp
+        cmd.effort = tau_list
+        self._pub_cmd_stamped.publish(cmd)
+        self._pub_cmd.publish(Float64MultiArray(data=tau_list))
+        self._history.append((k, tau))
+        now_ns = time.time_ns()
+        self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
-        self._pub_cmd.publish(Float64MultiArray(data=[float(v) for v in tau]))
-        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute)
+        self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
+        self._steps += 1
+        self.counters['steps'] = self._steps
+        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
+
+    def _supervise(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
+                   e: tuple[np.ndarray, np.ndarray] | None, stale: bool) -> np.ndarray:
+        """The supervisor's verdict on this step (vsa_controller.supervisor): the law's tau,
+        or, once tripped (latched until ~/reset_supervisor), its safe hold."""
+        f_nd = self._ctrl.f_nd(p.t)[0]
+        Delta = self._gains.Delta if self._gains.switching == 'sat' else None
+        if diag is not None:
+            inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1])
+        else:   # holding: no law quantities, the wrench is stale
+            n, m = self.dims.n, self.dims.m
+            inp = SupervisorInput(t=p.t, e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), f_n=np.full(m, np.nan),
+                                  f_nd=f_nd, s=np.full(n, np.nan), Delta=Delta, saturated=False, contact_lost=False,
+                                  wrench_stale=True, fault=False)
+        was = self._sup.tripped
+        self._sup = supervise(self._limits, self._sup, inp)
+        if not self._sup.tripped:
+            return tau
+        if not was:
+            self.trips.append(self._sup.reason)
+            self.get_logger().error(f'SAFE MODE at t = {p.t:.4f} s: {self._sup.reason}; holding (gravity, damping, '
+                                    f'back-off) until ~/reset_supervisor is called')
+            self._publish_status()
+        return safe_torque(self._ctrl, p.q, p.qd, p.t, self._limits)
 
     def _state_names(self) -> list[str]:
         n, m, k = self.dims.n, self.dims.m, self.dims.k
         sizes = [('q', n), ('qd', n), ('f_n', m), ('e_p', n - m), ('e_f', m), ('r', n), ('r_dot', n), ('s', n),
                  ('z', n), ('delta_r', n), ('T_r', n), ('tau_raw', n), ('tau', n), ('beta_hat', k)]
         return ([name for prefix, size in sizes for name in indexed(prefix, size)]
-                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time'])
+                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time',
+                   'dropped_states', 'delay_estimate', 'safe_mode'])
+
+    def delay_estimate(self) -> float:
+        """The loop delay d [periods] this node measures: lockstep 0; realtime the number of
+        period boundaries the answered state had already passed when the answer left (the
+        plant latches commands at its boundaries, so the answer acts from the next one)."""
+        if self.mode == 'lockstep':
+            return 0.0
+        return float(max(0, self._age_ns) // self._T_ns + 1)
 
     def _publish_diagnostics(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
-                             beta: np.ndarray, stale: bool, compute: float) -> None:
+                             beta: np.ndarray, stale: bool, compute: float,
+                             e: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         n, m = self.dims.n, self.dims.m
         nan = np.full(n, np.nan)
         d = diag
-        law = ([d.e_p, d.e_f, d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
+        law = ([e[0], e[1], d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
                else [np.full(n - m, np.nan), np.full(m, np.nan)] + [nan] * 7)
+        w = self._window
+        w['steps'] += 1
+        w['stale'] += int(stale)
+        w['hold'] += int(d is None)
+        if d is not None:
+            w['saturated'] += int(d.saturated)
+            w['contact_lost'] += int(d.contact_lost)
+            w['fault'] += int(d.fault)
+        self._last_t = p.t
         f = f_n if f_n is not None else np.full(m, np.nan)
         flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
         flags += [stale, d is None, bool(d.fault) if d is not None else False]
-        values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute]])
-        self._pub_state.publish(JointState(header=self._header(p), name=self._names_state, position=values.tolist()))
         self._pub_err.publish(JointState(header=self._header(p), name=self._names_errors,
                                          position=np.concatenate(law[:2]).tolist()))
+        if self._steps % max(1, int(self._value('state_decimation'))) == 0:
+            values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
+                                     [self.counters['dropped_states'], self.delay_estimate(),
+                                      float(self._sup.tripped)]])
+            self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
+                                               position=values.tolist()))
         if d is not None and d.fault:
-            self.get_logger().error(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'fault', f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)')
         if d is not None and d.contact_lost:
-            self.get_logger().warning(f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N',
-                                      throttle_duration_sec=self._throttle)
+            self._log('warning', 'contact_lost', f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N')
         if d is not None and d.saturated:
-            self.get_logger().warning(f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m',
-                                      throttle_duration_sec=self._throttle)
+            self._log('warning', 'saturated',
+                      f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
 
     def _header(self, p: _Pending) -> Any:
         msg = JointState()
         msg.header.stamp = p.stamp
         return msg.header
 
+    def _publish_status(self) -> None:
+        """/diagnostics (1 Hz and at a trip), stamped with the sim time of the last answered
+        state: ERROR in safe mode or on faults, WARN when the last second had stale or held
+        wrenches, saturation, lost contact or dropped states, OK otherwise; counters since
+        the start and the last second's events."""
+        win = self._window
+        self._window = dict.fromkeys(win, 0)
+        win['dropped'] = self.counters['dropped_states'] - getattr(self, '_dropped_at_status', 0)
+        self._dropped_at_status = self.counters['dropped_states']
+        status = DiagnosticStatus(name=f'{self.get_name()}: control loop', hardware_id=self.get_namespace())
+        if self._sup.tripped or win['fault']:
+            status.level = DiagnosticStatus.ERROR
+        elif win['stale'] or win['hold'] or win['saturated'] or win['contact_lost'] or win['dropped']:
+            status.level = DiagnosticStatus.WARN
+        else:
+            status.level = DiagnosticStatus.OK
+        status.message = (f'SAFE MODE: {self._sup.reason}' if self._sup.tripped
+                          else f'{self.mode}, t = {self._last_t:.3f} s, loop delay {self.loop_delay}')
+        values = {**self.counters, **{f'{k}_last_s': v for k, v in win.items()},
+                  'delay_estimate': self.delay_estimate(), 'safe_mode': self._sup.tripped}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        ns = round(self._last_t * 1e9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        self._pub_diag.publish(msg)
 
-def step_time_summary(times: list[float]) -> str:
-    """Median, p99 and max of the per-step compute times [s], in words."""
+
+def step_time_summary(times: list[float], answers: list[float] | None = None) -> str:
+    """Median, p99 and max of the per-step compute times [s] and of the whole answer (from
+    the joint state's arrival in our middleware: wake, take, step, commands out), in words."""
     if not times:
         return 'no control step computed'
-    ms = 1e3 * np.asarray(times)
-    return (f'{ms.size} steps, compute time per step: median {np.median(ms):.3f} ms, '
-            f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms')
+    out = []
+    for label, values in (('compute time per step', times), ('answer (arrival to commands out)', answers or [])):
+        if values:
+            ms = 1e3 * np.asarray(values)
+            out.append(f'{label}: median {np.median(ms):.3f} ms, p99 {np.percentile(ms, 99):.3f} ms, '
+                       f'max {ms.max():.3f} ms')
+    return f'{len(times)} steps, ' + '; '.join(out)
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
+    print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, NODE_NAME, __doc__,
+                                 'the README\'s "Parameters" (gains), docs/topics.md and '
+                                 '`ros2 param list /vsa_controller`')
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node, code = None, 0
     try:
         with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
             node = VSAControllerNode()
             executor = SingleThreadedExecutor()
             executor.add_node(node)
+            loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer])
             while not stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
+                loop.spin_once(0.05)   # (the sensor subscriptions exist once the node listens)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, FileNotFoundError) as err:
@@ -382,11 +619,17 @@ def main(args: list[str] | None = None) -> int:
         return 1
     finally:
         if node is not None:
-            summary = step_time_summary(node.step_times)
+            summary = step_time_summary(node.step_times, node.answer_times) + '; ' + ', '.join(
+                f'{k} {v}' for k, v in node.counters.items())
+            if node.trips:
+                summary += f'; supervisor trips {len(node.trips)}, the first: {node.trips[0]}'
+            if node._sup.tripped:
+                summary += '; ended in SAFE MODE'
+                code = EXIT_SAFE_MODE
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':
