@@ -162,6 +162,7 @@ class VSAControllerNode(Node):
         structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS}
         structural['effort_limits'] = structural['effort_limits'] or []
         self._ctrl, self._gains = build({**structural, **self._gain_values()})
+        self._ctrl.warm_up()    # compile (or load from numba's cache) the fast path before the first state
         self.dims = self._ctrl.dims
         self.joints: list[str] = list(structural['joints'])
         self.tool_frame: str = structural['tool_frame']
