@@ -33,12 +33,13 @@ class JointDisturbance:
         self.eps = cfg.joint_friction_velocity_eps
         self.a = per_joint('disturbance.amplitude', cfg.disturbance.amplitude, n)
         self.f = per_joint('disturbance.frequency', cfg.disturbance.frequency, n)
+        self._omega = 2.0 * np.pi * self.f          # [rad/s], the same products as 2 pi f t
         self.active = bool(np.any(self.b) or np.any(self.c) or np.any(self.a))
 
     def __call__(self, t: float, qd: np.ndarray) -> np.ndarray:
         """f~ (n,) [N m] at time t [s] and joint velocity qd (n,) [rad/s]."""
         return (self.b * qd + self.c * np.tanh(qd / self.eps)
-                + self.a * np.sin(2.0 * np.pi * self.f * t))
+                + self.a * np.sin(self._omega * t))
 
 
 class SensorNoise:

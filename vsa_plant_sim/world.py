@@ -220,18 +220,28 @@ class World:
         states = p.getJointStates(self.body, self._idx, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
+    def _joint_velocities(self) -> np.ndarray:
+        """True q' (n,) [rad/s] alone (the physics loop's friction needs nothing else)."""
+        return np.array([s[1] for s in p.getJointStates(self.body, self._idx, physicsClientId=self.client)])
+
     def _rotation(self, link: int) -> np.ndarray:
         orn = p.getLinkState(self.body, link, computeForwardKinematics=1, physicsClientId=self.client)[5]
         return np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
 
     def tool_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tool origin x (3,) [m], its velocity x' (3,) [m/s], tool frame rotation R (3, 3)."""
+        x, xd, R_com = self._tool_point()
+        return x, xd, R_com @ self._R_com_tool
+
+    def _tool_point(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x (3,), x' (3,) of the tool origin and the rotation of the tool's centre-of-mass
+        frame (3, 3), from one getLinkState (the physics loop needs no more)."""
         s = p.getLinkState(self.body, self.tool, computeLinkVelocity=1, computeForwardKinematics=1,
                            physicsClientId=self.client)
         com, R_com = np.asarray(s[0]), np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
         x = com + R_com @ self._p_com_tool
         xd = np.asarray(s[6]) + cross3(s[7], x - com)
-        return x, xd, R_com @ self._R_com_tool
+        return x, xd, R_com
 
     def tool_jacobian(self, q: np.ndarray | None = None) -> np.ndarray:
         """J (3, n) = dx/dq of the tool origin at q (default: the current q)."""
@@ -267,20 +277,22 @@ class World:
             raise ValueError(f'tau must be {self.n} finite values (joints {self.joint_names}), got {tau!r}')
         applied = np.clip(tau, -self.effort_limits, self.effort_limits)
         self.tau = applied
-        cfg, c = self.config, self.client
+        cfg, c, body, idx = self.config, self.client, self.body, self._idx
         analytic = cfg.contact_model == 'analytic'
+        disturbed = self.disturbance.active
+        forces = applied.tolist()
         for _ in range(cfg.physics_steps_per_control):
-            t = self.t
+            t = self._steps * cfg.physics_step             # self.t
             if not analytic:
                 self.surface.move_to(t)
-            net = applied - self.disturbance(t, self.joint_state()[1]) if self.disturbance.active else applied
-            p.setJointMotorControlArray(self.body, self._idx, p.TORQUE_CONTROL, forces=net.tolist(),
-                                        physicsClientId=c)
+            if disturbed:
+                forces = (applied - self.disturbance(t, self._joint_velocities())).tolist()
+            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=forces, physicsClientId=c)
             if analytic:
-                x, xd, _ = self.tool_state()
+                x, xd, _ = self._tool_point()
                 F = self._analytic(x, xd, t).force
                 if F.any():
-                    p.applyExternalForce(self.body, self.tool, (-F).tolist(), x.tolist(), p.WORLD_FRAME,
+                    p.applyExternalForce(body, self.tool, (-F).tolist(), x.tolist(), p.WORLD_FRAME,
                                          physicsClientId=c)
             p.stepSimulation(physicsClientId=c)
             self._steps += 1
@@ -295,7 +307,11 @@ class World:
     def contact_force(self) -> tuple[np.ndarray, np.ndarray]:
         """True F (3,) [N] the tool exerts on the surface (world frame) and its moment (3,)
         [N m] about the tool origin, at the current state (pybullet model: the last step's)."""
-        x, xd, _ = self.tool_state()
+        x, xd, _ = self._tool_point()
+        return self._contact_force_at(x, xd)
+
+    def _contact_force_at(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """contact_force for the tool origin's current x (3,), x' (3,)."""
         if self.config.contact_model == 'analytic':
             return self._analytic(x, xd, self.t).force, np.zeros(3)
         F, point = self.surface.contact_on_surface(self.body, self.tool)
@@ -305,8 +321,9 @@ class World:
         """Sensor readings and ground truth at the current time (see the module docstring)."""
         t = self.t
         q, qd = self.joint_state()
-        x, _, R = self.tool_state()
-        F, moment = self.contact_force()
+        x, xd, R_com = self._tool_point()
+        R = R_com @ self._R_com_tool
+        F, moment = self._contact_force_at(x, xd)
         phi = self.plane.phi(t)
         r_f, r_p = self.plane.task_coordinates(x, t)
         truth = Truth(r_f=r_f, r_p=r_p, f_n=float(self.plane.normal(phi) @ F),

@@ -79,6 +79,9 @@ class Recording:
         return cls(series, meta)
 
 
+_SCALARS = (float, int, bool)
+
+
 class RecordingBuilder:
     """Collects one row per control step; ``build()`` stacks them into a Recording."""
 
@@ -88,10 +91,12 @@ class RecordingBuilder:
 
     def append(self, **values: Any) -> None:
         for k, v in values.items():
-            self._rows.setdefault(k, []).append(np.asarray(v, dtype=float))
+            # plain numbers are kept as they are (build converts them; the same floats), arrays
+            # as float arrays now (a caller may reuse a non-float buffer)
+            self._rows.setdefault(k, []).append(v if type(v) in _SCALARS else np.asarray(v, dtype=float))
 
     def __len__(self) -> int:
         return len(self._rows.get('t', []))
 
     def build(self) -> Recording:
-        return Recording({k: np.array(v) for k, v in self._rows.items()}, dict(self.meta))
+        return Recording({k: np.array(v, dtype=float) for k, v in self._rows.items()}, dict(self.meta))
