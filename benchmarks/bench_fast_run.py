@@ -3,10 +3,12 @@ each part (World.step and its physics, World.observe, the controller's force_fro
 and step, RecordingBuilder.append, the rest of run_scenario's loop). Prints, no asserts.
 
     python benchmarks/bench_fast_run.py [--params config/paper_case1.yaml] [--duration 4] [--repeat 3]
+                                        [--reference]
 
 The total is the best of ``repeat`` plain runs (the machines are shared: the best run is
 the one least disturbed); the parts come from the best of ``repeat`` runs with each part
-wrapped in a timer (the wrappers add about a microsecond per call).
+wrapped in a timer (the wrappers add about a microsecond per call). --reference runs the
+controller's reference path (step_reference etc.) instead of the fast path, for comparison.
 """
 from __future__ import annotations
 
@@ -40,14 +42,20 @@ def main() -> None:
     ap.add_argument('--params', default='config/paper_case1.yaml')
     ap.add_argument('--duration', type=float, default=4.0)
     ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--reference', action='store_true', help="the controller's reference path")
     args = ap.parse_args()
+    if args.reference:
+        for name in ('step', 'force_from_wrench', 'hold_torque'):
+            setattr(VSAController, name, getattr(VSAController, f'{name}_reference'))
     fast_run.run_scenario(args.params, 0.05)          # warm-up: numba cache, PyBullet, imports
     best, steps = float('inf'), 0
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         steps = len(fast_run.run_scenario(args.params, args.duration))
         best = min(best, time.perf_counter() - t0)
-    print(f'{args.params}: {args.duration:g} s simulated in {best:.3f} s wall (best of {args.repeat}): '
+    path = 'reference' if args.reference else 'fast'
+    print(f'{args.params} ({path} controller path): {args.duration:g} s simulated in {best:.3f} s wall '
+          f'(best of {args.repeat}): '
           f'{args.duration / best:.1f}x real time, {best / steps * 1e6:.0f} us per control step')
 
     originals = {(cls, name): getattr(cls, name) for cls, name in PARTS}

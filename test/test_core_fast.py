@@ -21,6 +21,7 @@ KAPPA_MAX and the singularity test agree to TOL_PER_KAPPA * kappa.
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -279,6 +280,17 @@ def test_closed_loop_states_fast_equals_reference():
         state = res.state
         q, qd, t = plant.advance(q, qd, t, res.tau, ctrl.T)
     assert ctrl.fast_path().fallbacks == 0
+
+
+def test_a_pickled_controller_rebuilds_its_fast_path():
+    """(e.g. sent to a Monte Carlo worker) the work data is not pickled, the copy builds its own."""
+    ctrl, gains = build({})
+    meas = Measurement(0.3, paper_initial_q(), np.array([0.05, -0.1]), np.array([-6.0]))
+    a = ctrl.step(gains, ctrl.initial_state(gains), meas)
+    copy = pickle.loads(pickle.dumps(ctrl))
+    b = copy.step(gains, copy.initial_state(gains), meas)
+    assert copy.fast_path() is not ctrl.fast_path() and copy.fast_path().fallbacks == 0
+    np.testing.assert_array_equal(a.tau, b.tau)
 
 
 def test_fast_off_is_the_reference():

@@ -23,6 +23,7 @@ fast path does not answer (faults) goes to the reference.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -139,8 +140,14 @@ class VSAController:
         if not self.fast:
             return None
         if self._fast is None:
-            # numba is imported only by controllers that use it
-            from .fast_step import FastStep
+            try:
+                # numba is imported only by controllers that use it
+                from .fast_step import FastStep
+            except ImportError as err:      # numba missing: the reference path, said once
+                warnings.warn(f'fast path unavailable ({err}); VSAController uses the reference path',
+                              RuntimeWarning, stacklevel=2)
+                self.fast = False
+                return None
             self._fast = FastStep(self)
         return self._fast
 
@@ -235,7 +242,7 @@ class VSAController:
         bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound,
                                   gains.disturbance_bound, gains.mu_max)
         ts: TaskSpaceTerms = task_space(js, geo, qd, bounds)
-        r_f, r_p = ts.r[:m], ts.r[m:]
+        r_p = ts.r[m:]
         r_f_dot, r_p_dot = ts.r_dot[:m], ts.r_dot[m:]
 
         r_pd, r_pd_dot, r_pd_ddot = self.r_pd(t)

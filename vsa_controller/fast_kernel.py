@@ -444,7 +444,9 @@ def vsa_step(M_raw, C_raw, G_raw, s_coef, rho_coef, J6, dJ6, x3, perm, rows,
         rate = -mv(Gamma, drive)
         if projection:
             for l_ in range(k):
-                if (beta_hat[l_] <= beta_min[l_] and rate[l_] < 0.0) or (beta_hat[l_] >= beta_max[l_] and rate[l_] > 0.0):
+                pushes_out = ((beta_hat[l_] <= beta_min[l_] and rate[l_] < 0.0)
+                              or (beta_hat[l_] >= beta_max[l_] and rate[l_] > 0.0))
+                if pushes_out:
                     rate[l_] = 0.0
         beta = beta_hat
     elif adaptive:
