@@ -293,6 +293,15 @@ def test_a_pickled_controller_rebuilds_its_fast_path():
     np.testing.assert_array_equal(a.tau, b.tau)
 
 
+def test_a_changed_controller_field_reaches_the_fast_path():
+    ctrl, gains = build({})
+    meas = Measurement(0.5, paper_initial_q(), np.array([1.0, -1.0]), np.array([-5.0]))
+    ctrl.step(gains, ctrl.initial_state(gains), meas)
+    ctrl.effort_limits = np.array([5.0, 3.0])
+    assert check(ctrl, gains, meas, gains.beta_hat_0.copy(), freeze=False) is False
+    assert np.all(np.abs(ctrl.step(gains, ctrl.initial_state(gains), meas).tau) <= [5.0, 3.0])
+
+
 def test_fast_off_is_the_reference():
     ctrl, gains = build({})
     slow = dataclasses.replace(ctrl, fast=False)

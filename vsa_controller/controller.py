@@ -130,6 +130,12 @@ class VSAController:
         self.effort_limits = lim
         self.dims = Dims(n, m, self.parameterization.k)
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        super().__setattr__(name, value)
+        if name != '_fast' and self.__dict__.get('_fast') is not None:
+            # the fast path copied the old value: it is rebuilt from the new one on next use
+            super().__setattr__('_fast', None)
+
     def __getstate__(self) -> dict:
         # the fast path's work data (Pinocchio datas, buffers) is rebuilt where it is used
         return {**self.__dict__, '_fast': None}

@@ -12,7 +12,10 @@ with Pinocchio and then runs ~300 small numpy operations. Here
 - everything after that (sums and bounds (10), the surface (4)-(5), task space (6)-(7),
   the law (11)-(25), adaptation (15)-(17), saturation) is fast_kernel.vsa_step, compiled
   by numba and cached on disk;
-- buffers are allocated once; the gains are packed once per Gains value.
+- buffers are allocated once; the gains are packed once per Gains value (a Gains is
+  frozen: new gains are a new value, as make_gains gives; its arrays are not to be
+  changed in place). The controller's fields are copied when the fast path is built;
+  assigning a field of the controller rebuilds it (VSAController.__setattr__).
 
 The reference path stays the definition: any input the kernel does not answer (a fault:
 non-finite measurement, singular J_q, non-finite torque; or arrays of the wrong shape)
