@@ -60,12 +60,21 @@ def friction_force(f_n: float, v_t: np.ndarray, mu: float, v_eps: float) -> np.n
 def analytic_contact(plane: RotatingPlane, x: np.ndarray, xd: np.ndarray, t: float, *,
                      k_e: float, mu: float, damping: float, v_eps: float) -> ContactForce:
     """The contact force F for the end effector at ``x`` (3,) [m] moving with ``xd`` (3,)
-    [m/s] at time ``t`` [s] against ``plane``: (8) for the normal part, (35) for friction.
+    [m/s] at time ``t`` [s] against ``plane``: (8) for the normal part, (35) for friction."""
+    F_x, F_y, F_z, f_n, f_t = contact_components(plane, x, xd, t, k_e=k_e, mu=mu, damping=damping, v_eps=v_eps)
+    if f_n == 0.0:
+        return ContactForce(force=np.zeros(3), f_n=0.0, f_t=0.0)
+    return ContactForce(force=np.array([F_x, F_y, F_z]), f_n=f_n, f_t=f_t)
+
+
+def contact_components(plane: RotatingPlane, x, xd, t: float, *, k_e: float, mu: float, damping: float,
+                       v_eps: float) -> tuple[float, float, float, float, float]:
+    """analytic_contact as plain numbers (F_x, F_y, F_z, f_n, f_t), for the physics loop.
 
     Written out in scalars (it runs every physics step): with d = x - c, the surface
     velocity phi' e_z x d, v_rel = x' - phi' e_z x d, r_f' = n_hat . v_rel and the sliding
     velocity v_t = v_rel - r_f' n_hat, which for this plane is (t_hat . v_rel) t_hat plus
-    the z component of v_rel."""
+    the z component of v_rel. x, xd: any sequences of 3 numbers [m], [m/s]."""
     phi = plane.phi(t)
     s, c = math.sin(phi), math.cos(phi)
     w = plane.phi_dot(t)
@@ -73,10 +82,9 @@ def analytic_contact(plane: RotatingPlane, x: np.ndarray, xd: np.ndarray, t: flo
     vx, vy, vz = float(xd[0]) + w * dy, float(xd[1]) - w * dx, float(xd[2])
     r_f, r_f_dot, v_p = -s * dx + c * dy, -s * vx + c * vy, c * vx + s * vy
     f_n = normal_force(r_f, r_f_dot, k_e, plane.r_fe, damping)
-    speed = math.sqrt(v_p * v_p + vz * vz)
     if f_n == 0.0:
-        return ContactForce(force=np.zeros(3), f_n=0.0, f_t=0.0)
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    speed = math.sqrt(v_p * v_p + vz * vz)
     g = mu * abs(f_n) * math.tanh(speed / v_eps) / speed if speed > 0.0 else 0.0
     f_t = g * v_p
-    force = np.array([-s * f_n + c * f_t, c * f_n + s * f_t, g * vz])
-    return ContactForce(force=force, f_n=f_n, f_t=f_t)
+    return -s * f_n + c * f_t, c * f_n + s * f_t, g * vz, f_n, f_t

@@ -36,10 +36,10 @@ import pybullet as p
 from vsa_shared.paths import resolve
 
 from .config import WorldConfig
-from .contact import analytic_contact
+from .contact import analytic_contact, contact_components
 from .effects import JointDisturbance, SensorNoise, per_joint
 from .ik import solve_position_ik
-from .surface import E_Z, RotatingPlane, cross3
+from .surface import E_Z, RotatingPlane
 from .surface_body import SurfaceBody
 
 _log = logging.getLogger(__name__)
@@ -231,17 +231,18 @@ class World:
     def tool_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tool origin x (3,) [m], its velocity x' (3,) [m/s], tool frame rotation R (3, 3)."""
         x, xd, R_com = self._tool_point()
-        return x, xd, R_com @ self._R_com_tool
+        return x, np.array(xd), R_com @ self._R_com_tool
 
-    def _tool_point(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """x (3,), x' (3,) of the tool origin and the rotation of the tool's centre-of-mass
-        frame (3, 3), from one getLinkState (the physics loop needs no more)."""
+    def _tool_point(self) -> tuple[np.ndarray, list[float], np.ndarray]:
+        """x (3,), x' (as 3 numbers) of the tool origin and the rotation of the tool's
+        centre-of-mass frame (3, 3), from one getLinkState (the physics loop needs no more).
+        x' = v_com + w x (x - com), written out (the same products as cross3)."""
         s = p.getLinkState(self.body, self.tool, computeLinkVelocity=1, computeForwardKinematics=1,
                            physicsClientId=self.client)
         com, R_com = np.asarray(s[0]), np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
         x = com + R_com @ self._p_com_tool
-        xd = np.asarray(s[6]) + cross3(s[7], x - com)
-        return x, xd, R_com
+        (d0, d1, d2), (v0, v1, v2), (w0, w1, w2) = (x - com).tolist(), s[6], s[7]
+        return x, [v0 + (w1 * d2 - w2 * d1), v1 + (w2 * d0 - w0 * d2), v2 + (w0 * d1 - w1 * d0)], R_com
 
     def tool_jacobian(self, q: np.ndarray | None = None) -> np.ndarray:
         """J (3, n) = dx/dq of the tool origin at q (default: the current q)."""
@@ -290,19 +291,24 @@ class World:
             p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=forces, physicsClientId=c)
             if analytic:
                 x, xd, _ = self._tool_point()
-                F = self._analytic(x, xd, t).force
-                if F.any():
-                    p.applyExternalForce(body, self.tool, (-F).tolist(), x.tolist(), p.WORLD_FRAME,
+                F_x, F_y, F_z, _, _ = self._contact_components(x, xd, t)
+                if F_x or F_y or F_z:
+                    p.applyExternalForce(body, self.tool, [-F_x, -F_y, -F_z], x.tolist(), p.WORLD_FRAME,
                                          physicsClientId=c)
             p.stepSimulation(physicsClientId=c)
             self._steps += 1
         self.surface.move_to(self.t)
         return StepInfo(tau_applied=applied, saturated=np.abs(tau) > self.effort_limits)
 
-    def _analytic(self, x: np.ndarray, xd: np.ndarray, t: float):
+    def _analytic(self, x: np.ndarray, xd, t: float):
         s = self.config.surface
         return analytic_contact(self.plane, x, xd, t, k_e=s.k_e, mu=s.mu, damping=s.damping,
                                 v_eps=s.friction_velocity_eps)
+
+    def _contact_components(self, x: np.ndarray, xd, t: float) -> tuple[float, float, float, float, float]:
+        s = self.config.surface
+        return contact_components(self.plane, x, xd, t, k_e=s.k_e, mu=s.mu, damping=s.damping,
+                                  v_eps=s.friction_velocity_eps)
 
     def contact_force(self) -> tuple[np.ndarray, np.ndarray]:
         """True F (3,) [N] the tool exerts on the surface (world frame) and its moment (3,)
