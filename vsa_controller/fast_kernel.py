@@ -28,8 +28,11 @@ from .task_space import SIGMA_MIN_SINGULAR
 # -- small dense linear algebra (results equal numpy's to rounding) ----------------------
 #: numba options shared by every compiled function of the step: on-disk cache (a fresh
 #: process loads the machine code instead of compiling it), numpy's float semantics
-#: (x / 0 gives inf or nan as in the reference path, no ZeroDivisionError).
-jit = nb.njit(cache=True, error_model='numpy', nogil=True)
+#: (x / 0 gives inf or nan as in the reference path, no ZeroDivisionError), and no
+#: fusing of array expressions into one loop each (each fused expression is compiled on
+#: its own: about a quarter of the first compile; unfused, each operation's loop is
+#: compiled once and shared, at a cost of about 1 us per step for the temporaries).
+jit = nb.njit(cache=True, error_model='numpy', nogil=True, no_rewrites=True)
 
 #: Jacobi sweeps before sigma_min gives up (each sweep squares the off-diagonal error;
 #: 2 x 2 needs one or two, 6 x 6 about six).
