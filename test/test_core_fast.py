@@ -31,6 +31,7 @@ from test_core_spatial import params as spatial_params
 
 from vsa_controller.config import build
 from vsa_controller.controller import ControllerState, Measurement, StepResult
+from vsa_controller.fast_step import pack_gains
 
 #: Fast vs reference, relative and absolute: the kernel sums in another order than numpy
 #: (and inverts by Gauss-Jordan, not LAPACK), so results differ by rounding only.
@@ -300,6 +301,14 @@ def test_a_changed_controller_field_reaches_the_fast_path():
     ctrl.effort_limits = np.array([5.0, 3.0])
     assert check(ctrl, gains, meas, gains.beta_hat_0.copy(), freeze=False) is False
     assert np.all(np.abs(ctrl.step(gains, ctrl.initial_state(gains), meas).tau) <= [5.0, 3.0])
+
+
+@pytest.mark.parametrize('kind', ['paper', 'spatial_full'])
+def test_warm_up_builds_every_kernel_for_the_controllers_sizes(kind):
+    ctrl, gains = build({}) if kind == 'paper' else build(spatial_params('full'))
+    ctrl.warm_up()
+    fast = ctrl.fast_path()
+    assert fast.n_gains == pack_gains(gains).size and fast.fallbacks == 0
 
 
 def test_fast_off_is_the_reference():
