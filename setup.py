@@ -41,6 +41,7 @@ setup(
             'vsa_report = vsa_tools.report:main',
             'vsa_fast_run = vsa_tools.fast_run:main',
             'vsa_visualizer = vsa_tools.visualizer:main',
+            'vsa_monte_carlo = vsa_tools.monte_carlo:main',
         ],
     },
 )

@@ -93,6 +93,7 @@ class FakeLoop:
 
 
 def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, tmp_path):
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rosbags.rosbag2 import Reader
@@ -103,10 +104,14 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
     ns = '/arm1'
     out = tmp_path / 'run.npz'
     rec = RecorderNode(context=ros_context, namespace=ns,
-                       parameter_overrides=[Parameter('output', value=str(out)), Parameter('scenario', value='fake')])
+                       parameter_overrides=[Parameter('output', value=str(out)), Parameter('scenario', value='fake'),
+                                            Parameter('topics', value='custom/thing')])   # configured: any node's
     loop, decoy = FakeLoop(ros_context, ns), FakeLoop(ros_context, '/arm2')   # another arm: not recorded
+    other = rclpy.create_node('other', namespace=ns, context=ros_context)
+    from std_msgs.msg import String
+    pub_thing = other.create_publisher(String, 'custom/thing', 10)
     ex = SingleThreadedExecutor(context=ros_context)
-    for node in (rec, loop.plant, loop.ctrl, decoy.plant, decoy.ctrl):
+    for node in (rec, loop.plant, loop.ctrl, decoy.plant, decoy.ctrl, other):
         ex.add_node(node)
     try:
         def spin_until(pred, timeout=20.0):
@@ -115,21 +120,25 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
                 ex.spin_once(timeout_sec=0.01)
             return pred()
         extra = f'{ns}/vsa_controller/extra'
-        assert spin_until(lambda: extra in rec.counts and all(
+        thing = f'{ns}/custom/thing'
+        assert spin_until(lambda: extra in rec.counts and pub_thing.get_subscription_count() and all(
             p.get_subscription_count() >= 1 for p in [*loop.pubs.values(), decoy.pubs['clock']])), rec.counts
         assert all(p.get_subscription_count() == 0 for n, p in decoy.pubs.items() if n not in ('clock', 'diag'))
         for k in range(N_STEPS):
             loop.publish_step(k, truth=k != N_STEPS - 1)   # the last step lacks its ground truth
             decoy.publish_step(k)
+            pub_thing.publish(String(data=f'step {k}'))
             ex.spin_once(timeout_sec=0.0)
         assert spin_until(lambda: rec.counts[f'{ns}/vsa_controller/state'] == N_STEPS
-                          and rec.counts[extra] == N_STEPS and rec.counts['/clock'] == 2 * N_STEPS), rec.counts
+                          and rec.counts[extra] == N_STEPS and rec.counts['/clock'] == 2 * N_STEPS
+                          and rec.counts[thing] == N_STEPS), rec.counts
         ex.remove_node(rec)
         path = rec.save()
     finally:
         ex.shutdown()
         loop.destroy()
         decoy.destroy()
+        other.destroy_node()
         rec.destroy_node()
     assert rec.bag_path == bag_path(out) == tmp_path / 'run_bag'
     assert (tmp_path / 'run_bag' / 'metadata.yaml').is_file() and list((tmp_path / 'run_bag').glob('*.mcap'))
@@ -148,7 +157,8 @@ def test_recorder_bag_reads_back_with_rosbags_and_gives_the_table(ros_context, t
                       f'{ns}/effort_controller/commands_stamped': 'sensor_msgs/msg/JointState',
                       f'{ns}/vsa_controller/errors': 'sensor_msgs/msg/JointState',
                       f'{ns}/vsa_controller/state': 'sensor_msgs/msg/JointState',
-                      '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', extra: 'std_msgs/msg/Float64'}
+                      '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', extra: 'std_msgs/msg/Float64',
+                      thing: 'std_msgs/msg/String'}
     # both arms publish /clock (global): twice the steps; everything else of this arm once per step
     assert counts.pop('/clock') == 2 * N_STEPS and counts.pop('/diagnostics') == 0
     assert counts.pop(f'{ns}/vsa_plant_sim/ground_truth') == N_STEPS - 1
@@ -193,7 +203,8 @@ def test_recording_from_bag_counts_a_command_that_differs_from_the_state(tmp_pat
         v = state_values(k)
         bag.write('/vsa_controller/state', k, msg(k, STATE_NAMES, v))
         bag.write('/vsa_plant_sim/ground_truth', k, msg(k, TRUTH_NAMES, [0.0] * 7))
-        bag.write('/effort_controller/commands_stamped', k, msg(k, ['joint1', 'joint2'], (), v[5:7] if k != 1 else [0, 0]))
+        effort = v[5:7] if k != 1 else [0, 0]
+        bag.write('/effort_controller/commands_stamped', k, msg(k, ['joint1', 'joint2'], (), effort))
     bag.close()
     rec = recording_from_bag(tmp_path / 'b')
     assert len(rec) == 3 and rec.meta['commands_differing_from_state_tau'] == 1 and rec.meta['rows_without_truth'] == 0
@@ -238,37 +249,54 @@ def test_launcher_stops_the_recorder_after_the_loop(tmp_path):
 def test_a_recorder_that_lags_at_the_end_of_a_run_loses_no_ground_truth(tmp_path, ros_context):
     """The paper runs' lost rows: a recorder descheduled just before the plant reached ``duration``
     had not yet got the plant's last samples when the plant process exited, and nothing was left
-    to resend them (the controller, still alive, resent its own). Reproduced with SIGSTOP: the
-    recorder stops at t = 0.95 s of 1 s and resumes once the plant has exited or 1 s wall passed
-    (a plant that waits for its readers' acknowledgements before exiting is still there then)."""
+    to resend them (the controller, still alive, resent its own). Made deterministic with
+    SIGSTOP: at t = 0.9 s of 1 s the controller is stopped (the lockstep loop waits), then the
+    recorder; the controller resumes and the loop runs to its end while the recorder is stopped.
+    The plant must then still be there, waiting for the recorder's acknowledgements, and end
+    once the recorder resumes, with every row recorded."""
     import rclpy
+    from geometry_msgs.msg import WrenchStamped
     from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
 
+    from vsa_plant_sim.node import STATE_QOS
     from vsa_tools.launch import Launch
     from vsa_tools.recording import Recording
     now = [-1.0]
-    node = rclpy.create_node('test_clock', context=ros_context)
-    node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec), 10)
+
+    def on_state(m):
+        now[0] = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+    node = rclpy.create_node('test_observer', context=ros_context)
+    # an observer the lockstep plant waits for (it reads what the recorder reads), so it hears state 0 on
+    for topic in ('joint_states', 'vsa_plant_sim/ground_truth'):
+        node.create_subscription(JointState, topic, on_state, STATE_QOS)
+    node.create_subscription(WrenchStamped, 'ft_sensor/wrench', lambda _m: None, STATE_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     launch = Launch('paper_case1', mode='lockstep', duration=1.0, record=tmp_path / 'r.npz',
-                    output_dir=tmp_path / 'logs')
+                    output_dir=tmp_path / 'logs', observers=2)
     try:
         launch.start()
-        plant, rec = launch.procs['vsa_plant_sim'], launch.procs['vsa_recorder']
+        plant, rec, ctrl = (launch.procs[n] for n in ('vsa_plant_sim', 'vsa_recorder', 'vsa_controller'))
         end = time.monotonic() + 60
-        while now[0] < 0.95 and plant.poll() is None and time.monotonic() < end:
+        while now[0] < 0.9 and plant.poll() is None and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.001)
-        assert now[0] >= 0.95, f'the run did not reach t = 0.95 s (t = {now[0]})'
-        os.kill(rec.pid, signal.SIGSTOP)
+        os.kill(ctrl.pid, signal.SIGSTOP)
         try:
-            stopped = time.monotonic()
-            while plant.poll() is None and time.monotonic() - stopped < 1.0:
-                time.sleep(0.005)
+            assert 0.9 <= now[0] < 0.99 and plant.poll() is None, f'the loop is not near its end (t = {now[0]})'
+            time.sleep(0.3)   # the recorder catches up with everything so far
+            os.kill(rec.pid, signal.SIGSTOP)
+        finally:
+            os.kill(ctrl.pid, signal.SIGCONT)
+        try:
+            while now[0] < 0.997 and time.monotonic() < end:   # the last state (t_399 = 0.9975 s) is out
+                ex.spin_once(timeout_sec=0.001)
+            time.sleep(0.5)
+            waited = plant.poll() is None
         finally:
             os.kill(rec.pid, signal.SIGCONT)
-        plant.wait(timeout=30)
+        assert waited, 'the plant exited while its reader (the stopped recorder) had not acknowledged its samples'
+        assert plant.wait(timeout=30) == 0
     finally:
         launch.stop()
         ex.shutdown()

@@ -12,7 +12,12 @@ from core_support import closed_form_dynamics, paper_initial_q, two_link_params
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.controller import Measurement
-from vsa_controller.delay import DELAY_PARAMS, DelayCompensator, check_loop_delay, estimated_pinocchio_model
+from vsa_controller.delay import (
+    DELAY_PARAMS,
+    DelayCompensator,
+    check_loop_delay,
+    estimated_pinocchio_model,
+)
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.task_space import ModelErrorBounds, task_space
 from vsa_tools.fast_run import jittered_delays, load_params, run_scenario
@@ -161,9 +166,15 @@ def test_prediction_arguments():
     for bad in ({'substeps': 0}, {'inertia': 'light'}, {'disturbance_gain': 1.5}):
         with pytest.raises(ValueError, match=f'^{next(iter(bad))}:'):
             DelayCompensator(ctrl, **bad)
-    garbage = Measurement(0.1, np.array([np.nan, 0.0]), np.zeros(2), np.array([-10.0]))
-    res = comp.step(gains, ctrl.initial_state(gains), garbage, [np.zeros(2)])
-    assert res.diagnostics.fault and np.all(np.isfinite(res.tau))
+    with pytest.raises(ValueError, match='^sent:'):
+        comp.predict(gains, meas, [np.zeros(3)], 1)
+    for garbage in (Measurement(0.1, np.array([np.nan, 0.0]), np.zeros(2), np.array([-10.0])),
+                    Measurement(0.1, np.zeros(3), np.zeros(2), np.array([-10.0])),
+                    Measurement(0.1, np.zeros(2), np.array([np.inf, 1.0]), np.array([np.nan]))):
+        res = comp.step(gains, ctrl.initial_state(gains), garbage, [np.zeros(2)])
+        assert res.diagnostics.fault and np.all(np.isfinite(res.tau))
+        w = comp.observe(garbage, np.zeros(2), np.zeros(2), None, np.ones(2))
+        np.testing.assert_array_equal(w, np.ones(2))                  # the old estimate kept
     # without f_n_prev the force trend is ^K_e r_f' (21)
     moving = Measurement(0.1, paper_initial_q(), np.array([0.3, -0.2]), np.array([-10.0]))
     x, J = ctrl.model.kinematics(moving.q, moving.qd)[:2]
@@ -260,3 +271,46 @@ def test_recorded_errors_are_at_the_measurement(delay_runs):
     np.testing.assert_allclose(rec['e_f'][:, 0], rec['f_n'][:, 0] - f_nd, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec['e_p'][:, 0], rec['truth_r_p'] - 0.14 * (1 - np.cos(0.5 * np.pi * rec['t'])),
                                rtol=0, atol=1e-6)
+
+
+def test_spatial_arm_in_any_joint_order_against_the_robot_model():
+    """n = 3, m = 2 (the spatial arm of test_core_spatial on a floor and a wall), joints
+    listed out of the URDF's order, in contact with a force trend: the prediction against
+    RK4 (200 steps per period) of (1) written with RobotModel.dynamics at the upper scales
+    s + rho for M and C, the estimate's ^G, and F = N f_n(t) (the same linear trend)."""
+    from test_core_spatial import params
+    p = params('diagonal')
+    p['joints'] = ['elbow', 'yaw', 'shoulder']
+    ctrl, gains = build(p)
+    comp = DelayCompensator(ctrl, substeps=2, disturbance_gain=0.0)
+    model = ctrl.model
+    upper = model.s + model.rho
+    q0 = np.array([-1.2, 0.1, 0.5])                     # elbow, yaw, shoulder
+    qd0 = np.array([0.3, -0.2, 0.4])
+    f_n, f_prev = np.array([-10.0, -8.0]), np.array([-10.05, -7.9])
+    rate = (f_n - f_prev) / ctrl.T
+    sent = [np.array([1.0, -0.5, 2.0]), np.array([-1.0, 0.7, 1.5])]
+    t0 = 0.2
+
+    def f(x, tau, t):
+        q, qd = x[:3], x[3:]
+        M, C, _ = model.dynamics(q, qd, scale=upper)
+        G = model.dynamics(q, np.zeros(3))[2]
+        xs, J = model.kinematics(q, qd)[:2]
+        N = ctrl.surface.evaluate(xs, J @ qd, t).N
+        F = N @ np.minimum(f_n + (t - t0) * rate, 0.0)
+        return np.r_[qd, np.linalg.solve(M, tau - C @ qd - G - J.T @ F)]
+
+    x, t, h = np.r_[q0, qd0], t0, ctrl.T / 200
+    for tau in sent:
+        for _ in range(200):
+            k1 = f(x, tau, t)
+            k2 = f(x + 0.5 * h * k1, tau, t + 0.5 * h)
+            k3 = f(x + 0.5 * h * k2, tau, t + 0.5 * h)
+            k4 = f(x + h * k3, tau, t + h)
+            x, t = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+    pred = comp.predict(gains, Measurement(t0, q0, qd0, f_n), sent, 2, f_prev)
+    change = np.abs(x[3:] - qd0).max()
+    np.testing.assert_allclose(pred.qd, x[3:], rtol=0, atol=0.02 * change)     # first order in T/2
+    np.testing.assert_allclose(pred.q, x[:3], rtol=0, atol=0.02 * np.abs(x[:3] - q0).max())
+    np.testing.assert_allclose(pred.f_n, f_n + 2 * ctrl.T * rate, rtol=0, atol=1e-12)

@@ -42,9 +42,10 @@ it (zero-order hold on the plant's own period boundaries: a command that arrives
 mid-period acts from the next boundary). A stamped command answering the state of t_s
 that acts from t_j has delay d = (t_j - t_s) / T >= 1 periods (lockstep: d = 0); it is applied only while
 d <= max_command_delay, else zero effort (stale, counted). An unstamped command is stale
-command_timeout wall seconds after it arrived. A tick later than half a period is
-counted late; one more than a period late starts a new schedule (sim time then lags wall
-time; counted as an overrun), it is not caught up.
+command_timeout wall seconds after it arrived. A tick more than half a period later
+than one period after the previous is counted late; whole periods lost between two ticks
+are counted as overruns (sim time then lags wall time by them: a late tick is not caught
+up).
 
 A command of the wrong length, with unknown joints or non-finite values is rejected
 (throttled error) and never applied. All names are relative (except /clock and
@@ -66,6 +67,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -121,6 +123,8 @@ class PlantNode(Node):
         self.start_timeout, self.duration = float(values['start_timeout']), float(values['duration'])
         self.observers = float(values['wait_for_observers'])
         self.command_input = values['command_input']
+        self._wrench_gap = tuple(float(v) for v in values['fault.wrench_gap'])
+        self._stiffness_jump = tuple(float(v) for v in values['fault.stiffness_jump'])
         self._clock_every = int(values['clock_decimation'])
         self.T = self.world.control_period
         self._T_ns = round(self.T * 1e9)
@@ -156,7 +160,7 @@ class PlantNode(Node):
         self._warned_wait = False
         self._published_ns = -1
         self._published_at = 0.0
-        self._due = 0.0
+        self._last_tick = 0.0                          # realtime: the wall time of the previous tick
         self._started_at = self._now()
         self._msgs = self._messages()
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
@@ -225,7 +229,7 @@ class PlantNode(Node):
             self.get_logger().warning(f'the loop peers (the controller and {self.observers:g} observers) '
                                       f'were not all matched after {self.start_timeout} s; starting {self.mode} anyway')
         if self.mode == 'realtime':
-            self._due = self._now()
+            self._last_tick = 0.0
             self.hot_timers.append(self.create_timer(self.T, self._realtime_tick, clock=self._steady))
             self._realtime_tick()
         else:
@@ -302,15 +306,16 @@ class PlantNode(Node):
         if self.done:
             return
         now = self._now()
-        late = now - self._due
-        if late > self.T:
-            self.counters['overruns'] += 1
-            self._window['overruns'] += 1
-            self._due = now
-        elif late > 0.5 * self.T:
-            self.counters['late_ticks'] += 1
-            self._window['late_ticks'] += 1
-        self._due += self.T
+        if self._last_tick:
+            gap = (now - self._last_tick) / self.T
+            if gap >= 2.0:      # whole periods lost: sim time now lags wall time by them
+                lost = int(gap) - 1
+                self.counters['overruns'] += lost
+                self._window['overruns'] += lost
+            elif gap > 1.5:
+                self.counters['late_ticks'] += 1
+                self._window['late_ticks'] += 1
+        self._last_tick = now
         self._publish_state()
         self._latch()
         self._advance()
@@ -338,6 +343,10 @@ class PlantNode(Node):
     def _advance(self) -> None:
         """One control period with the latched command, then (lockstep) the next state or the end."""
         self._awaiting = False
+        t_jump, k_jump = self._stiffness_jump
+        if k_jump > 0 and self.world.t <= t_jump < self.world.t + self.T:
+            self.world.set_surface_stiffness(k_jump)
+            self.get_logger().warning(f'fault injected: surface stiffness is now {k_jump:g} N/m')
         info = self.world.step(self._cmd)
         self.counters['steps'] += 1
         self.counters['saturated_steps'] += int(np.any(info.saturated))
@@ -360,7 +369,9 @@ class PlantNode(Node):
         f, tq = w.wrench.force, w.wrench.torque
         f.x, f.y, f.z = float(obs.force[0]), float(obs.force[1]), float(obs.force[2])
         tq.x, tq.y, tq.z = float(obs.torque[0]), float(obs.torque[1]), float(obs.torque[2])
-        self._pub_wrench.publish(w)
+        gap_start, gap_length = self._wrench_gap
+        if not gap_start <= obs.t < gap_start + gap_length:   # (fault injection: no wrench in the gap)
+            self._pub_wrench.publish(w)
         gt = m['truth']
         gt.header.stamp = stamp
         gt.position = obs.truth.values() + [float(self._cmd_delay) if self.world.t > 0.0 else math.nan]
@@ -430,20 +441,26 @@ def main(args: list[str] | None = None) -> int:
     """Entry point: run the plant until duration, SIGINT or shutdown; 0 on a clean end."""
     print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, 'vsa_plant_sim', __doc__,
                                  'the README\'s plant parameter table and `ros2 param list /vsa_plant_sim`')
+    # SIGINT / SIGTERM, however many and whenever (also during the shutdown below, as under
+    # `ros2 launch` or a repeated Ctrl-C), only set the flag: nothing is raised mid-call
+    with StopFlag(final=True) as stop:
+        return _run(args, stop)
+
+
+def _run(args: list[str] | None, stop: StopFlag) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
-            node = PlantNode()
-            executor = rclpy.executors.SingleThreadedExecutor()
-            executor.add_node(node)
-            loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers)
-            while rclpy.ok() and not node.done and not stop:
-                loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        node = PlantNode()
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers)
+        while rclpy.ok() and not node.done and not stop:
+            loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
+    except ExternalShutdownException:
         pass
-    except ValueError as e:
-        print(f'vsa_plant_sim: {e}', file=sys.stderr)
+    except (ValueError, FileNotFoundError, ParameterException) as e:   # a bad parameter: one line
+        print(f'vsa_plant_sim: cannot start: {e}', file=sys.stderr)
         return 1
     finally:
         if node is not None:
