@@ -204,9 +204,9 @@ class RobotModel:
         """M, C, G of (1) for per-body scales ``scale`` (default: the estimate s_b)."""
         lam = self.s if scale is None else np.asarray(scale, dtype=float)
         terms = self.body_terms(q, qd)
-        M = sum(l * Mb for l, (Mb, _, _) in zip(lam, terms))
-        C = sum(l * Cb for l, (_, Cb, _) in zip(lam, terms))
-        G = sum(l * Gb for l, (_, _, Gb) in zip(lam, terms))
+        M = sum(w * Mb for w, (Mb, _, _) in zip(lam, terms))
+        C = sum(w * Cb for w, (_, Cb, _) in zip(lam, terms))
+        G = sum(w * Gb for w, (_, _, Gb) in zip(lam, terms))
         return M, C, G
 
     def kinematics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
