@@ -21,6 +21,7 @@ KAPPA_MAX and the singularity test agree to TOL_PER_KAPPA * kappa.
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -30,6 +31,7 @@ from test_core_spatial import params as spatial_params
 
 from vsa_controller.config import build
 from vsa_controller.controller import ControllerState, Measurement, StepResult
+from vsa_controller.fast_step import pack_gains
 
 #: Fast vs reference, relative and absolute: the kernel sums in another order than numpy
 #: (and inverts by Gauss-Jordan, not LAPACK), so results differ by rounding only.
@@ -279,6 +281,34 @@ def test_closed_loop_states_fast_equals_reference():
         state = res.state
         q, qd, t = plant.advance(q, qd, t, res.tau, ctrl.T)
     assert ctrl.fast_path().fallbacks == 0
+
+
+def test_a_pickled_controller_rebuilds_its_fast_path():
+    """(e.g. sent to a Monte Carlo worker) the work data is not pickled, the copy builds its own."""
+    ctrl, gains = build({})
+    meas = Measurement(0.3, paper_initial_q(), np.array([0.05, -0.1]), np.array([-6.0]))
+    a = ctrl.step(gains, ctrl.initial_state(gains), meas)
+    copy = pickle.loads(pickle.dumps(ctrl))
+    b = copy.step(gains, copy.initial_state(gains), meas)
+    assert copy.fast_path() is not ctrl.fast_path() and copy.fast_path().fallbacks == 0
+    np.testing.assert_array_equal(a.tau, b.tau)
+
+
+def test_a_changed_controller_field_reaches_the_fast_path():
+    ctrl, gains = build({})
+    meas = Measurement(0.5, paper_initial_q(), np.array([1.0, -1.0]), np.array([-5.0]))
+    ctrl.step(gains, ctrl.initial_state(gains), meas)
+    ctrl.effort_limits = np.array([5.0, 3.0])
+    assert check(ctrl, gains, meas, gains.beta_hat_0.copy(), freeze=False) is False
+    assert np.all(np.abs(ctrl.step(gains, ctrl.initial_state(gains), meas).tau) <= [5.0, 3.0])
+
+
+@pytest.mark.parametrize('kind', ['paper', 'spatial_full'])
+def test_warm_up_builds_every_kernel_for_the_controllers_sizes(kind):
+    ctrl, gains = build({}) if kind == 'paper' else build(spatial_params('full'))
+    ctrl.warm_up()
+    fast = ctrl.fast_path()
+    assert fast.n_gains == pack_gains(gains).size and fast.fallbacks == 0
 
 
 def test_fast_off_is_the_reference():

@@ -23,6 +23,7 @@ fast path does not answer (faults) goes to the reference.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -129,6 +130,12 @@ class VSAController:
         self.effort_limits = lim
         self.dims = Dims(n, m, self.parameterization.k)
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        super().__setattr__(name, value)
+        if name != '_fast' and self.__dict__.get('_fast') is not None:
+            # the fast path copied the old value: it is rebuilt from the new one on next use
+            super().__setattr__('_fast', None)
+
     def __getstate__(self) -> dict:
         # the fast path's work data (Pinocchio datas, buffers) is rebuilt where it is used
         return {**self.__dict__, '_fast': None}
@@ -139,8 +146,14 @@ class VSAController:
         if not self.fast:
             return None
         if self._fast is None:
-            # numba is imported only by controllers that use it
-            from .fast_step import FastStep
+            try:
+                # numba is imported only by controllers that use it
+                from .fast_step import FastStep
+            except ImportError as err:      # numba missing: the reference path, said once
+                warnings.warn(f'fast path unavailable ({err}); VSAController uses the reference path',
+                              RuntimeWarning, stacklevel=2)
+                self.fast = False
+                return None
             self._fast = FastStep(self)
         return self._fast
 

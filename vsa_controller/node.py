@@ -182,6 +182,7 @@ class VSAControllerNode(Node):
         limits = self._declare_effort_limits(self._ctrl.effort_limits)
         if not np.array_equal(limits, self._ctrl.effort_limits):
             self._ctrl, self._gains = build({**structural, **self._gain_values(), 'effort_limits': limits})
+        self._ctrl.warm_up()    # compile (or load from numba's cache) the fast path before the first state
         self.dims = self._ctrl.dims
         self.joints: list[str] = list(structural['joints'])
         self.tool_frame: str = structural['tool_frame']
