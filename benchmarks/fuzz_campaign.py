@@ -599,7 +599,8 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 bad_inputs=tally.sent['bad joint states'] + tally.sent['bad wrenches'],
                 rejected_counter=rejected_count(diag, args.controller_reject_keys), diagnostics=diag,
                 params=tally.params, param_examples=tally.param_examples,
-                lockstep=lockstep, answered=answered, unanswered=unanswered, warm_up_pairs=warm, has_stamped=bool(tally.sent['has_stamped']))
+                lockstep=lockstep, answered=answered, unanswered=unanswered, warm_up_pairs=warm,
+                has_stamped=bool(tally.sent['has_stamped']))
 
 
 # --- plant phase ---------------------------------------------------------------------------
