@@ -11,7 +11,12 @@ import sys
 from pathlib import Path
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC
+from vsa_controller.delay import DELAY_PARAMS, MAX_LOOP_DELAY
 from vsa_controller.gains import GAIN_TABLE
+from vsa_controller.laws import LAW_GAIN_TABLES, LAW_NAMES
+from vsa_controller.node_params import CONTROLLER_SPECS
+from vsa_controller.supervisor import PREFIX, SUPERVISOR_TABLE
+from vsa_plant_sim.command_gate import STATE_LIMIT_TABLE
 from vsa_plant_sim.params import NODE_PARAMS, WORLD_PARAMS
 
 BEGIN, END = '<!-- gains:begin -->', '<!-- gains:end -->'
@@ -39,12 +44,43 @@ def gains_markdown() -> str:
               '| parameter | meaning | default |', '|---|---|---|']
     for k, v in STRUCTURAL_DEFAULTS.items():
         lines.append(f'| `{k}` | {STRUCTURAL_DOC[k]} | `{_fmt(v)}` |')
+    lines += ['', "The controller node's own parameters (live; `vsa_controller.node_params`) and its input gates "
+              '(`gate.*`, `vsa_controller.plausibility`), every one validated by its table (an integer is fine '
+              'for a double):', '']
+    lines += _spec_table(list(CONTROLLER_SPECS.values()))
+    lines += ['', 'Realtime and safety (`vsa_controller.delay`, `vsa_controller.supervisor`; live):', '',
+              '| parameter | meaning | unit | valid | default |', '|---|---|---|---|---|',
+              f'| `loop_delay` | {DELAY_PARAMS["loop_delay"][1]} | periods | whole number in [0, {MAX_LOOP_DELAY}] '
+              f'| `{DELAY_PARAMS["loop_delay"][0]}` |']
+    lines += [f'| `{PREFIX}{spec.name}` | {spec.meaning} | {spec.unit} | {spec.valid_range()} | '
+              f'`{_fmt(spec.default)}` |' for spec in SUPERVISOR_TABLE]
+    lines += ['', "Read-only loop parameters of `vsa_controller`: `mode` (`lockstep` | `realtime`), "
+              "`wrench_frame` (a URDF frame, '' = `tool_frame`), `wrench_convention` "
+              '(`force_on_environment` | `force_on_sensor`), `law` (' + ' | '.join(f'`{n}`' for n in LAW_NAMES)
+              + ', default `vsa`, the paper\'s).', '']
+    for law, table in LAW_GAIN_TABLES.items():
+        lines += [f'Gains of the baseline `{law}` (`{law}.*`, used when `law: {law}`):', '']
+        lines += _spec_table(list(table), prefix=f'{law}.')
+        lines += ['']
     lines += ['', 'Parameters of `vsa_plant_sim` (the truth the controller never reads; `joints` defaults to '
               'the URDF order):', '', '| parameter | meaning | default | live |', '|---|---|---|---|']
     for prm in NODE_PARAMS + WORLD_PARAMS:
         lines.append(f'| `{prm.name}` | {prm.description} | `{_fmt(prm.default)}` | '
                      f'{"no" if prm.read_only else "yes"} |')
+    for spec in STATE_LIMIT_TABLE:
+        lines.append(f'| `{spec.name}` | {spec.meaning} [{spec.unit}]; valid: {spec.valid_range()} | '
+                     f'`{_fmt(spec.default)}` | no |')
     return '\n'.join(lines)
+
+
+def _spec_table(specs: list, prefix: str = '') -> list[str]:
+    """Rows of a parameter table from spec objects (name, meaning, unit, valid_range(), default)."""
+    lines = ['| parameter | meaning | unit | valid | default |', '|---|---|---|---|---|']
+    for spec in specs:
+        valid = spec.valid_range() if hasattr(spec, 'valid_range') else ''
+        lines.append(f'| `{prefix}{spec.name}` | {spec.meaning} | {getattr(spec, "unit", "")} | {valid} | '
+                     f'`{_fmt(spec.default)}` |')
+    return lines
 
 
 def _replace(text: str, begin: str, end: str, body: str) -> str:

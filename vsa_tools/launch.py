@@ -39,6 +39,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 from vsa_shared.paths import resolve, shipped_params
 
 from .bag import bag_path
@@ -125,7 +127,7 @@ class Launch:
                  record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
                  output_dir: str | os.PathLike | None = None, ready_timeout: float = 60.0,
                  stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None,
-                 markers: bool = False) -> None:
+                 markers: bool = False, namespace: str | None = None, ros_args: list[str] | tuple = ()) -> None:
         if mode is not None and mode not in MODES:
             raise ValueError(f'mode: {mode!r} must be one of {", ".join(MODES)}')
         if duration is not None and not (duration > 0 and duration < float('inf')):
@@ -146,10 +148,24 @@ class Launch:
         self.domain_id, self.ready_timeout, self.stop_timeout = domain_id, ready_timeout, stop_timeout
         self.procs: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, object] = {}
+        self.namespace = '/' + namespace.strip('/') if namespace and namespace.strip('/') else None
+        self.ros_args = list(ros_args)
+        self._node_params = self.params     # the params file the nodes read (a namespaced copy, see start)
 
+    def _namespaced_params(self) -> Path:
+        """A copy of the params file whose sections match the nodes in our namespace
+        (``/**/vsa_plant_sim``: rcl matches a section by the node's fully qualified name)."""
+        doc = yaml.safe_load(self.params.read_text()) or {}
+        out = {f'/**/{str(k).rsplit("/", 1)[-1]}': v for k, v in doc.items()}
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        path = self.log_dir / f'{self.params.stem}_namespaced.yaml'
+        path.write_text(yaml.safe_dump(out, sort_keys=False))
+        return path
     def command(self, node: str) -> list[str]:
         """The command line of one node."""
-        cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self.params)]
+        cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self._node_params)]
+        if self.namespace:   # the whole loop moves, its sim clock too (two simulated arms: two clocks)
+            cmd += ['-r', f'__ns:={self.namespace}', '-r', f'/clock:={self.namespace}/clock']
         if node == 'vsa_controller' and self.state_observers:
             cmd += ['-p', f'wait_for_state_subscribers:={float(self.state_observers)!r}']
         if node == 'vsa_visualizer':
@@ -167,7 +183,7 @@ class Launch:
             cmd += ['-p', f'output:={_yaml_str(str(self.record))}', '-p', f'bag:={_yaml_str(str(self.bag))}',
                     '-p', f'scenario:={_yaml_str(self.params.stem)}',
                     '-p', f'params_file:={_yaml_str(str(self.params))}']
-        return cmd
+        return cmd + self.ros_args
 
     def _env(self) -> dict[str, str]:
         env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
@@ -205,6 +221,8 @@ class Launch:
 
     def start(self) -> None:
         """Start the nodes in the order of the module docstring (``plant=False``: not the plant)."""
+        if self.namespace:
+            self._node_params = self._namespaced_params()
         try:
             if self.record and self.plant:
                 self.start_plant()
@@ -278,12 +296,14 @@ class Launch:
 def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, duration: float | None = None,
         record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
         output_dir: str | os.PathLike | None = None, timeout: float | None = None,
-        markers: bool = False) -> LaunchResult:
+        markers: bool = False, namespace: str | None = None, ros_args: list[str] | tuple = (),
+        plant: bool = True) -> LaunchResult:
     """Run one scenario through the nodes until the plant ends (``duration`` sim s), a node
     fails, ``timeout`` wall seconds pass or Ctrl-C; returns what happened (never raises for
     a failed node). ``mode``/``duration``/``gui`` override the plant's params-file values."""
     t0 = time.monotonic()
-    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir, markers=markers)
+    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir, markers=markers,
+                    namespace=namespace, ros_args=ros_args, plant=plant)
     interrupted: list[int] = []
     # Ctrl-C and SIGTERM (a supervisor, `timeout`) both stop the nodes: they run in their own
     # sessions and would otherwise outlive the launcher
@@ -294,12 +314,12 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
             launch.start()
         except RuntimeError as err:
             return LaunchResult(1, {}, launch.log_dir, None, time.monotonic() - t0, str(err))
-        plant = launch.procs['vsa_plant_sim']
+        plant = launch.procs.get('vsa_plant_sim')     # (None: the controller runs against an external plant)
         why = ''
         while not why:
             if interrupted:
                 why = f'interrupted ({signal.Signals(interrupted[0]).name}): nodes stopped'
-            elif plant.poll() is not None:
+            elif plant is not None and plant.poll() is not None:
                 why = f'plant ended with {plant.returncode}'
             elif launch.failed():
                 why = f'{launch.failed()} exited early'
@@ -312,7 +332,8 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
         for s, handler in previous.items():
             signal.signal(s, handler)
     bad = {n: c for n, c in codes.items() if c != 0}
-    rc = 128 + interrupted[0] if interrupted else (1 if bad or why.startswith('timeout') else 0)
+    timed_out = why.startswith('timeout') and plant is not None      # (without a plant the timeout is the end)
+    rc = 128 + interrupted[0] if interrupted else (1 if bad or timed_out else 0)
     trips = SAFE_MODE_LINE.findall(launch.log('vsa_controller'))
     if trips:
         why += f'; the supervisor tripped {len(trips)} time(s), first at {trips[0]}'
@@ -343,9 +364,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--output-dir', type=Path, help='where the node logs go (default: beside the recording, '
                     'else ./vsa_runs/<params>_<time>)')
     ap.add_argument('--timeout', type=float, help='give up after this many wall seconds')
-    a = ap.parse_args(argv)
+    ap.add_argument('--namespace', help='run the whole loop under this namespace (e.g. arm1: /arm1/joint_states, '
+                    '/arm1/clock, ...), so several loops share one ROS graph')
+    ap.add_argument('--no-plant', action='store_true', help='start only the controller (and recorder/visualizer) '
+                    'against an external plant or robot driver; the run ends with Ctrl-C or --timeout')
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
+    ap.epilog = 'Anything after --ros-args goes to every node unchanged (e.g. --ros-args -p K_s:=[50,50]).'
+    a = ap.parse_args(argv[:len(argv) - len(ros_args)])
     try:
-        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout, a.markers)
+        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout, a.markers,
+                  a.namespace, ros_args[1:], not a.no_plant)
     except ValueError as err:  # a bad argument value: one line, no traceback
         print(f'vsa_launch: error: {err}', file=sys.stderr)
         return 2

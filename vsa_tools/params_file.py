@@ -29,10 +29,11 @@ def _flatten(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def _sections(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """The flat ``ros__parameters`` of each node of a params file (leading '/' ignored)."""
+    """The flat ``ros__parameters`` of each node of a params file (a section is the node's
+    name, or a fully qualified or wildcard one: ``/arm1/vsa_plant_sim``, ``/**/vsa_plant_sim``)."""
     out: dict[str, dict[str, Any]] = {PLANT: {}, CONTROLLER: {}}
     for node, body in doc.items():
-        name = str(node).lstrip('/')
+        name = str(node).rsplit('/', 1)[-1]
         if name not in out:
             continue
         if not isinstance(body, Mapping):
