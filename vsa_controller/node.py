@@ -177,6 +177,10 @@ class VSAControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._declare()
+        # the values a params file or -p gave at start-up get the same checks as live writes
+        validate_controller_parameters({name: self._value(name) for name in NODE_PARAMS})
+        for name, spec in GAIN_KINDS.items():
+            _check_number_type(name, self._value(name), spec)
         structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS if k != 'effort_limits'}
         self._ctrl, self._gains = build({**structural, **self._gain_values(), 'effort_limits': []})
         limits = self._declare_effort_limits(self._ctrl.effort_limits)
