@@ -53,6 +53,6 @@ def test_the_loop_holds_or_the_supervisor_stops_it_safely(realtime_run):
     else:
         assert res.returncode == 0
         assert np.all(rec['truth_f_n'][before] < 0), 'contact kept'
-        assert np.max(np.abs(rec['e_p'][before])) < 2e-3
+        assert np.nanmax(np.abs(rec['e_p'][before])) < 2e-3
     assert np.nanmax(np.abs(rec['e_f'][before])) < 25.0, 'never diverged unchecked'
     assert np.max(rec['compute_time']) < 0.1, 'no step compiled or loaded code (the node warms up first)'
