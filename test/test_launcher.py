@@ -150,3 +150,19 @@ def test_ros2_run_finds_the_installed_package_and_its_executables(monkeypatch):
     cfg.read(SOURCE_ROOT / 'setup.cfg')
     assert cfg['develop']['script_dir'] == '$base/lib/vsa_control'
     assert cfg['install']['install_scripts'] == '$base/lib/vsa_control'
+
+
+def test_realtime_runs_give_the_loop_sched_fifo_and_the_observers_a_lower_priority():
+    """In a realtime run the plant and controller run SCHED_FIFO (where the launcher may ask
+    for it) and the recorder at a higher nice value; lockstep asks for nothing."""
+    from vsa_tools.launch import LOOP_PRIORITY, OBSERVER_NICE, scheduling
+    assert scheduling('vsa_controller', False) is None
+    probe = [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, '
+             'os.nice(0))']
+    loop = subprocess.run(probe, capture_output=True, text=True, preexec_fn=scheduling('vsa_plant_sim', True))
+    observer = subprocess.run(probe, capture_output=True, text=True, preexec_fn=scheduling('vsa_recorder', True))
+    policy, prio, _ = map(int, loop.stdout.split())
+    if os.geteuid() == 0:
+        assert (policy, prio) == (os.SCHED_FIFO, LOOP_PRIORITY)
+    _, _, nice = map(int, observer.stdout.split())
+    assert nice >= min(19, os.nice(0) + OBSERVER_NICE) or os.geteuid() != 0

@@ -78,14 +78,22 @@ class LeanLoop:
         now = time.monotonic()
         if self._prepare() is None:
             self.executor.spin_once(timeout_sec=timeout_sec)
-        elif now >= self._next_service and self._room() >= QUIET_BEFORE_TIMER and \
-                (self._just_worked or now - self._last_work > self.service_period):
+            return
+        due = now >= self._next_service
+        room = self._room()
+        if due and room >= QUIET_BEFORE_TIMER and (self._just_worked or now - self._last_work > self.service_period):
             self._next_service = now + self.service_period
             self.executor.spin_once(timeout_sec=0.0)
+            due = False
         ws = self._prepare()      # (a callback may have added a hot entity)
-        if ws is None:
-            return
-        wait = max(0.0, min(timeout_sec, self._next_service - time.monotonic()))
+        now = time.monotonic()
+        if not due:
+            wait = self._next_service - now
+        elif room < QUIET_BEFORE_TIMER:
+            wait = timeout_sec                  # the hot timer is about to wake us: its turn first
+        else:                                   # after the next hot message, or once idle long enough
+            wait = self._last_work + self.service_period - now
+        wait = max(0.0, min(timeout_sec, wait))
         ws.clear_entities()
         for sub in self.subscriptions:
             ws.add_subscription(sub.handle)

@@ -115,6 +115,47 @@ def die_with_parent(signum: int = signal.SIGTERM):
     return preexec
 
 
+LOOP_PRIORITY = 40
+"""SCHED_FIFO priority of the plant and the controller in a realtime run (as ros2_control's
+realtime_tools gives its control thread; the kernel's RT throttling keeps 5 % for the rest)."""
+OBSERVER_NICE = 10
+"""Nice value of the recorder and the visualizer in a realtime run: their keep-all reliable
+readers buffer what they cannot take at once, so they may wait; the loop may not."""
+
+
+def scheduling(node: str, realtime: bool):
+    """What to ask of the scheduler for ``node`` (in the child, before exec): in a realtime
+    run the loop's nodes run SCHED_FIFO and the observers at a lower priority; nothing in
+    lockstep. Returns a function, or None. Refused (no privilege): silently the default."""
+    if not realtime or not hasattr(os, 'sched_setscheduler'):
+        return None
+    if node in ('vsa_plant_sim', 'vsa_controller'):
+        def fifo() -> None:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(LOOP_PRIORITY))
+            except OSError:
+                pass
+        return fifo
+
+    def lower() -> None:
+        try:
+            os.nice(OBSERVER_NICE)
+        except OSError:
+            pass
+    return lower
+
+
+def _chain(*steps):
+    steps = [f for f in steps if f is not None]
+    if not steps:
+        return None
+
+    def preexec() -> None:
+        for f in steps:
+            f()
+    return preexec
+
+
 def _yaml_str(text: str) -> str:
     return "'" + text.replace("'", "''") + "'"
 
@@ -127,7 +168,8 @@ class Launch:
                  record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
                  output_dir: str | os.PathLike | None = None, ready_timeout: float = 60.0,
                  stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None,
-                 markers: bool = False, namespace: str | None = None, ros_args: list[str] | tuple = ()) -> None:
+                 markers: bool = False, namespace: str | None = None, ros_args: list[str] | tuple = (),
+                 priority: bool = True) -> None:
         if mode is not None and mode not in MODES:
             raise ValueError(f'mode: {mode!r} must be one of {", ".join(MODES)}')
         if duration is not None and not (duration > 0 and duration < float('inf')):
@@ -149,8 +191,19 @@ class Launch:
         self.procs: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, object] = {}
         self.namespace = '/' + namespace.strip('/') if namespace and namespace.strip('/') else None
+        self.priority = priority
         self.ros_args = list(ros_args)
         self._node_params = self.params     # the params file the nodes read (a namespaced copy, see start)
+
+    def _realtime(self) -> bool:
+        """Whether this run's plant is realtime (the mode given, else the params file's)."""
+        if self.mode is not None:
+            return self.mode == 'realtime'
+        doc = yaml.safe_load(self.params.read_text()) or {}
+        for key, body in doc.items():
+            if str(key).rsplit('/', 1)[-1] == 'vsa_plant_sim' and isinstance(body, dict):
+                return (body.get('ros__parameters') or {}).get('mode') == 'realtime'
+        return False
 
     def _namespaced_params(self) -> Path:
         """A copy of the params file whose sections match the nodes in our namespace
@@ -198,7 +251,8 @@ class Launch:
         self._logs[node] = log
         self.procs[node] = subprocess.Popen(self.command(node), stdout=log, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True,
-                                            preexec_fn=die_with_parent(signal.SIGTERM))
+                                            preexec_fn=_chain(die_with_parent(signal.SIGTERM),
+                                                              scheduling(node, self._realtime() and self.priority)))
 
     def log(self, node: str) -> str:
         """The node's output so far."""
