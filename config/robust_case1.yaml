@@ -1,0 +1,114 @@
+# Yao, Chan and Wang 1994, Section 4, case 1: boundary layer sat(s/Delta), Delta = [0.01, 0.015] (Remark 2).
+# Both nodes' parameters (docs/method.md Section 4). The plant holds the truth (k_e, mu, r_fe
+# and the unmodelled friction and disturbance, inside the controller's bounds); the
+# controller knows only its estimates and bounds. Gain keys are GAIN_TABLE's (checked by
+# test/test_controller_params.py). Numbers are floats: the ROS parameters are typed.
+vsa_plant_sim:
+  ros__parameters:
+    use_sim_time: false
+    robot_description_file: package://vsa_control/urdf/two_link_arm.urdf
+    joints: [joint1, joint2]
+    tool_frame: tool
+    mode: lockstep
+    control_period: 0.0025
+    physics_steps_per_control: 5
+    gravity: [0.0, 0.0, -9.81]
+    gui: false
+    contact_model: analytic
+    surface:
+      phi_mean: 1.1780972450961724
+      phi_amplitude: -0.39269908169872414
+      phi_omega: 1.5707963267948966
+      center: [0.0, 0.0]
+      k_e: 5000.0
+      mu: 0.2
+      r_fe: 0.0008
+      damping: 0.0
+      friction_velocity_eps: 0.005
+    initial:
+      r_f: -0.0002
+      r_p: 0.0
+      q_guess: [1.0, -2.0]
+    inertia_scale: [1.0]
+    joint_viscous_friction: [0.05, 0.05]
+    joint_coulomb_friction: [0.1, 0.1]
+    disturbance:
+      amplitude: [0.2, 0.2]
+      frequency: [1.5, 1.5]
+    noise:
+      qd_std: [0.0]
+      qd_bias: [0.0]
+      force_std: [0.0]
+      force_bias: [0.0]
+      seed: 0
+vsa_controller:
+  ros__parameters:
+    use_sim_time: true
+    law: robust_vsa
+    robot_description_file: package://vsa_control/urdf/two_link_arm.urdf
+    joints: [joint1, joint2]
+    tool_frame: tool
+    gravity: [0.0, 0.0, -9.81]
+    workspace_axes: xy
+    model_bodies: [link1, link2, tool]
+    inertia_scale: [0.8, 0.8, 0.0]
+    inertia_uncertainty: [0.3, 0.3, 1.0]
+    sample_time: 0.0025
+    K_f_parameterization: diagonal
+    surface:
+      type: rotating_plane
+      phi_mean: 1.1780972450961724
+      phi_amplitude: -0.39269908169872414
+      phi_omega: 1.5707963267948966
+      center: [0.0, 0.0]
+    r_pd:
+      offset: [0.14]
+      amplitude: [-0.14]
+      omega: [1.5707963267948966]
+      phase: [0.0]
+    f_nd:
+      offset: [-10.0]
+      amplitude: [5.0]
+      omega: [3.141592653589793]
+      phase: [0.0]
+    K_s: [100.0, 100.0]
+    epsilon: [1.0, 1.0]
+    D_f: [0.02]
+    D_p: [20.0]
+    Gamma: [0.01]
+    Delta: [0.01, 0.015]
+    switching: sat
+    adaptation: adaptive
+    beta_hat_0: [0.002]
+    sigma: 0.0
+    projection: true
+    beta_min: [1.0e-05]
+    beta_max: [0.01]
+    K_e_hat_mode: constant
+    K_e_hat: [25000.0]
+    delta_Ke: [25000.0]
+    mu_max: [0.2]
+    joint_viscous_bound: [0.1, 0.1]
+    joint_coulomb_bound: [0.2, 0.2]
+    disturbance_bound: [0.3, 0.3]
+    contact_threshold: 0.2
+    wrench_timeout: 0.05
+    wrench_wait: 0.05
+    hold_damping: 2.0
+    log_throttle: 1.0
+    wait_for_state_subscribers: 0.0
+    robust:
+      design_delay: 2.0
+      gain_fraction: 0.8
+      qd_cutoff: 40.0
+      f_cutoff: 20.0
+      qdd_max: 5.0
+      dead_zone: 0.2
+      touch_force: 1.0
+      approach_speed: 0.005
+      detect_force: 0.5
+      detect_time: 0.005
+      ramp_time: 0.25
+      lost_time: 0.05
+      id_force: 2.0
+      k_e_rel_error: 0.3

@@ -1,0 +1,119 @@
+"""Contact establishment for the robust VSA law: approach, detect, ramp, track; and the
+stiffness identified on the way.
+
+Beyond Yao, Chan and Wang, Automatica 30(9), 1994, whose Section 4 starts in contact with
+the full f_nd(0) demanded at once (with r_f(0) 1 mm inside a k_e = 50000 N/m surface the
+start reads -50 N). Phases (m normal directions, all arrays (m,)):
+
+- APPROACH: no force demanded; the normal design function is a constant speed toward the
+  surface, z_f = -v_a (normals point to the free side, so r_f decreases). z_f' = 0 exactly,
+  so (21)-(22) carry no ^K_e term and no delta_Ke bound: nothing about the stiffness is
+  used before contact.
+- contact is detected when every filtered |f_n| >= f_det for t_det; the touch point
+  (r_f0, f_0) is stored and RAMP starts at t_c.
+- RAMP: f_d(t) = f_t + (f_nd(t) - f_t) h(sigma), sigma = (t - t_c)/t_ramp, from the light
+  touch force f_t = -touch_force to the task's f_nd(t), with the quintic smoothstep
+  h = 10 sigma^3 - 15 sigma^4 + 6 sigma^5 (h, h', h'' vanish at both ends, so f_d, f_d',
+  f_d'' of (16), (21) are continuous). No start asks for more than f_t before the ramp.
+- TRACK (sigma >= 1): f_d = f_nd(t), the paper's task.
+- In RAMP or TRACK, |f_n| < contact_threshold for t_lost sends it back to APPROACH.
+
+Stiffness identification (secant). While ramping, once |f_n - f_0| >= f_id, each normal's
+stiffness is k_e,id = |f_n - f_0| / |r_f - r_f0| (f_n = k_e (r_f - r_fe) of (8) makes the
+unknown r_fe cancel; r_f comes from the known surface geometry and q). It is clipped to the
+prior interval [K_e_hat - delta_Ke, K_e_hat + delta_Ke] of (10) and held from TRACK on.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+APPROACH, RAMP, TRACK = 0, 1, 2
+PHASE_NAMES = ('approach', 'ramp', 'track')
+
+
+@dataclass(frozen=True)
+class PhaseState:
+    """phase (APPROACH/RAMP/TRACK); t_above, t_below [s]: when the current run of
+    |f_n| above f_det (APPROACH) / below the contact threshold (RAMP, TRACK) began (nan:
+    none); t_c [s] the ramp's start; r_f0 (m,) [m], f_0 (m,) [N] the touch point;
+    k_e_id (m,) [N/m] the identified stiffness (nan: not yet)."""
+
+    phase: int
+    t_above: float
+    t_below: float
+    t_c: float
+    r_f0: np.ndarray
+    f_0: np.ndarray
+    k_e_id: np.ndarray
+
+    @classmethod
+    def initial(cls, m: int) -> PhaseState:
+        nan_m = np.full(m, np.nan)
+        return cls(APPROACH, np.nan, np.nan, np.nan, nan_m, nan_m.copy(), nan_m.copy())
+
+
+@dataclass(frozen=True)
+class PhaseSettings:
+    """f_det [N], t_det [s], t_lost [s], t_ramp [s], f_id [N], the contact threshold [N]
+    and the prior stiffness interval k_lo, k_hi (m,) [N/m]."""
+
+    detect_force: float
+    detect_time: float
+    lost_time: float
+    ramp_time: float
+    id_force: float
+    contact_threshold: float
+    k_lo: np.ndarray
+    k_hi: np.ndarray
+
+
+def smoothstep(sigma: float) -> tuple[float, float, float]:
+    """h(sigma) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] (0 before, 1 after) and dh/ds, d2h/ds2."""
+    if sigma <= 0.0:
+        return 0.0, 0.0, 0.0
+    if sigma >= 1.0:
+        return 1.0, 0.0, 0.0
+    s = sigma
+    return (s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2, 60 * s * (1 - s) * (1 - 2 * s))
+
+
+def desired_force(ps: PhaseState, t: float, f_nd: tuple[np.ndarray, np.ndarray, np.ndarray], touch_force: float,
+                  ramp_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(f_d, f_d', f_d'') (m,) [N], [N/s], [N/s^2] of the phase (module docstring)."""
+    f, fd, fdd = f_nd
+    f_t = np.full_like(f, -touch_force)
+    if ps.phase == APPROACH:
+        return f_t, np.zeros_like(f), np.zeros_like(f)
+    h, h1, h2 = smoothstep((t - ps.t_c) / ramp_time)
+    w, w1, w2 = h, h1 / ramp_time, h2 / ramp_time ** 2
+    gap = f - f_t
+    return f_t + w * gap, w * fd + w1 * gap, w * fdd + 2.0 * w1 * fd + w2 * gap
+
+
+def advance(ps: PhaseState, t: float, f_n: np.ndarray, r_f: np.ndarray, cfg: PhaseSettings) -> PhaseState:
+    """The phase after seeing the filtered f_n (m,) [N] and r_f (m,) [m] at t [s]."""
+    mag = np.abs(f_n)
+    if ps.phase == APPROACH:
+        if np.all(mag >= cfg.detect_force):
+            t_above = t if np.isnan(ps.t_above) else ps.t_above
+            if t - t_above >= cfg.detect_time - 1e-12:
+                return PhaseState(RAMP, np.nan, np.nan, t, r_f.copy(), f_n.copy(), ps.k_e_id)
+            return PhaseState(APPROACH, t_above, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id)
+        return PhaseState(APPROACH, np.nan, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id)
+    if np.any(mag < cfg.contact_threshold):
+        t_below = t if np.isnan(ps.t_below) else ps.t_below
+        if t - t_below >= cfg.lost_time - 1e-12:
+            return PhaseState(APPROACH, np.nan, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id)
+    else:
+        t_below = np.nan
+    phase = TRACK if t - ps.t_c >= cfg.ramp_time else ps.phase
+    k_e_id = ps.k_e_id
+    if ps.phase == RAMP:
+        df, dr = np.abs(f_n - ps.f_0), np.abs(r_f - ps.r_f0)
+        ok = (df >= cfg.id_force) & (dr > 0.0)
+        if np.any(ok):
+            k_e_id = k_e_id.copy()
+            k_e_id[ok] = np.clip(df[ok] / dr[ok], cfg.k_lo[ok], cfg.k_hi[ok])
+    return PhaseState(phase, np.nan, t_below, ps.t_c, ps.r_f0, ps.f_0, k_e_id)

@@ -1,0 +1,76 @@
+"""The discrete-time margin of the boundary layer, and the layer chosen from it.
+
+Beyond Yao, Chan and Wang, Automatica 30(9), 1994 (Remark 2 leaves Delta to the user).
+Inside the layer |s_i| < Delta_i the law (23)-(24) with sat(s/Delta) is linear in s: with
+W = diag((eps + delta_r) / Delta) the reaching dynamics H s' = -(K_s + W) s + (bounded
+terms) become, sampled at T with the command acting d periods late,
+
+    s_k+1 = s_k - T H^-1 (K_s + W) s_k-d.                                          (M1)
+
+H and K_s + W are s.p.d., so T H^-1 (K_s + W) has real eigenvalues a_j >= 0 and (M1)
+splits into scalar loops x_k+1 = x_k - a x_k-d. Their characteristic polynomial
+z^(d+1) - z^d + a has all roots inside the unit circle exactly for
+
+    0 < a < a_max(d) = 2 sin(pi / (2 (2 d + 1)))                                    (M2)
+
+(2, 1, 0.618 for d = 0, 1, 2; a root crosses |z| = 1 at z = e^{i w}, w = pi/(2d+1)). A
+filter lag of l periods in the loop is counted as extra delay: (M2) at d + l (for a
+non-integer delay this interpolates the integer limits).
+
+Choosing Delta. With the in-layer loop gain g = T rho(H^-1 (K_s + W)) kept <= g_max =
+fraction a_max, Weyl's inequality on H^-1/2 (K_s + W) H^-1/2 gives
+
+    rho(H^-1 (K_s + W)) <= rho(H^-1 K_s) + max_i W_ii rho(H^-1),
+
+so every W_ii <= w_max = (g_max / T - rho(H^-1 K_s)) / rho(H^-1) guarantees g <= g_max;
+the smallest Delta doing so, never thinner than the configured one, is
+
+    Delta_i = max(Delta_0,i, (eps_i + delta_r,i) / w_max).                          (M3)
+
+If K_s alone uses more than half the budget (w_max < g_max / (2 T rho(H^-1))), K_s is
+scaled down to half of it, so the switching part always keeps the other half.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def delay_gain_limit(d: float) -> float:
+    """a_max(d) = 2 sin(pi / (2 (2 d + 1))) of (M2); d >= 0 periods."""
+    return float(2.0 * np.sin(np.pi / (2.0 * (2.0 * d + 1.0))))
+
+
+def loop_gain(H: np.ndarray, A: np.ndarray, T: float) -> float:
+    """T rho(H^-1 A) for s.p.d. H (n, n) [kg] and A (n, n) [N s/m]; dimensionless."""
+    return float(T * np.max(np.abs(np.linalg.eigvals(np.linalg.solve(H, A)))))
+
+
+@dataclass(frozen=True)
+class LayerChoice:
+    """Delta (n,) [m/s] of (M3), the K_s (n, n) used (scaled when needed), the in-layer gain
+    g it gives (exact, after the choice) and the bound g_max it keeps."""
+
+    Delta: np.ndarray
+    K_s: np.ndarray
+    gain: float
+    gain_max: float
+
+
+def choose_layer(H: np.ndarray, K_s: np.ndarray, epsilon: np.ndarray, delta_r: np.ndarray, Delta_0: np.ndarray,
+                 T: float, gain_max: float) -> LayerChoice:
+    """(M3): the thinnest Delta >= Delta_0 with T rho(H^-1 (K_s + diag((eps + delta_r)/Delta))) <= gain_max.
+
+    H (n, n) [kg], K_s (n, n) [N s/m], epsilon, delta_r (n,) [N], Delta_0 (n,) [m/s], T [s].
+    """
+    rho_Hinv = 1.0 / float(np.min(np.linalg.eigvalsh(0.5 * (H + H.T))))
+    budget = gain_max / T
+    rho_K = loop_gain(H, K_s, 1.0)
+    if budget - rho_K < 0.5 * budget:
+        K_s = K_s * (0.5 * budget / rho_K)
+        rho_K = 0.5 * budget
+    w_max = (budget - rho_K) / rho_Hinv
+    Delta = np.maximum(Delta_0, (epsilon + delta_r) / w_max)
+    gain = loop_gain(H, K_s + np.diag((epsilon + delta_r) / Delta), T)
+    return LayerChoice(Delta=Delta, K_s=K_s, gain=gain, gain_max=gain_max)

@@ -1,0 +1,279 @@
+"""Robust VSA: the paper's law (11)-(25) made to survive noise, delay and unknown stiffness.
+
+Beyond Yao, Chan and Wang, Automatica 30(9), 1994; the paper's law itself stays in
+``vsa_controller.controller`` (Section 4 reproduces with it). This law is selected by the
+controller parameter ``law: robust_vsa``; ``build_robust(params)`` builds it. Each step
+uses the core's pure functions (``task_space``, ``law``, ``adaptation``) on conditioned
+inputs, in this order (symbols as in the core; m normals, n task coordinates):
+
+1. Conditioning (``conditioning``): q' and f_n pass first-order low-passes (F); s, z, (21)
+   and (25) use the filtered values. Their lags are model errors, bounded by (L):
+   e_q' = (1-a_v)/a_v T q''_max per joint, e_f = (1-a_f)/a_f T k_up (|r_f'| + e_r'f), with
+   e_r' = |J_q| e_q' and k_up the stiffness upper bound below. They change r' by at most
+   e_r', z by dz = [|D_f| e_f; 0], s by ds = e_r' + dz, z_1' by dz1 =
+   [|D_f ^K_e| e_r'f + |Y_1 Gamma Y_1^T| e_f; |D_p| e_r'p] and f_n by e_f, so T_r of (23)
+   differs from the law on true signals by at most
+
+       delta_lag = |^H| dz1 + |^C_r| dz + (|^L_r| + delta_Lr) e_f + |K_s| ds,       (R1)
+
+   which is added to delta_r of (25): the sliding condition of Theorem 1 then holds for
+   the true s outside the layer, as (25) makes it hold for the other model errors.
+   (The current |r_f'| stands for its recent supremum; noise is not bounded, it is what
+   the filters, the layer and the dead zone absorb.)
+2. Contact phase (``contact_phase``): APPROACH with z_f = -v_a; RAMP from the touch force
+   to f_nd(t); TRACK. f_d replaces f_nd in e_f, (16), (17), (21).
+3. Stiffness handling (the delta_Ke trap). delta_z2 = |D_f| delta_Ke |r_f'| (22) puts the
+   stiffness uncertainty times the normal speed into delta_r, and the force loop
+   r_f' = -D_f K_e (r_f - r_f*) on s = 0 is a discrete loop of gain T D_f k_e. So:
+   (a) in APPROACH z_f' = 0 exactly and neither ^K_e nor delta_Ke enters (22), (25);
+   (b) until k_e is identified the prior (10), k_e in [K_e_hat - delta_Ke, K_e_hat +
+   delta_Ke], is used; once identified (secant, ``contact_phase``) ^K_e = k_e,id and
+   delta_Ke = rho_k k_e,id (``robust.k_e_rel_error``), so (22) shrinks by the ratio of
+   the bounds instead of carrying the prior's width through the whole task;
+   (c) D_f is scaled so that T rho(D_f) k_up <= g_f (R2), with k_up = K_e_hat + delta_Ke
+   (per normal: the upper end of the current interval) and g_f = gain_fraction
+   a_max(d + l_f + l_v + 1/g_max) of (M2): the force loop sees the command delay d, both
+   filter lags l_f, l_v and the inner loop's settling (about 1/g_max periods) as delay;
+   (d) the boundary layer follows delta_r (M3), so a large delta_z2 (impact, a wide
+   prior) widens Delta instead of raising the in-layer gain past the margin.
+   Gamma is scaled with D_f: on s = 0 the adaptation converges at about
+   Gamma |Y_1|^2 / D_f, which the scaling keeps.
+4. Adaptation that noise cannot walk: (17) on the dead-zoned error e_f - clip(e_f, -e_0,
+   e_0); only in TRACK, with contact, and not frozen by the caller (a stale wrench); beta_hat
+   is set to 1 / k_e,id when k_e is identified and projected onto the interval the
+   identification guarantees, [1/(k_e,id (1 + rho_k)), 1/(k_e,id (1 - rho_k))], intersected
+   with [beta_min, beta_max].
+5. Boundary layer from the margin (``margin``): Delta = (M3) for g_max = gain_fraction
+   a_max(d + l_v) of (M2); the gain it gives and Delta are reported.
+6. T_r of (23) with sat(s/Delta) (always a layer), tau = J_q^T T_r within the limits.
+
+Supported: K_f_parameterization 'diagonal' (k = m; the identification is per normal).
+K_e_hat_mode is not used (^K_e comes from the prior, then from the identification).
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import law
+from .adaptation import adaptation_rate, project_rate
+from .conditioning import lag_bound, lag_periods, low_pass, smoothing
+from .config import STRUCTURAL_DEFAULTS, build
+from .contact_phase import (
+    APPROACH,
+    PHASE_NAMES,
+    RAMP,
+    TRACK,
+    PhaseSettings,
+    PhaseState,
+    advance,
+    desired_force,
+)
+from .controller import Diagnostics, Measurement, StepResult, VSAController
+from .gains import GAIN_NAMES, Gains
+from .margin import choose_layer, delay_gain_limit
+from .robust_gains import PREFIX, RobustGains, make_robust_gains
+from .task_space import ModelErrorBounds, task_space
+
+
+@dataclass(frozen=True)
+class RobustState:
+    """beta_hat (k,) [m/N]; the filter states qd_f (n,) [rad/s] and f_f (m,) [N] (None
+    before the first sample); the contact phase (``contact_phase.PhaseState``)."""
+
+    beta_hat: np.ndarray
+    qd_f: np.ndarray | None
+    f_f: np.ndarray | None
+    phase: PhaseState
+
+
+@dataclass(frozen=True)
+class RobustDiagnostics(Diagnostics):
+    """The core's Diagnostics plus: loop_gain (in-layer T rho(H^-1 (K_s + W))) and
+    loop_gain_max (its bound g_max), Delta (n,) [m/s] used, phase name, f_d (m,) [N] the
+    phase's desired force, k_e_id (m,) [N/m] (nan until identified), D_f (m, m) used,
+    delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step)."""
+
+    loop_gain: float = float('nan')
+    loop_gain_max: float = float('nan')
+    Delta: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    phase: str = ''
+    f_d: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    k_e_id: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    D_f: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    delta_lag: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    adapting: bool = False
+
+
+class RobustVSA:
+    """The robust VSA law (module docstring) for one arm, surface and task; a Law.
+
+    core: the paper's controller (model, surface, r_pd, f_nd, K_f parameterisation, T,
+    effort limits); gains: its validated Gains (the paper's symbols); robust: RobustGains.
+    """
+
+    def __init__(self, core: VSAController, gains: Gains, robust: RobustGains) -> None:
+        if core.parameterization.k != core.dims.m or np.any(core.parameterization.K_f0):
+            raise ValueError("K_f_parameterization: the robust VSA law needs 'diagonal' (k = m)")
+        self.core, self.gains, self.robust = core, gains, robust
+        self.dims, self.T, self.effort_limits = core.dims, core.T, core.effort_limits
+        T, r = self.T, robust
+        self.alpha_v, self.alpha_f = smoothing(r.qd_cutoff, T), smoothing(r.f_cutoff, T)
+        l_v, l_f = lag_periods(r.qd_cutoff, T), lag_periods(r.f_cutoff, T)
+        self.gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_v)
+        self.force_gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_f + l_v + 1.0 / self.gain_max)
+        self.e_qd = float(lag_bound(r.qd_cutoff, T, r.qdd_max))
+        self.f_lag_time = l_f * T
+        k_prior = np.diag(gains.K_e_hat)
+        self.k_hi = k_prior + gains.delta_Ke.sum(axis=1)
+        self.k_lo = np.maximum(k_prior - gains.delta_Ke.sum(axis=1), 1e-3 * self.k_hi)
+        self.bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound,
+                                       gains.disturbance_bound, gains.mu_max)
+        self.phase_cfg = PhaseSettings(r.detect_force, r.detect_time, r.lost_time, r.ramp_time, r.id_force,
+                                       gains.contact_threshold, self.k_lo, self.k_hi)
+
+    # --- the Law interface ---------------------------------------------------------------
+    def initial_state(self) -> RobustState:
+        """beta_hat_0, empty filters, APPROACH."""
+        return RobustState(self.gains.beta_hat_0.copy(), None, None, PhaseState.initial(self.dims.m))
+
+    def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray:
+        """f_n (m,) [N] from the tool-frame force, as the core does (9)."""
+        return self.core.force_from_wrench(q, force_tool, t)
+
+    def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
+        """The core's safe command: ^G(q) - damping q', saturated."""
+        return self.core.hold_torque(q, qd, damping)
+
+    def step(self, state: RobustState, meas: Measurement, freeze_adaptation: bool = False) -> StepResult:
+        """One step (module docstring). A singular J_q or a non-finite input or result gives
+        the core's hold torque, the state unchanged and a fault in the diagnostics."""
+        try:
+            return self._step(state, meas, freeze_adaptation)
+        except (ValueError, np.linalg.LinAlgError) as err:
+            n, m = self.dims.n, self.dims.m
+            ok = np.shape(meas.q) == (n,) and np.all(np.isfinite(meas.q))
+            tau = self.hold_torque(meas.q, np.zeros(n), 0.0) if ok else np.zeros(n)
+            nan_n = np.full(n, np.nan)
+            diag = RobustDiagnostics(
+                e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), s=nan_n, z=nan_n, z_1_dot=nan_n, delta_r=nan_n,
+                r=nan_n, r_dot=nan_n, T_r=nan_n, tau_raw=nan_n, K_f_hat=self.core.parameterization.K_f(state.beta_hat),
+                saturated=False, contact_lost=False, fault=True, fault_reason=str(err),
+                phase=PHASE_NAMES[state.phase.phase], k_e_id=state.phase.k_e_id)
+            return StepResult(tau=tau, state=state, diagnostics=diag)
+
+    # --- the step ----------------------------------------------------------------------------
+    def _step(self, state: RobustState, meas: Measurement, freeze: bool) -> StepResult:
+        core, g, rb = self.core, self.gains, self.robust
+        n, m, T = self.dims.n, self.dims.m, self.T
+        q, qd, f_n, t = meas.q, meas.qd, np.asarray(meas.f_n, dtype=float), float(meas.t)
+        for label, v, size in (('q', q, n), ('qd', qd, n), ('f_n', f_n, m)):
+            if np.shape(v) != (size,) or not np.all(np.isfinite(v)):
+                raise ValueError(f'measurement {label}: {v!r} must be {size} finite values')
+        # 1. conditioning (F)
+        qd_f = np.array(qd, dtype=float) if state.qd_f is None else low_pass(state.qd_f, qd, self.alpha_v)
+        f_f = f_n.copy() if state.f_f is None else low_pass(state.f_f, f_n, self.alpha_f)
+        js = core.model.evaluate(q, qd_f)
+        geo = core.surface.evaluate(js.x, js.J @ qd_f, t)
+        ts = task_space(js, geo, qd_f, self.bounds)
+        r_f, r_f_dot = ts.r[:m], ts.r_dot[:m]
+        # 2. contact phase and identification
+        ph = advance(state.phase, t, f_f, r_f, self.phase_cfg)
+        identified = ~np.isnan(ph.k_e_id)
+        k_id = np.where(identified, ph.k_e_id, 0.0)
+        # 3. stiffness bounds: prior (10) until identified, then the identified interval
+        rho_k = rb.k_e_rel_error
+        K_e_hat = np.where(np.diag(identified), np.diag(k_id), g.K_e_hat)
+        delta_Ke = np.where(identified[:, None] | identified[None, :],
+                            np.diag(rho_k * k_id), g.delta_Ke)
+        k_up = np.where(identified, (1.0 + rho_k) * k_id, self.k_hi)
+        scale = min(1.0, self.force_gain_max / (T * float(np.max(np.abs(np.linalg.eigvals(g.D_f @ np.diag(k_up)))))))
+        D_f, Gamma = scale * g.D_f, scale * g.Gamma
+        # desired trajectories
+        r_pd, r_pd_dot, r_pd_ddot = core.r_pd(t)
+        f_d, f_d_dot, f_d_ddot = desired_force(ph, t, core.f_nd(t), rb.touch_force, rb.ramp_time)
+        e_p, e_p_dot = ts.r[m:] - r_pd, ts.r_dot[m:] - r_pd_dot
+        e_f = f_f - f_d
+        # 4. adaptation: identified start, guaranteed box, dead zone, gating
+        P = core.parameterization
+        beta_hat, beta_lo, beta_hi = state.beta_hat.copy(), g.beta_min.copy(), g.beta_max.copy()
+        if np.any(identified):
+            lo = 1.0 / ((1.0 + rho_k) * k_id[identified])
+            hi = 1.0 / ((1.0 - rho_k) * k_id[identified])
+            beta_lo[identified] = np.clip(lo, g.beta_min[identified], g.beta_max[identified])
+            beta_hi[identified] = np.clip(hi, g.beta_min[identified], g.beta_max[identified])
+            if ph.phase == RAMP:
+                beta_hat[identified] = np.clip(1.0 / k_id[identified], beta_lo[identified], beta_hi[identified])
+        beta_hat = np.clip(beta_hat, beta_lo, beta_hi) if g.adaptation == 'adaptive' else g.beta_hat_0.copy()
+        contact_lost = bool(ph.phase != APPROACH and np.any((f_d < 0) & (np.abs(f_f) < g.contact_threshold)))
+        adapting = g.adaptation == 'adaptive' and ph.phase == TRACK and not freeze and not contact_lost
+        Y_1, Y_2 = P.Y_1(f_d_dot), P.Y_2(f_d_dot)
+        rate = np.zeros_like(beta_hat)
+        if adapting:
+            e_dz = e_f - np.clip(e_f, -rb.dead_zone, rb.dead_zone)
+            rate = adaptation_rate(Gamma, Y_1, e_dz, beta_hat, g.sigma, g.beta_hat_0)
+            rate = project_rate(beta_hat, rate, beta_lo, beta_hi)
+        # design functions (16), z_1' (21), delta_z2 (22); APPROACH: z_f = -v_a, z_f' = 0
+        e_r = np.abs(ts.J_q) @ np.full(n, self.e_qd)
+        e_f_lag = self.f_lag_time * k_up * (np.abs(r_f_dot) + e_r[:m])
+        if ph.phase == APPROACH:
+            z = np.concatenate([np.full(m, -rb.approach_speed), r_pd_dot - g.D_p @ e_p])
+            z_1_dot = np.concatenate([np.zeros(m), r_pd_ddot - g.D_p @ e_p_dot])
+            dz2, dz = np.zeros(n), np.zeros(n)
+            dz1 = np.concatenate([np.zeros(m), np.abs(g.D_p) @ e_r[m:]])
+        else:
+            z = law.design_functions(Y_1, Y_2, beta_hat, D_f, e_f, r_pd_dot, g.D_p, e_p)
+            z_1_dot = law.z1_dot(Y_1, rate, P.Y_1(f_d_ddot), beta_hat, P.Y_2(f_d_ddot), D_f, K_e_hat, r_f_dot,
+                                 f_d_dot, r_pd_ddot, g.D_p, e_p_dot)
+            dz2 = law.delta_z2(D_f, delta_Ke, np.abs(r_f_dot) + e_r[:m], n)
+            dz = np.concatenate([np.abs(D_f) @ e_f_lag, np.zeros(n - m)])
+            dz1_f = np.abs(D_f @ K_e_hat) @ e_r[:m] + (np.abs(Y_1 @ Gamma @ Y_1.T) @ e_f_lag if adapting else 0.0)
+            dz1 = np.concatenate([dz1_f, np.abs(g.D_p) @ e_r[m:]])
+        s = ts.r_dot - z
+        delta_lag = (np.abs(ts.H) @ dz1 + np.abs(ts.C_r) @ dz + (np.abs(ts.L_r) + ts.delta_Lr) @ e_f_lag
+                     + np.abs(g.K_s) @ (e_r + dz))
+        delta_r = law.robust_bound(ts.delta_H, ts.H, z_1_dot, dz2, ts.delta_C, z, ts.delta_G, ts.delta_Ft,
+                                   ts.delta_Ftilde, ts.delta_Lr, f_f) + delta_lag
+        # 5. the layer from the margin (M3)
+        layer = choose_layer(ts.H, g.K_s, g.epsilon, delta_r, g.Delta, T, self.gain_max)
+        # 6. T_r (23) with sat(s/Delta)
+        T_r = law.task_force(ts.H, z_1_dot, ts.C_r, z, ts.G_r, ts.F_t, ts.L_r, f_f, delta_r, layer.K_s,
+                             g.epsilon, s, layer.Delta)
+        tau_raw = ts.J_q.T @ T_r
+        if not np.all(np.isfinite(tau_raw)):
+            raise ValueError(f'tau: non-finite torque {tau_raw!r}')
+        tau = np.clip(tau_raw, -self.effort_limits, self.effort_limits)
+        new_beta = np.clip(beta_hat + T * rate, beta_lo, beta_hi) if adapting else beta_hat
+        diag = RobustDiagnostics(
+            e_p=e_p, e_f=e_f, s=s, z=z, z_1_dot=z_1_dot, delta_r=delta_r, r=ts.r, r_dot=ts.r_dot, T_r=T_r,
+            tau_raw=tau_raw, K_f_hat=P.K_f(beta_hat), saturated=bool(np.any(np.abs(tau_raw) > self.effort_limits)),
+            contact_lost=contact_lost, sigma_min=ts.sigma_min, loop_gain=layer.gain, loop_gain_max=layer.gain_max,
+            Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=f_d, k_e_id=ph.k_e_id, D_f=D_f,
+            delta_lag=delta_lag, adapting=adapting)
+        return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph), diagnostics=diag)
+
+    def reset_adaptation(self, state: RobustState) -> RobustState:
+        """beta_hat back to beta_hat_0 (filters and phase kept; the phase sets it again on
+        the next identification)."""
+        return dataclasses.replace(state, beta_hat=self.gains.beta_hat_0.copy())
+
+
+def split_params(params: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The core's parameters (structure and GAIN_TABLE) and the ``robust.*`` ones of a flat
+    controller parameter mapping; node-only keys (law, use_sim_time, ...) are left out."""
+    core_keys = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
+    return ({k: v for k, v in params.items() if k in core_keys},
+            {k: v for k, v in params.items() if k.startswith(PREFIX)})
+
+
+def build_robust(params: Mapping[str, Any]) -> RobustVSA:
+    """The robust VSA law from the flat controller parameters of a params YAML section
+    (e.g. ``load_params('config/robust_case1.yaml')['vsa_controller']``); ValueError names
+    a bad field."""
+    core_params, robust_params = split_params(params)
+    core, gains = build(core_params)
+    return RobustVSA(core, gains, make_robust_gains(robust_params))
