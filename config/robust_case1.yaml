@@ -101,14 +101,17 @@ vsa_controller:
       design_delay: 2.0
       gain_fraction: 0.8
       qd_cutoff: 40.0
-      f_cutoff: 20.0
+      f_cutoff: 40.0
       qdd_max: 5.0
       dead_zone: 0.2
+      integral_ratio: 0.5
+      integral_limit: 5.0
+      integral_limit_p: 0.005
       touch_force: 1.0
-      approach_speed: 0.005
+      approach_speed: 0.01
       detect_force: 0.5
       detect_time: 0.005
       ramp_time: 0.25
       lost_time: 0.05
-      id_force: 2.0
+      id_force: 1.0
       k_e_rel_error: 0.3

@@ -1,5 +1,6 @@
-"""The controller's parameters: shipped params files against GAIN_TABLE and the paper's
-cases, the declarations from the table, live changes and their refusal, reset_adaptation."""
+"""The controller's parameters: shipped params files against GAIN_TABLE (and the robust
+law's ROBUST_TABLE) and the paper's cases, the declarations from the table, live changes
+and their refusal, reset_adaptation."""
 from __future__ import annotations
 
 import math
@@ -10,6 +11,7 @@ import yaml
 
 from vsa_controller.config import STRUCTURAL_DEFAULTS
 from vsa_controller.gains import GAIN_NAMES, GAIN_TABLE, Dims, defaults, make_gains
+from vsa_controller.robust_gains import PREFIX, ROBUST_NAMES, make_robust_gains
 from vsa_shared.paths import SOURCE_ROOT
 
 CASES = {1: {'switching': 'sat', 'adaptation': 'adaptive'},
@@ -24,25 +26,50 @@ def flat(d: dict, prefix: str = '') -> dict:
     return out
 
 
-def sections(case: int) -> tuple[dict, dict]:
-    doc = yaml.safe_load((SOURCE_ROOT / 'config' / f'paper_case{case}.yaml').read_text())
+#: params files of other laws: name -> the paper case they extend (law selected by ``law``)
+LAW_FILES = {'robust_case1': 1}
+#: controller keys a law file may add: the law selector and the robust law's table
+LAW_KEYS = {'law'} | set(ROBUST_NAMES)
+
+
+def sections(case: int | str) -> tuple[dict, dict]:
+    name = case if isinstance(case, str) else f'paper_case{case}'
+    doc = yaml.safe_load((SOURCE_ROOT / 'config' / f'{name}.yaml').read_text())
     return flat(doc['vsa_plant_sim']['ros__parameters']), flat(doc['vsa_controller']['ros__parameters'])
 
 
-@pytest.mark.parametrize('case', sorted(CASES))
+@pytest.mark.parametrize('case', sorted(CASES) + sorted(LAW_FILES))
 def test_params_file_gain_keys_are_the_gain_table(case):
     from vsa_controller.node import NODE_PARAMS
     _, ctrl = sections(case)
     gains = {k: v for k, v in ctrl.items() if k in GAIN_NAMES}
     assert set(gains) == set(GAIN_NAMES), f'missing {set(GAIN_NAMES) - set(gains)}'
-    unknown = set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - {'use_sim_time'}
+    unknown = set(ctrl) - set(GAIN_NAMES) - set(STRUCTURAL_DEFAULTS) - set(NODE_PARAMS) - {'use_sim_time'} - LAW_KEYS
     assert not unknown, f'keys the controller does not declare: {unknown}'
     assert ctrl['use_sim_time'] is True
     make_gains(gains, Dims(2, 1, 1))
     # typed ROS parameters: every number a float (a YAML integer would not load into a double)
-    for name in (g.name for g in GAIN_TABLE if g.kind not in ('choice', 'bool')):
-        values = gains[name] if isinstance(gains[name], list) else [gains[name]]
-        assert all(isinstance(v, float) for v in values), f'{name}: {gains[name]!r} must be floats'
+    numeric = [g.name for g in GAIN_TABLE if g.kind not in ('choice', 'bool')] + [k for k in ctrl if k.startswith(PREFIX)]
+    for name in numeric:
+        values = ctrl[name] if isinstance(ctrl[name], list) else [ctrl[name]]
+        assert all(isinstance(v, float) for v in values), f'{name}: {ctrl[name]!r} must be floats'
+
+
+def test_robust_params_file_is_case_1_with_the_robust_law():
+    """Every robust.* name given and valid; the plant is case 1's; the paper's gains are case
+    1's except the stiffness prior (K_e_hat +- delta_Ke covers k_e 500 .. 50000 N/m)."""
+    from vsa_controller.robust import build_robust
+    plant, ctrl = sections('robust_case1')
+    plant_1, ctrl_1 = sections(LAW_FILES['robust_case1'])
+    assert ctrl['law'] == 'robust_vsa'
+    robust = {k: v for k, v in ctrl.items() if k.startswith(PREFIX)}
+    assert set(robust) == set(ROBUST_NAMES), f'missing {set(ROBUST_NAMES) - set(robust)}'
+    make_robust_gains(robust)
+    assert plant == plant_1
+    changed = {k for k in set(ctrl) | set(ctrl_1) if ctrl.get(k) != ctrl_1.get(k)}
+    assert changed == {'law', 'K_e_hat', 'delta_Ke'} | set(ROBUST_NAMES), changed
+    assert ctrl['K_e_hat'][0] - ctrl['delta_Ke'][0] <= 500.0 and ctrl['K_e_hat'][0] + ctrl['delta_Ke'][0] >= 50000.0
+    build_robust(ctrl)
 
 
 @pytest.mark.parametrize('case', sorted(CASES))
@@ -72,7 +99,7 @@ def test_params_file_is_the_papers_case(case):
 def test_plant_section_keys_are_plant_parameters():
     from vsa_plant_sim.params import NODE_PARAMS, WORLD_PARAMS
     known = {p.name for p in WORLD_PARAMS + NODE_PARAMS} | {'joints', 'use_sim_time'}
-    for case in CASES:
+    for case in list(CASES) + list(LAW_FILES):
         plant, _ = sections(case)
         assert set(plant) <= known, f'case {case}: {set(plant) - known}'
 
@@ -80,6 +107,7 @@ def test_plant_section_keys_are_plant_parameters():
 @pytest.mark.ros
 def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_context):
     from rcl_interfaces.msg import ParameterType
+
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)
     try:
@@ -100,6 +128,7 @@ def test_every_gain_is_a_described_parameter_and_structure_is_read_only(ros_cont
 @pytest.mark.ros
 def test_live_change_is_validated_applied_and_keeps_the_adaptation_state(ros_context):
     from rclpy.parameter import Parameter
+
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)
     try:
@@ -129,6 +158,7 @@ def test_live_change_is_validated_applied_and_keeps_the_adaptation_state(ros_con
 def test_reset_adaptation_service_returns_beta_hat_0(ros_context, spin_until):
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
+
     from vsa_controller.controller import ControllerState
     from vsa_controller.node import VSAControllerNode
     node = VSAControllerNode(context=ros_context)

@@ -112,7 +112,7 @@ def test_smoothstep_derivatives_and_ramp_continuity():
     assert smoothstep(0.0) == (0.0, 0.0, 0.0) and smoothstep(1.0) == (1.0, 0.0, 0.0)
     f_nd = lambda t: (np.array([-10 + 5 * np.cos(np.pi * t)]), np.array([-5 * np.pi * np.sin(np.pi * t)]),
                       np.array([-5 * np.pi ** 2 * np.cos(np.pi * t)]))
-    ps = PhaseState(RAMP, np.nan, np.nan, 0.3, np.zeros(1), np.zeros(1), np.full(1, np.nan))
+    ps = phase_state(RAMP, 0.3, np.nan, f_start=-1.0)
     start = desired_force(ps, 0.3, f_nd(0.3), 1.0, 0.25)
     np.testing.assert_allclose([v[0] for v in start], [-1.0, 0.0, 0.0], atol=1e-12)
     end = desired_force(ps, 0.55, f_nd(0.55), 1.0, 0.25)
@@ -123,6 +123,11 @@ def test_smoothstep_derivatives_and_ramp_continuity():
     assert np.isclose(mid(0.4)[2][0], (mid(0.4 + e)[1][0] - mid(0.4 - e)[1][0]) / (2 * e), rtol=1e-5)
 
 
+def phase_state(phase, t_c, k_e_id, f_start=-1.0, f_0=0.0):
+    return PhaseState(phase, np.nan, np.nan, t_c, np.zeros(1), np.full(1, f_0), np.full(1, k_e_id),
+                      np.full(1, f_start), np.zeros((1, 6)))
+
+
 def settings(**kw):
     base = {'detect_force': 0.5, 'detect_time': 0.005, 'lost_time': 0.05, 'ramp_time': 0.25, 'id_force': 2.0,
             'contact_threshold': 0.2, 'k_lo': np.array([10.0]), 'k_hi': np.array([1e5])}
@@ -131,38 +136,64 @@ def settings(**kw):
 
 def test_phase_detects_ramps_identifies_tracks_and_falls_back_on_loss():
     cfg, k_e, r_fe = settings(), 12345.0, 0.0007
-    ps, t = PhaseState.initial(1), 0.0
+    ps, t, f_task = PhaseState.initial(1), 0.0, np.array([-5.0])
     force = lambda r: np.array([min(0.0, k_e * (r - r_fe))])
     for r in (0.002, 0.001):                       # free: stays in APPROACH
-        ps = advance(ps, t, force(r), np.array([r]), cfg)
+        ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
         t += T
         assert ps.phase == APPROACH
     r = r_fe - 0.6 / k_e                           # 0.6 N: above detect_force
-    ps = advance(ps, t, force(r), np.array([r]), cfg)
+    ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
     assert ps.phase == APPROACH                    # not yet for detect_time
-    t += T
-    ps = advance(ps, t, force(r), np.array([r]), cfg)
-    t += T
-    ps = advance(ps, t, force(r), np.array([r]), cfg)
+    for _ in range(2):
+        t += T
+        ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
     assert ps.phase == RAMP and np.isnan(ps.k_e_id[0])
+    assert ps.f_start[0] == -1.0                   # a light touch ramps from the touch force
     t_c = ps.t_c
-    r = r_fe - 5.0 / k_e                            # 4.4 N further: identified, r_fe cancels
-    ps = advance(ps, t + T, force(r), np.array([r]), cfg)
+    for j in range(6):                              # pressing in: a line through (r, f), r_fe unknown
+        r = r_fe - (1.0 + 0.5 * j) / k_e
+        ps = advance(ps, t_c + (j + 1) * T, force(r), np.array([r]), cfg, f_task)
+        assert np.isnan(ps.k_e_id[0]) == (j < 4)   # N >= 5 samples and |df| >= id_force
     assert np.isclose(ps.k_e_id[0], k_e, rtol=1e-9)
-    ps = advance(ps, t_c + 0.25, force(r), np.array([r]), cfg)
+    ps = advance(ps, t_c + 0.25, force(r), np.array([r]), cfg, f_task)
     assert ps.phase == TRACK
     k_held = ps.k_e_id[0]
-    ps = advance(ps, t_c + 0.3, force(r_fe - 9.0 / k_e) * 0 - 5.0, np.array([r_fe]), cfg)
+    ps = advance(ps, t_c + 0.3, np.array([-5.0]), np.array([r_fe]), cfg, f_task)
     assert ps.k_e_id[0] == k_held                   # no identification in TRACK
     for j in range(25):                             # contact lost for lost_time: back to APPROACH
-        ps = advance(ps, t_c + 0.4 + j * T, np.zeros(1), np.array([0.01]), cfg)
+        ps = advance(ps, t_c + 0.4 + j * T, np.zeros(1), np.array([0.01]), cfg, f_task)
     assert ps.phase == APPROACH and ps.k_e_id[0] == k_held
+
+
+def test_a_start_pressing_harder_than_the_task_ramps_from_the_task_force():
+    cfg, ps = settings(detect_time=0.0), PhaseState.initial(1)
+    ps = advance(ps, 0.0, np.array([-50.0]), np.array([-1e-3]), cfg, np.array([-5.0]))
+    assert ps.phase == RAMP and ps.f_start[0] == -5.0
+    ps = advance(PhaseState.initial(1), 0.0, np.array([-3.0]), np.array([-1e-3]), cfg, np.array([-5.0]))
+    assert ps.f_start[0] == -3.0                    # between touch and task: from where it is
+
+
+def test_noisy_identification_waits_for_a_sure_fit():
+    cfg, k_e, rng = settings(ramp_time=1.0), 5000.0, np.random.default_rng(4)
+    ps = phase_state(RAMP, 0.0, np.nan, f_0=-1.0)
+    ks = []
+    for j in range(200):
+        dr = -4e-6 * j
+        ps = advance(ps, j * T, np.array([-1.0 + k_e * dr + rng.normal(0, 0.5)]), np.array([dr]), cfg,
+                     np.array([-5.0]))
+        ks.append(ps.k_e_id[0])
+    ks = np.array(ks)
+    ok = ~np.isnan(ks)
+    assert ok.any() and not ok[:20].any()           # not from the first noisy samples
+    assert np.all(np.abs(ks[ok] / k_e - 1) <= 0.3)
 
 
 def test_identified_stiffness_is_clipped_to_the_prior():
     cfg = settings(k_hi=np.array([1000.0]))
-    ps = PhaseState(RAMP, np.nan, np.nan, 0.0, np.zeros(1), np.array([-1.0]), np.full(1, np.nan))
-    ps = advance(ps, T, np.array([-11.0]), np.array([-1e-4]), cfg)       # secant 1e5 > k_hi
+    ps = phase_state(RAMP, 0.0, np.nan, f_0=-1.0)
+    for j in range(1, 8):                           # slope 1e5 > k_hi
+        ps = advance(ps, j * T, np.array([-1.0 - 1e5 * 1e-5 * j]), np.array([-1e-5 * j]), cfg, np.array([-5.0]))
     assert ps.k_e_id[0] == 1000.0
 
 
@@ -197,8 +228,7 @@ def test_one_step_reports_its_margin_and_freezing_keeps_beta(law):
     assert d.loop_gain <= d.loop_gain_max * (1 + 1e-12) and d.phase == 'approach'
     assert np.all(d.Delta >= law.gains.Delta) and np.all(d.delta_lag >= 0)
     assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + cond.lag_periods(40.0, T)))
-    st = RobustState(np.array([1.8e-4]), res.state.qd_f, res.state.f_f, PhaseState(
-        TRACK, np.nan, np.nan, -1.0, np.zeros(1), np.zeros(1), np.array([5000.0])))
+    st = RobustState(np.array([1.8e-4]), res.state.qd_f, res.state.f_f, phase_state(TRACK, -1.0, 5000.0))
     big = Measurement(0.01, q0, np.array([0.05, -0.1]), np.array([-12.0]))
     moved = law.step(st, big)
     frozen = law.step(st, big, freeze_adaptation=True)
@@ -213,8 +243,7 @@ def test_dead_zone_stops_adaptation_on_small_force_errors(law):
     q0 = np.array([1.0, -2.0])
     st = law.initial_state()
     st = law.step(st, Measurement(0.0, q0, np.zeros(2), np.array([-5.0]))).state
-    st = RobustState(np.array([1.8e-4]), st.qd_f, np.array([-10.0]), PhaseState(
-        TRACK, np.nan, np.nan, -1.0, np.zeros(1), np.zeros(1), np.array([5000.0])))
+    st = RobustState(np.array([1.8e-4]), st.qd_f, np.array([-10.0]), phase_state(TRACK, -1.0, 5000.0))
     t = 0.7            # f_nd(0.7) = -10 + 5 cos(0.7 pi); a measured force 0.1 N off it
     f = -10 + 5 * np.cos(0.7 * np.pi) + 0.1
     st = RobustState(st.beta_hat, st.qd_f, np.array([f]), st.phase)

@@ -11,17 +11,31 @@ start reads -50 N). Phases (m normal directions, all arrays (m,)):
   used before contact.
 - contact is detected when every filtered |f_n| >= f_det for t_det; the touch point
   (r_f0, f_0) is stored and RAMP starts at t_c.
-- RAMP: f_d(t) = f_t + (f_nd(t) - f_t) h(sigma), sigma = (t - t_c)/t_ramp, from the light
-  touch force f_t = -touch_force to the task's f_nd(t), with the quintic smoothstep
+- RAMP: f_d(t) = f_s + (f_nd(t) - f_s) h(sigma), sigma = (t - t_c)/t_ramp, from
+  f_s = the force measured at detection clipped to [min(f_nd(t_c), f_t), f_t] (the light
+  touch force f_t = -touch_force when contact is made gently, the measured force when the
+  start is already pressing, but never beyond the task's own force: a start pressing
+  harder than f_nd is taken back to f_nd at once) to the task's f_nd(t), with the quintic smoothstep
   h = 10 sigma^3 - 15 sigma^4 + 6 sigma^5 (h, h', h'' vanish at both ends, so f_d, f_d',
-  f_d'' of (16), (21) are continuous). No start asks for more than f_t before the ramp.
+  f_d'' of (16), (21) are continuous).
 - TRACK (sigma >= 1): f_d = f_nd(t), the paper's task.
+- No start asks for more than max(|f_nd(t_c)|, touch_force): a start that overloads the
+  surface is taken back at once, one that touches lightly is loaded smoothly.
 - In RAMP or TRACK, |f_n| < contact_threshold for t_lost sends it back to APPROACH.
 
-Stiffness identification (secant). While ramping, once |f_n - f_0| >= f_id, each normal's
-stiffness is k_e,id = |f_n - f_0| / |r_f - r_f0| (f_n = k_e (r_f - r_fe) of (8) makes the
-unknown r_fe cancel; r_f comes from the known surface geometry and q). It is clipped to the
-prior interval [K_e_hat - delta_Ke, K_e_hat + delta_Ke] of (10) and held from TRACK on.
+Stiffness identification (least squares). While ramping, each normal's samples
+(r_f - r_f0, f_n - f_0) from the touch point on are fitted by a line through least squares,
+k_e,id = |S_rf| / S_rr with S_rf, S_rr the centred sums (f_n = k_e (r_f - r_fe) of (8), so
+the unknown r_fe drops out of the slope; r_f comes from the known surface geometry and q,
+which carry no noise worth the name, so force noise averages out instead of biasing it).
+It is used once the force has moved by |f_n - f_0| >= f_id from the touch point (enough
+excitation) and the fit is sure enough: with the residual variance
+sigma^2 = (S_ff - S_rf^2 / S_rr) / (N - 2), the slope's standard error sigma / sqrt(S_rr)
+must be at most rho_k / 3 of the slope (three standard errors inside the relative error
+bound rho_k = ``robust.k_e_rel_error`` that the law then assumes; filter lag and
+nonlinearity enlarge the residuals, so they delay the identification rather than spoil
+it); N >= 5. The estimate is clipped to the prior interval [K_e_hat - delta_Ke, K_e_hat + delta_Ke] of (10),
+and held from TRACK on.
 """
 from __future__ import annotations
 
@@ -38,7 +52,9 @@ class PhaseState:
     """phase (APPROACH/RAMP/TRACK); t_above, t_below [s]: when the current run of
     |f_n| above f_det (APPROACH) / below the contact threshold (RAMP, TRACK) began (nan:
     none); t_c [s] the ramp's start; r_f0 (m,) [m], f_0 (m,) [N] the touch point;
-    k_e_id (m,) [N/m] the identified stiffness (nan: not yet)."""
+    k_e_id (m,) [N/m] the identified stiffness (nan: not yet); f_start (m,) [N] where the
+    ramp starts; sums (m, 6) the least-squares sums [N, sum dr, sum df, sum dr^2, sum dr df,
+    sum df^2] of the identification (dr = r_f - r_f0, df = f_n - f_0)."""
 
     phase: int
     t_above: float
@@ -47,17 +63,33 @@ class PhaseState:
     r_f0: np.ndarray
     f_0: np.ndarray
     k_e_id: np.ndarray
+    f_start: np.ndarray | None = None
+    sums: np.ndarray | None = None
 
     @classmethod
     def initial(cls, m: int) -> PhaseState:
         nan_m = np.full(m, np.nan)
-        return cls(APPROACH, np.nan, np.nan, np.nan, nan_m, nan_m.copy(), nan_m.copy())
+        return cls(APPROACH, np.nan, np.nan, np.nan, nan_m, nan_m.copy(), nan_m.copy(), nan_m.copy(), np.zeros((m, 6)))
+
+
+def least_squares_slope(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """|slope| (m,) of the line fitted to the samples behind sums (m, 6), and its relative
+    standard error (m,) (nan where undefined): S_rr = sum dr^2 - (sum dr)^2 / N,
+    S_rf = sum dr df - sum dr sum df / N, S_ff = sum df^2 - (sum df)^2 / N."""
+    N, Sr, Sf, Srr, Srf, Sff = sums.T
+    with np.errstate(invalid='ignore', divide='ignore'):
+        S_rr, S_rf, S_ff = Srr - Sr * Sr / N, Srf - Sr * Sf / N, Sff - Sf * Sf / N
+        slope = np.where(S_rr > 0, np.abs(S_rf) / S_rr, np.nan)
+        var = np.maximum(S_ff - S_rf * S_rf / S_rr, 0.0) / (N - 2)
+        rel = np.where((N > 2) & (slope > 0), np.sqrt(var / S_rr) / slope, np.nan)
+    return slope, rel
 
 
 @dataclass(frozen=True)
 class PhaseSettings:
-    """f_det [N], t_det [s], t_lost [s], t_ramp [s], f_id [N], the contact threshold [N]
-    and the prior stiffness interval k_lo, k_hi (m,) [N/m]."""
+    """f_det [N], t_det [s], t_lost [s], t_ramp [s], f_id [N], the contact threshold [N],
+    the prior stiffness interval k_lo, k_hi (m,) [N/m], the touch force f_t [N] (> 0) and
+    the relative error bound rho_k of the identified stiffness."""
 
     detect_force: float
     detect_time: float
@@ -67,6 +99,8 @@ class PhaseSettings:
     contact_threshold: float
     k_lo: np.ndarray
     k_hi: np.ndarray
+    touch_force: float = 1.0
+    id_rel_error: float = 0.3
 
 
 def smoothstep(sigma: float) -> tuple[float, float, float]:
@@ -83,37 +117,43 @@ def desired_force(ps: PhaseState, t: float, f_nd: tuple[np.ndarray, np.ndarray, 
                   ramp_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(f_d, f_d', f_d'') (m,) [N], [N/s], [N/s^2] of the phase (module docstring)."""
     f, fd, fdd = f_nd
-    f_t = np.full_like(f, -touch_force)
     if ps.phase == APPROACH:
-        return f_t, np.zeros_like(f), np.zeros_like(f)
+        return np.full_like(f, -touch_force), np.zeros_like(f), np.zeros_like(f)
+    f_t = ps.f_start
     h, h1, h2 = smoothstep((t - ps.t_c) / ramp_time)
     w, w1, w2 = h, h1 / ramp_time, h2 / ramp_time ** 2
     gap = f - f_t
     return f_t + w * gap, w * fd + w1 * gap, w * fdd + 2.0 * w1 * fd + w2 * gap
 
 
-def advance(ps: PhaseState, t: float, f_n: np.ndarray, r_f: np.ndarray, cfg: PhaseSettings) -> PhaseState:
-    """The phase after seeing the filtered f_n (m,) [N] and r_f (m,) [m] at t [s]."""
+def advance(ps: PhaseState, t: float, f_n: np.ndarray, r_f: np.ndarray, cfg: PhaseSettings,
+            f_task: np.ndarray) -> PhaseState:
+    """The phase after seeing the filtered f_n (m,) [N] and r_f (m,) [m] at t [s]; f_task
+    (m,) [N] is the task's f_nd(t) (where a ramp started now may start from)."""
     mag = np.abs(f_n)
     if ps.phase == APPROACH:
         if np.all(mag >= cfg.detect_force):
             t_above = t if np.isnan(ps.t_above) else ps.t_above
             if t - t_above >= cfg.detect_time - 1e-12:
-                return PhaseState(RAMP, np.nan, np.nan, t, r_f.copy(), f_n.copy(), ps.k_e_id)
-            return PhaseState(APPROACH, t_above, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id)
-        return PhaseState(APPROACH, np.nan, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id)
+                f_s = np.clip(f_n, np.minimum(f_task, -cfg.touch_force), -cfg.touch_force)
+                return PhaseState(RAMP, np.nan, np.nan, t, r_f.copy(), f_n.copy(), ps.k_e_id, f_s,
+                                  np.zeros((r_f.size, 6)))
+            return PhaseState(APPROACH, t_above, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id, ps.f_start, ps.sums)
+        return PhaseState(APPROACH, np.nan, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id, ps.f_start, ps.sums)
     if np.any(mag < cfg.contact_threshold):
         t_below = t if np.isnan(ps.t_below) else ps.t_below
         if t - t_below >= cfg.lost_time - 1e-12:
-            return PhaseState(APPROACH, np.nan, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id)
+            return PhaseState(APPROACH, np.nan, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id, ps.f_start, ps.sums)
     else:
         t_below = np.nan
     phase = TRACK if t - ps.t_c >= cfg.ramp_time else ps.phase
-    k_e_id = ps.k_e_id
+    k_e_id, sums = ps.k_e_id, ps.sums
     if ps.phase == RAMP:
-        df, dr = np.abs(f_n - ps.f_0), np.abs(r_f - ps.r_f0)
-        ok = (df >= cfg.id_force) & (dr > 0.0)
+        dr, df = r_f - ps.r_f0, f_n - ps.f_0
+        sums = ps.sums + np.stack([np.ones_like(dr), dr, df, dr * dr, dr * df, df * df], axis=1)
+        slope, rel = least_squares_slope(sums)
+        ok = (np.abs(df) >= cfg.id_force) & (sums[:, 0] >= 5) & (rel <= cfg.id_rel_error / 3.0)
         if np.any(ok):
             k_e_id = k_e_id.copy()
-            k_e_id[ok] = np.clip(df[ok] / dr[ok], cfg.k_lo[ok], cfg.k_hi[ok])
-    return PhaseState(phase, np.nan, t_below, ps.t_c, ps.r_f0, ps.f_0, k_e_id)
+            k_e_id[ok] = np.clip(slope[ok], cfg.k_lo[ok], cfg.k_hi[ok])
+    return PhaseState(phase, np.nan, t_below, ps.t_c, ps.r_f0, ps.f_0, k_e_id, ps.f_start, sums)

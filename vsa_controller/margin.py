@@ -18,16 +18,20 @@ filter lag of l periods in the loop is counted as extra delay: (M2) at d + l (fo
 non-integer delay this interpolates the integer limits).
 
 Choosing Delta. With the in-layer loop gain g = T rho(H^-1 (K_s + W)) kept <= g_max =
-fraction a_max, Weyl's inequality on H^-1/2 (K_s + W) H^-1/2 gives
+fraction a_max, write W = c D_H V with D_H = diag(H_ii) (each coordinate's own inertia) and
+V = diag(v_i), v_i <= 1. Weyl's inequality on H^-1/2 (K_s + W) H^-1/2, with W <= c D_H,
+gives
 
-    rho(H^-1 (K_s + W)) <= rho(H^-1 K_s) + max_i W_ii rho(H^-1),
+    rho(H^-1 (K_s + W)) <= rho(H^-1 K_s) + c rho(H^-1 D_H),
 
-so every W_ii <= w_max = (g_max / T - rho(H^-1 K_s)) / rho(H^-1) guarantees g <= g_max;
-the smallest Delta doing so, never thinner than the configured one, is
+so c <= c_max = (g_max / T - rho(H^-1 K_s)) / rho(H^-1 D_H) guarantees g <= g_max
+(rho(H^-1 D_H) = 1 / lambda_min of the unit-diagonal D_H^-1/2 H D_H^-1/2, near 1 when H is
+nearly diagonal, so each coordinate gets a switching gain in proportion to its own
+inertia); the thinnest Delta doing so, never thinner than the configured one, is
 
-    Delta_i = max(Delta_0,i, (eps_i + delta_r,i) / w_max).                          (M3)
+    Delta_i = max(Delta_0,i, (eps_i + delta_r,i) / (c_max H_ii)).                   (M3)
 
-If K_s alone uses more than half the budget (w_max < g_max / (2 T rho(H^-1))), K_s is
+If K_s alone uses more than half the budget (rho(H^-1 K_s) > g_max / (2 T)), K_s is
 scaled down to half of it, so the switching part always keeps the other half.
 """
 from __future__ import annotations
@@ -64,13 +68,14 @@ def choose_layer(H: np.ndarray, K_s: np.ndarray, epsilon: np.ndarray, delta_r: n
 
     H (n, n) [kg], K_s (n, n) [N s/m], epsilon, delta_r (n,) [N], Delta_0 (n,) [m/s], T [s].
     """
-    rho_Hinv = 1.0 / float(np.min(np.linalg.eigvalsh(0.5 * (H + H.T))))
+    D_H = np.diag(H).copy()
+    rho_HD = loop_gain(H, np.diag(D_H), 1.0)
     budget = gain_max / T
     rho_K = loop_gain(H, K_s, 1.0)
     if budget - rho_K < 0.5 * budget:
         K_s = K_s * (0.5 * budget / rho_K)
         rho_K = 0.5 * budget
-    w_max = (budget - rho_K) / rho_Hinv
-    Delta = np.maximum(Delta_0, (epsilon + delta_r) / w_max)
+    c_max = (budget - rho_K) / rho_HD
+    Delta = np.maximum(Delta_0, (epsilon + delta_r) / (c_max * D_H))
     gain = loop_gain(H, K_s + np.diag((epsilon + delta_r) / Delta), T)
     return LayerChoice(Delta=Delta, K_s=K_s, gain=gain, gain_max=gain_max)

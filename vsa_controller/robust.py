@@ -83,12 +83,16 @@ from .task_space import ModelErrorBounds, task_space
 @dataclass(frozen=True)
 class RobustState:
     """beta_hat (k,) [m/N]; the filter states qd_f (n,) [rad/s] and f_f (m,) [N] (None
-    before the first sample); the contact phase (``contact_phase.PhaseState``)."""
+    before the first sample); the contact phase (``contact_phase.PhaseState``); e_I (m,) [N]
+    the integral force term omega_I int e_f dt and e_Ip (n-m,) [m] the integral motion term
+    omega_p int e_p dt of (R3) (None: zero)."""
 
     beta_hat: np.ndarray
     qd_f: np.ndarray | None
     f_f: np.ndarray | None
     phase: PhaseState
+    e_I: np.ndarray | None = None
+    e_Ip: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -134,7 +138,8 @@ class RobustVSA:
         self.bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound,
                                        gains.disturbance_bound, gains.mu_max)
         self.phase_cfg = PhaseSettings(r.detect_force, r.detect_time, r.lost_time, r.ramp_time, r.id_force,
-                                       gains.contact_threshold, self.k_lo, self.k_hi)
+                                       gains.contact_threshold, self.k_lo, self.k_hi, r.touch_force,
+                                       r.k_e_rel_error)
 
     # --- the Law interface ---------------------------------------------------------------
     def initial_state(self) -> RobustState:
@@ -182,7 +187,8 @@ class RobustVSA:
         ts = task_space(js, geo, qd_f, self.bounds)
         r_f, r_f_dot = ts.r[:m], ts.r_dot[:m]
         # 2. contact phase and identification
-        ph = advance(state.phase, t, f_f, r_f, self.phase_cfg)
+        f_nd = core.f_nd(t)
+        ph = advance(state.phase, t, f_f, r_f, self.phase_cfg, f_nd[0])
         identified = ~np.isnan(ph.k_e_id)
         k_id = np.where(identified, ph.k_e_id, 0.0)
         # 3. stiffness bounds: prior (10) until identified, then the identified interval
@@ -195,9 +201,10 @@ class RobustVSA:
         D_f, Gamma = scale * g.D_f, scale * g.Gamma
         # desired trajectories
         r_pd, r_pd_dot, r_pd_ddot = core.r_pd(t)
-        f_d, f_d_dot, f_d_ddot = desired_force(ph, t, core.f_nd(t), rb.touch_force, rb.ramp_time)
+        f_d, f_d_dot, f_d_ddot = desired_force(ph, t, f_nd, rb.touch_force, rb.ramp_time)
         e_p, e_p_dot = ts.r[m:] - r_pd, ts.r_dot[m:] - r_pd_dot
         e_f = f_f - f_d
+        e_I = np.zeros(m) if state.e_I is None or ph.phase == APPROACH else state.e_I
         # 4. adaptation: identified start, guaranteed box, dead zone, gating
         P = core.parameterization
         beta_hat, beta_lo, beta_hi = state.beta_hat.copy(), g.beta_min.copy(), g.beta_max.copy()
@@ -224,15 +231,33 @@ class RobustVSA:
             z = np.concatenate([np.full(m, -rb.approach_speed), r_pd_dot - g.D_p @ e_p])
             z_1_dot = np.concatenate([np.zeros(m), r_pd_ddot - g.D_p @ e_p_dot])
             dz2, dz = np.zeros(n), np.zeros(n)
+            e_I_next = np.zeros(m)
             dz1 = np.concatenate([np.zeros(m), np.abs(g.D_p) @ e_r[m:]])
         else:
-            z = law.design_functions(Y_1, Y_2, beta_hat, D_f, e_f, r_pd_dot, g.D_p, e_p)
+            # (R3): z_f = Y_1 beta_hat + Y_2 - D_f (e_f + e_I), e_I' = omega_I e_f (held at its limit)
+            omega_I = 0.0
+            if rb.integral_ratio > 0 and np.all(identified) and not contact_lost:
+                omega_I = rb.integral_ratio * float(np.min(np.abs(np.linalg.eigvals(D_f @ np.diag((1 - rho_k) * k_id)))))
+            e_I_rate = omega_I * e_f
+            e_I_next = np.clip(e_I + T * e_I_rate, -rb.integral_limit, rb.integral_limit)
+            e_I_rate = np.where(e_I_next == e_I + T * e_I_rate, e_I_rate, 0.0)
+            z = law.design_functions(Y_1, Y_2, beta_hat, D_f, e_f + e_I, r_pd_dot, g.D_p, e_p)
             z_1_dot = law.z1_dot(Y_1, rate, P.Y_1(f_d_ddot), beta_hat, P.Y_2(f_d_ddot), D_f, K_e_hat, r_f_dot,
                                  f_d_dot, r_pd_ddot, g.D_p, e_p_dot)
+            z_1_dot[:m] -= D_f @ e_I_rate
             dz2 = law.delta_z2(D_f, delta_Ke, np.abs(r_f_dot) + e_r[:m], n)
             dz = np.concatenate([np.abs(D_f) @ e_f_lag, np.zeros(n - m)])
-            dz1_f = np.abs(D_f @ K_e_hat) @ e_r[:m] + (np.abs(Y_1 @ Gamma @ Y_1.T) @ e_f_lag if adapting else 0.0)
+            dz1_f = (np.abs(D_f @ K_e_hat) @ e_r[:m] + omega_I * np.abs(D_f) @ e_f_lag
+                     + (np.abs(Y_1 @ Gamma @ Y_1.T) @ e_f_lag if adapting else 0.0))
             dz1 = np.concatenate([dz1_f, np.abs(g.D_p) @ e_r[m:]])
+        # (R3) on the motion side: z_p = r_pd' - D_p (e_p + e_Ip), e_Ip' = omega_p e_p
+        e_Ip = np.zeros(n - m) if state.e_Ip is None else state.e_Ip
+        omega_p = rb.integral_ratio * float(np.min(np.linalg.eigvalsh(g.D_p)))
+        e_Ip_rate = omega_p * e_p
+        e_Ip_next = np.clip(e_Ip + T * e_Ip_rate, -rb.integral_limit_p, rb.integral_limit_p)
+        e_Ip_rate = np.where(e_Ip_next == e_Ip + T * e_Ip_rate, e_Ip_rate, 0.0)
+        z[m:] -= g.D_p @ e_Ip
+        z_1_dot[m:] -= g.D_p @ e_Ip_rate
         s = ts.r_dot - z
         delta_lag = (np.abs(ts.H) @ dz1 + np.abs(ts.C_r) @ dz + (np.abs(ts.L_r) + ts.delta_Lr) @ e_f_lag
                      + np.abs(g.K_s) @ (e_r + dz))
@@ -254,7 +279,7 @@ class RobustVSA:
             contact_lost=contact_lost, sigma_min=ts.sigma_min, loop_gain=layer.gain, loop_gain_max=layer.gain_max,
             Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=f_d, k_e_id=ph.k_e_id, D_f=D_f,
             delta_lag=delta_lag, adapting=adapting)
-        return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph), diagnostics=diag)
+        return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next), diagnostics=diag)
 
     def reset_adaptation(self, state: RobustState) -> RobustState:
         """beta_hat back to beta_hat_0 (filters and phase kept; the phase sets it again on

@@ -57,19 +57,23 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
     RobustSpec('gain_fraction', 'fraction of the delayed-loop stability limit 2 sin(pi/(2(2d+1))) used',
                '-', 0.8, 0.0, 1.0, low_open=True, high_open=True),
     RobustSpec('qd_cutoff', "cut-off of the first-order low-pass on q'", 'Hz', 40.0, 0.0, float('inf'), low_open=True),
-    RobustSpec('f_cutoff', 'cut-off of the first-order low-pass on f_n', 'Hz', 20.0, 0.0, float('inf'), low_open=True),
+    RobustSpec('f_cutoff', 'cut-off of the first-order low-pass on f_n', 'Hz', 40.0, 0.0, float('inf'), low_open=True),
     RobustSpec('qdd_max', "bound on |q''| for the velocity filter's lag bound", 'rad/s^2', 5.0, 0.0),
     RobustSpec('dead_zone', 'dead zone on e_f of the adaptation (17)', 'N', 0.2, 0.0),
+    RobustSpec('integral_ratio', 'rate of the integral terms (R3) in units of their loop rates: omega_I = this '
+               'D_f k_e,id (1 - k_e_rel_error), omega_p = this lambda_min(D_p); 0 = off', '-', 0.5, 0.0, 1.0),
+    RobustSpec('integral_limit', 'limit on |omega_I int e_f dt| (R3) (anti-windup)', 'N', 5.0, 0.0),
+    RobustSpec('integral_limit_p', 'limit on |omega_p int e_p dt| (R3) (anti-windup)', 'm', 0.005, 0.0),
     RobustSpec('touch_force', 'light contact force |f_d| held in the approach and where the ramp starts',
                'N', 1.0, 0.0, low_open=True),
-    RobustSpec('approach_speed', 'normal speed toward the surface before contact', 'm/s', 0.005, 0.0, low_open=True),
+    RobustSpec('approach_speed', 'normal speed toward the surface before contact', 'm/s', 0.01, 0.0, low_open=True),
     RobustSpec('detect_force', 'contact detected when the filtered |f_n| exceeds this ...', 'N', 0.5, 0.0,
                low_open=True),
     RobustSpec('detect_time', '... for this long', 's', 0.005, 0.0),
     RobustSpec('ramp_time', 'time of the smooth ramp from touch_force to f_nd(t)', 's', 0.25, 0.0, low_open=True),
     RobustSpec('lost_time', '|f_n| below contact_threshold this long in contact: back to the approach', 's',
                0.05, 0.0, low_open=True),
-    RobustSpec('id_force', 'force change from the touch point needed to identify k_e (secant)', 'N', 2.0, 0.0,
+    RobustSpec('id_force', 'force change from the touch point needed to identify k_e (least squares)', 'N', 1.0, 0.0,
                low_open=True),
     RobustSpec('k_e_rel_error', 'relative error bound of the identified stiffness (delta_Ke = this k_e_id)',
                '-', 0.3, 0.0, 1.0, low_open=True, high_open=True),
@@ -89,6 +93,9 @@ class RobustGains:
     f_cutoff: float
     qdd_max: float
     dead_zone: float
+    integral_ratio: float
+    integral_limit: float
+    integral_limit_p: float
     touch_force: float
     approach_speed: float
     detect_force: float

@@ -51,6 +51,7 @@ SCENARIOS: dict[str, tuple[dict[str, Any], int]] = {
     'nominal': ({}, 0),
     'k_e 500': ({'surface.k_e': 500.0}, 0),
     'k_e 50000': ({'surface.k_e': 50000.0}, 0),
+    'k_e 50000, r_fe -2 mm (impact)': ({'surface.k_e': 50000.0, 'surface.r_fe': -0.0012}, 0),
     'mu 0.6': ({'surface.mu': 0.6}, 0),
     'r_fe +2 mm': ({'surface.r_fe': 0.0028}, 0),
     'r_fe -2 mm': ({'surface.r_fe': -0.0012}, 0),

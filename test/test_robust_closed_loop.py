@@ -1,0 +1,75 @@
+"""The robust VSA law in closed loop with the plant world (ROS-free, 2 s runs): contact
+kept on soft to stiff surfaces, with friction, offset surfaces, sensor noise and command
+delay; the in-layer margin held at every step; noise does not become chattering; the
+stiffness identified within its stated bound; the paper's law on the same scenarios for
+contrast."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vsa_controller.robust import build_robust
+from vsa_tools.fast_run import CONTROLLER, load_params
+from vsa_tools.robust_eval import (
+    PAPER_CASE1,
+    ROBUST_CASE1,
+    SCENARIOS,
+    paper_law,
+    run_law,
+)
+
+DURATION = 2.0
+RMS_E_F_LATE_MAX = 0.6      # [N] after contact establishment (t >= 0.5 s); measured <= 0.46
+TV_NOISE_RATIO_MAX = 5.0    # torque TV at 0.05 N force noise over its noiseless value (issue 9)
+PEAK_F_N_MAX = 30.0         # [N] 2 x max |f_nd|: no overload after the given initial state
+K_E_TRUE = {'k_e 500': 500.0, 'k_e 50000': 50000.0, 'k_e 50000, r_fe -2 mm (impact)': 50000.0}
+
+_runs: dict[tuple[str, str], dict] = {}
+
+
+def run(name: str, law: str = 'robust') -> dict:
+    if (name, law) not in _runs:
+        if law == 'robust':
+            ctrl = build_robust(load_params(ROBUST_CASE1)[CONTROLLER])
+        else:
+            ctrl = paper_law(load_params(PAPER_CASE1)[CONTROLLER])
+        over, delay = SCENARIOS[name]
+        _runs[(name, law)] = run_law(ctrl, ROBUST_CASE1, over, DURATION, delay)
+    return _runs[(name, law)]
+
+
+@pytest.mark.parametrize('name', list(SCENARIOS))
+def test_keeps_contact_within_its_margin_without_saturating(name):
+    res = run(name)
+    diags = res['trace']['diag']
+    assert res['contact_kept'], name
+    assert res['saturated_steps'] == 0
+    assert all(d.loop_gain <= d.loop_gain_max * (1 + 1e-9) for d in diags)
+    assert not any(d.fault for d in diags)
+    assert res['rms_e_f_late'] <= RMS_E_F_LATE_MAX, res['rms_e_f_late']
+    assert res['peak_f_n'] <= PEAK_F_N_MAX
+    assert diags[-1].phase == 'track'
+    # the estimate stays within a factor 2 of the truth (k_e 5000 unless the scenario says)
+    k_true = K_E_TRUE.get(name, 5000.0)
+    beta_end = diags[-1].K_f_hat[0, 0]
+    assert 0.5 <= beta_end * k_true <= 2.0, (name, beta_end * k_true)
+
+
+@pytest.mark.parametrize('name', ['nominal', 'k_e 500', 'k_e 50000', 'r_fe +2 mm'])
+def test_identified_stiffness_is_within_its_stated_bound(name):
+    k_id = run(name)['trace']['diag'][-1].k_e_id[0]
+    assert abs(k_id / K_E_TRUE.get(name, 5000.0) - 1.0) <= 0.3
+
+
+def test_force_noise_does_not_become_chattering():
+    quiet, noisy = run('nominal')['tv_tau'], run('force noise 0.05 N')['tv_tau']
+    assert np.all(np.array(noisy) <= TV_NOISE_RATIO_MAX * np.array(quiet)), (noisy, quiet)
+    # the paper's law on the same noise, for contrast (issue 9 measured 50-130x)
+    assert np.all(np.array(run('force noise 0.05 N', 'paper')['tv_tau']) > TV_NOISE_RATIO_MAX
+                  * np.array(run('nominal', 'paper')['tv_tau']))
+
+
+def test_delay_and_stiff_start_where_the_papers_law_fails():
+    for name in ('delay 2', 'k_e 50000'):
+        assert not run(name, 'paper')['contact_kept'] and run(name)['contact_kept']
+    assert run('delay 2')['rms_e_f'] < 0.1 * run('delay 2', 'paper')['rms_e_f']
