@@ -1,8 +1,9 @@
-# Yao, Chan and Wang 1994, Section 4, case 1: boundary layer sat(s/Delta), Delta = [0.01, 0.015] (Remark 2).
-# Both nodes' parameters (docs/method.md Section 4). The plant holds the truth (k_e, mu, r_fe
-# and the unmodelled friction and disturbance, inside the controller's bounds); the
-# controller knows only its estimates and bounds. Gain keys are GAIN_TABLE's (checked by
-# test/test_controller_params.py). Numbers are floats: the ROS parameters are typed.
+# Case 1 of Yao, Chan and Wang 1994, Section 4 (the plant exactly as config/paper_case1.yaml),
+# controlled by the robust VSA law beyond the paper (law: robust_vsa, vsa_controller/robust.py):
+# the paper's gains, a stiffness prior K_e_hat +- delta_Ke = 25000 +- 25000 N/m that covers
+# soft to stiff surfaces (k_e 500 .. 50000 N/m), and the robust.* settings of ROBUST_TABLE
+# (vsa_controller/robust_gains.py; checked by test/test_controller_params.py).
+# Numbers are floats: the ROS parameters are typed.
 vsa_plant_sim:
   ros__parameters:
     use_sim_time: false
@@ -108,10 +109,10 @@ vsa_controller:
       integral_limit: 5.0
       integral_limit_p: 0.005
       touch_force: 1.0
-      approach_speed: 0.01
+      approach_speed: 0.02
       detect_force: 0.5
       detect_time: 0.005
-      ramp_time: 0.25
+      ramp_time: 0.1
       lost_time: 0.05
       id_force: 1.0
       k_e_rel_error: 0.3

@@ -54,7 +54,7 @@ def test_layer_keeps_the_in_layer_gain_below_its_bound_and_is_never_thinner():
     rng = np.random.default_rng(1)
     for _ in range(200):
         H = random_spd(rng, 2, rng.uniform(0.3, 5.0))
-        K_s = np.diag(rng.uniform(1.0, 400.0, 2))
+        K_s = np.diag(rng.uniform(1.0, 400.0, 2)) if rng.uniform() < 0.5 else random_spd(rng, 2, rng.uniform(1, 200))
         eps, delta_r, Delta_0 = rng.uniform(0.1, 2.0, 2), rng.uniform(0.0, 60.0, 2), rng.uniform(1e-3, 0.05, 2)
         g_max = rng.uniform(0.2, 1.6)
         L = choose_layer(H, K_s, eps, delta_r, Delta_0, T, g_max)

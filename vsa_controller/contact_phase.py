@@ -35,7 +35,8 @@ must be at most rho_k / 3 of the slope (three standard errors inside the relativ
 bound rho_k = ``robust.k_e_rel_error`` that the law then assumes; filter lag and
 nonlinearity enlarge the residuals, so they delay the identification rather than spoil
 it); N >= 5. The estimate is clipped to the prior interval [K_e_hat - delta_Ke, K_e_hat + delta_Ke] of (10),
-and held from TRACK on.
+and held from TRACK on (a normal not yet identified when the ramp ends keeps learning in
+TRACK until it is).
 """
 from __future__ import annotations
 
@@ -148,11 +149,12 @@ def advance(ps: PhaseState, t: float, f_n: np.ndarray, r_f: np.ndarray, cfg: Pha
         t_below = np.nan
     phase = TRACK if t - ps.t_c >= cfg.ramp_time else ps.phase
     k_e_id, sums = ps.k_e_id, ps.sums
-    if ps.phase == RAMP:
+    learn = np.full(r_f.size, ps.phase == RAMP) | np.isnan(k_e_id)
+    if np.any(learn):
         dr, df = r_f - ps.r_f0, f_n - ps.f_0
-        sums = ps.sums + np.stack([np.ones_like(dr), dr, df, dr * dr, dr * df, df * df], axis=1)
+        sums = ps.sums + learn[:, None] * np.stack([np.ones_like(dr), dr, df, dr * dr, dr * df, df * df], axis=1)
         slope, rel = least_squares_slope(sums)
-        ok = (np.abs(df) >= cfg.id_force) & (sums[:, 0] >= 5) & (rel <= cfg.id_rel_error / 3.0)
+        ok = learn & (np.abs(df) >= cfg.id_force) & (sums[:, 0] >= 5) & (rel <= cfg.id_rel_error / 3.0)
         if np.any(ok):
             k_e_id = k_e_id.copy()
             k_e_id[ok] = np.clip(slope[ok], cfg.k_lo[ok], cfg.k_hi[ok])

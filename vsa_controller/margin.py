@@ -17,22 +17,22 @@ z^(d+1) - z^d + a has all roots inside the unit circle exactly for
 filter lag of l periods in the loop is counted as extra delay: (M2) at d + l (for a
 non-integer delay this interpolates the integer limits).
 
-Choosing Delta. With the in-layer loop gain g = T rho(H^-1 (K_s + W)) kept <= g_max =
-fraction a_max, write W = c D_H V with D_H = diag(H_ii) (each coordinate's own inertia) and
-V = diag(v_i), v_i <= 1. Weyl's inequality on H^-1/2 (K_s + W) H^-1/2, with W <= c D_H,
-gives
-
-    rho(H^-1 (K_s + W)) <= rho(H^-1 K_s) + c rho(H^-1 D_H),
-
-so c <= c_max = (g_max / T - rho(H^-1 K_s)) / rho(H^-1 D_H) guarantees g <= g_max
+Choosing Delta. Keep the in-layer loop gain g = T rho(H^-1 (K_s + W)) <= g_max =
+fraction a_max. With D_H = diag(H_ii) (each coordinate's own inertia) and
+c_max = g_max / (T rho(H^-1 D_H)), any A with 0 <= A <= c_max D_H (in the s.p.d. order)
+gives rho(H^-1 A) = lambda_max(H^-1/2 A H^-1/2) <= c_max rho(H^-1 D_H) = g_max / T.
 (rho(H^-1 D_H) = 1 / lambda_min of the unit-diagonal D_H^-1/2 H D_H^-1/2, near 1 when H is
-nearly diagonal, so each coordinate gets a switching gain in proportion to its own
-inertia); the thinnest Delta doing so, never thinner than the configured one, is
+nearly diagonal, so each coordinate gets a loop gain in proportion to its own inertia.)
+For a diagonal K_s the budget c_max H_ii is split per coordinate: K_s,i keeps its value up
+to half of it (K_s,i <= c_max H_ii / 2, scaled down otherwise) and the switching part gets
+the rest, W_ii <= w_i = c_max H_ii - K_s,i, so K_s + W <= c_max D_H and g <= g_max. The
+thinnest Delta doing so, never thinner than the configured one, is
 
-    Delta_i = max(Delta_0,i, (eps_i + delta_r,i) / (c_max H_ii)).                   (M3)
+    Delta_i = max(Delta_0,i, (eps_i + delta_r,i) / w_i).                             (M3)
 
-If K_s alone uses more than half the budget (rho(H^-1 K_s) > g_max / (2 T)), K_s is
-scaled down to half of it, so the switching part always keeps the other half.
+A non-diagonal K_s is scaled as a whole to at most half the budget (rho(H^-1 K_s) <=
+g_max / (2 T)), and Weyl's inequality rho(H^-1 (K_s + W)) <= rho(H^-1 K_s) +
+rho(H^-1 W) gives w_i = (g_max / T - rho(H^-1 K_s)) H_ii / rho(H^-1 D_H).
 """
 from __future__ import annotations
 
@@ -71,11 +71,15 @@ def choose_layer(H: np.ndarray, K_s: np.ndarray, epsilon: np.ndarray, delta_r: n
     D_H = np.diag(H).copy()
     rho_HD = loop_gain(H, np.diag(D_H), 1.0)
     budget = gain_max / T
-    rho_K = loop_gain(H, K_s, 1.0)
-    if budget - rho_K < 0.5 * budget:
-        K_s = K_s * (0.5 * budget / rho_K)
-        rho_K = 0.5 * budget
-    c_max = (budget - rho_K) / rho_HD
-    Delta = np.maximum(Delta_0, (epsilon + delta_r) / (c_max * D_H))
+    c_max = budget / rho_HD
+    if np.count_nonzero(K_s - np.diag(np.diag(K_s))) == 0:
+        k = np.minimum(np.diag(K_s), 0.5 * c_max * D_H)
+        K_s, w = np.diag(k), c_max * D_H - k
+    else:
+        rho_K = loop_gain(H, K_s, 1.0)
+        if rho_K > 0.5 * budget:
+            K_s, rho_K = K_s * (0.5 * budget / rho_K), 0.5 * budget
+        w = (budget - rho_K) * D_H / rho_HD
+    Delta = np.maximum(Delta_0, (epsilon + delta_r) / w)
     gain = loop_gain(H, K_s + np.diag((epsilon + delta_r) / Delta), T)
     return LayerChoice(Delta=Delta, K_s=K_s, gain=gain, gain_max=gain_max)

@@ -8,11 +8,11 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
 
 1. Conditioning (``conditioning``): q' and f_n pass first-order low-passes (F); s, z, (21)
    and (25) use the filtered values. Their lags are model errors, bounded by (L):
-   e_q' = (1-a_v)/a_v T q''_max per joint, e_f = (1-a_f)/a_f T k_up (|r_f'| + e_r'f), with
-   e_r' = |J_q| e_q' and k_up the stiffness upper bound below. They change r' by at most
-   e_r', z by dz = [|D_f| e_f; 0], s by ds = e_r' + dz, z_1' by dz1 =
-   [|D_f ^K_e| e_r'f + |Y_1 Gamma Y_1^T| e_f; |D_p| e_r'p] and f_n by e_f, so T_r of (23)
-   differs from the law on true signals by at most
+   e_q' = (1-a_v)/a_v T q''_max per joint and e_f = (1-a_f)/a_f T k_up (|r_f'| + e_r'f),
+   with e_r' = |J_q| e_q' and k_up the stiffness upper bound of 3. They change r' by at
+   most e_r', z by dz = [|D_f| e_f; 0], s by ds = e_r' + dz, z_1' by dz1 =
+   [|D_f ^K_e| e_r'f + omega_I |D_f| e_f + |Y_1 Gamma Y_1^T| e_f; |D_p| e_r'p] and f_n by
+   e_f, so T_r of (23) differs from the law on true signals by at most
 
        delta_lag = |^H| dz1 + |^C_r| dz + (|^L_r| + delta_Lr) e_f + |K_s| ds,       (R1)
 
@@ -21,31 +21,43 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    (The current |r_f'| stands for its recent supremum; noise is not bounded, it is what
    the filters, the layer and the dead zone absorb.)
 2. Contact phase (``contact_phase``): APPROACH with z_f = -v_a; RAMP from the touch force
-   to f_nd(t); TRACK. f_d replaces f_nd in e_f, (16), (17), (21).
+   (or the measured force, if the start already presses, at most the task's) to f_nd(t);
+   TRACK. f_d replaces f_nd in e_f, (16), (17), (21).
 3. Stiffness handling (the delta_Ke trap). delta_z2 = |D_f| delta_Ke |r_f'| (22) puts the
    stiffness uncertainty times the normal speed into delta_r, and the force loop
    r_f' = -D_f K_e (r_f - r_f*) on s = 0 is a discrete loop of gain T D_f k_e. So:
    (a) in APPROACH z_f' = 0 exactly and neither ^K_e nor delta_Ke enters (22), (25);
-   (b) until k_e is identified the prior (10), k_e in [K_e_hat - delta_Ke, K_e_hat +
-   delta_Ke], is used; once identified (secant, ``contact_phase``) ^K_e = k_e,id and
-   delta_Ke = rho_k k_e,id (``robust.k_e_rel_error``), so (22) shrinks by the ratio of
-   the bounds instead of carrying the prior's width through the whole task;
-   (c) D_f is scaled so that T rho(D_f) k_up <= g_f (R2), with k_up = K_e_hat + delta_Ke
-   (per normal: the upper end of the current interval) and g_f = gain_fraction
-   a_max(d + l_f + l_v + 1/g_max) of (M2): the force loop sees the command delay d, both
-   filter lags l_f, l_v and the inner loop's settling (about 1/g_max periods) as delay;
+   (b) until k_e is identified the prior (10), k_e in [k_lo, k_hi] = [K_e_hat - delta_Ke,
+   K_e_hat + delta_Ke], is used; once identified (least squares, ``contact_phase``) the
+   interval becomes the prior's intersected with k_e,id (1 -+ rho_k) (rho_k =
+   ``robust.k_e_rel_error``), [k_low, k_up], with ^K_e its centre and delta_Ke its half
+   width, so (22) shrinks by the ratio of the intervals instead of carrying the prior's
+   width through the whole task;
+   (c) D_f is scaled so that T rho(D_f diag(k_up)) <= g_f, with
+   g_f = gain_fraction a_max(d + l_f + l_v + 1/g_max) of (M2): the force loop sees the
+   command delay d, both filter lags l_f, l_v and the inner loop's settling (about 1/g_max
+   periods) as delay;                                                               (R2)
    (d) the boundary layer follows delta_r (M3), so a large delta_z2 (impact, a wide
    prior) widens Delta instead of raising the in-layer gain past the margin.
    Gamma is scaled with D_f: on s = 0 the adaptation converges at about
    Gamma |Y_1|^2 / D_f, which the scaling keeps.
-4. Adaptation that noise cannot walk: (17) on the dead-zoned error e_f - clip(e_f, -e_0,
-   e_0); only in TRACK, with contact, and not frozen by the caller (a stale wrench); beta_hat
-   is set to 1 / k_e,id when k_e is identified and projected onto the interval the
-   identification guarantees, [1/(k_e,id (1 + rho_k)), 1/(k_e,id (1 - rho_k))], intersected
-   with [beta_min, beta_max].
-5. Boundary layer from the margin (``margin``): Delta = (M3) for g_max = gain_fraction
+4. Integral design terms (R3). The layer leaves s at about (disturbance)/(K_s + W), which
+   the force loop turns into e_f ~ s / D_f: large where D_f must be small (stiff
+   surfaces, delay). So z_f = Y_1 beta_hat + Y_2 - D_f (e_f + e_I) with e_I' = omega_I e_f,
+   omega_I = integral_ratio lambda_min(D_f diag(k_low)) (a fraction of the slowest force
+   loop rate, from k_e,id on; held at |e_I| <= integral_limit), and likewise
+   z_p = r_pd' - D_p (e_p + e_Ip), e_Ip' = omega_p e_p, omega_p = integral_ratio
+   lambda_min(D_p). Their rates are known, so z_1' of (21) carries -D_f omega_I e_f and
+   -D_p omega_p e_p exactly (only the filter lag of e_f enters dz1).
+5. Adaptation that noise cannot walk: (17) on the dead-zoned error e_f - clip(e_f, -e_0,
+   e_0); only in TRACK, with contact, and not frozen by the caller (a stale wrench);
+   beta_hat is set to 1 / k_e,id while the ramp refines k_e,id (and when it is first
+   identified) and projected onto the interval the identification guarantees,
+   [1/k_up, 1/k_low], intersected with [beta_min, beta_max].
+6. Boundary layer from the margin (``margin``): Delta = (M3) for g_max = gain_fraction
    a_max(d + l_v) of (M2); the gain it gives and Delta are reported.
-6. T_r of (23) with sat(s/Delta) (always a layer), tau = J_q^T T_r within the limits.
+7. T_r of (23) with sat(s/Delta) (always a layer, whatever ``switching`` says),
+   tau = J_q^T T_r within the limits.
 
 Supported: K_f_parameterization 'diagonal' (k = m; the identification is per normal).
 K_e_hat_mode is not used (^K_e comes from the prior, then from the identification).
@@ -191,12 +203,12 @@ class RobustVSA:
         ph = advance(state.phase, t, f_f, r_f, self.phase_cfg, f_nd[0])
         identified = ~np.isnan(ph.k_e_id)
         k_id = np.where(identified, ph.k_e_id, 0.0)
-        # 3. stiffness bounds: prior (10) until identified, then the identified interval
+        # 3. stiffness interval per normal: the prior (10), intersected with k_e,id (1 +- rho_k)
         rho_k = rb.k_e_rel_error
-        K_e_hat = np.where(np.diag(identified), np.diag(k_id), g.K_e_hat)
-        delta_Ke = np.where(identified[:, None] | identified[None, :],
-                            np.diag(rho_k * k_id), g.delta_Ke)
-        k_up = np.where(identified, (1.0 + rho_k) * k_id, self.k_hi)
+        k_low = np.where(identified, np.maximum(self.k_lo, (1.0 - rho_k) * k_id), self.k_lo)
+        k_up = np.where(identified, np.minimum(self.k_hi, (1.0 + rho_k) * k_id), self.k_hi)
+        K_e_hat = np.where(np.diag(identified), np.diag(0.5 * (k_low + k_up)), g.K_e_hat)
+        delta_Ke = np.where(identified[:, None] | identified[None, :], np.diag(0.5 * (k_up - k_low)), g.delta_Ke)
         scale = min(1.0, self.force_gain_max / (T * float(np.max(np.abs(np.linalg.eigvals(g.D_f @ np.diag(k_up)))))))
         D_f, Gamma = scale * g.D_f, scale * g.Gamma
         # desired trajectories
@@ -209,12 +221,11 @@ class RobustVSA:
         P = core.parameterization
         beta_hat, beta_lo, beta_hi = state.beta_hat.copy(), g.beta_min.copy(), g.beta_max.copy()
         if np.any(identified):
-            lo = 1.0 / ((1.0 + rho_k) * k_id[identified])
-            hi = 1.0 / ((1.0 - rho_k) * k_id[identified])
+            lo, hi = 1.0 / k_up[identified], 1.0 / k_low[identified]
             beta_lo[identified] = np.clip(lo, g.beta_min[identified], g.beta_max[identified])
             beta_hi[identified] = np.clip(hi, g.beta_min[identified], g.beta_max[identified])
-            if ph.phase == RAMP:
-                beta_hat[identified] = np.clip(1.0 / k_id[identified], beta_lo[identified], beta_hi[identified])
+            reset = identified & ((ph.phase == RAMP) | np.isnan(state.phase.k_e_id))
+            beta_hat[reset] = np.clip(1.0 / k_id[reset], beta_lo[reset], beta_hi[reset])
         beta_hat = np.clip(beta_hat, beta_lo, beta_hi) if g.adaptation == 'adaptive' else g.beta_hat_0.copy()
         contact_lost = bool(ph.phase != APPROACH and np.any((f_d < 0) & (np.abs(f_f) < g.contact_threshold)))
         adapting = g.adaptation == 'adaptive' and ph.phase == TRACK and not freeze and not contact_lost
@@ -237,7 +248,7 @@ class RobustVSA:
             # (R3): z_f = Y_1 beta_hat + Y_2 - D_f (e_f + e_I), e_I' = omega_I e_f (held at its limit)
             omega_I = 0.0
             if rb.integral_ratio > 0 and np.all(identified) and not contact_lost:
-                omega_I = rb.integral_ratio * float(np.min(np.abs(np.linalg.eigvals(D_f @ np.diag((1 - rho_k) * k_id)))))
+                omega_I = rb.integral_ratio * float(np.min(np.abs(np.linalg.eigvals(D_f @ np.diag(k_low)))))
             e_I_rate = omega_I * e_f
             e_I_next = np.clip(e_I + T * e_I_rate, -rb.integral_limit, rb.integral_limit)
             e_I_rate = np.where(e_I_next == e_I + T * e_I_rate, e_I_rate, 0.0)

@@ -66,11 +66,11 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
     RobustSpec('integral_limit_p', 'limit on |omega_p int e_p dt| (R3) (anti-windup)', 'm', 0.005, 0.0),
     RobustSpec('touch_force', 'light contact force |f_d| held in the approach and where the ramp starts',
                'N', 1.0, 0.0, low_open=True),
-    RobustSpec('approach_speed', 'normal speed toward the surface before contact', 'm/s', 0.01, 0.0, low_open=True),
+    RobustSpec('approach_speed', 'normal speed toward the surface before contact', 'm/s', 0.02, 0.0, low_open=True),
     RobustSpec('detect_force', 'contact detected when the filtered |f_n| exceeds this ...', 'N', 0.5, 0.0,
                low_open=True),
     RobustSpec('detect_time', '... for this long', 's', 0.005, 0.0),
-    RobustSpec('ramp_time', 'time of the smooth ramp from touch_force to f_nd(t)', 's', 0.25, 0.0, low_open=True),
+    RobustSpec('ramp_time', 'time of the smooth ramp from touch_force to f_nd(t)', 's', 0.1, 0.0, low_open=True),
     RobustSpec('lost_time', '|f_n| below contact_threshold this long in contact: back to the approach', 's',
                0.05, 0.0, low_open=True),
     RobustSpec('id_force', 'force change from the touch point needed to identify k_e (least squares)', 'N', 1.0, 0.0,
@@ -110,6 +110,14 @@ class RobustGains:
 def robust_defaults() -> dict[str, float]:
     """``{'robust.<name>': default}`` for every row."""
     return {PREFIX + s.name: s.default for s in ROBUST_TABLE}
+
+
+def spec_markdown() -> str:
+    """ROBUST_TABLE as a Markdown table (parameter, meaning, unit, valid range, default)."""
+    lines = ['| parameter | meaning | unit | valid | default |', '|---|---|---|---|---|']
+    lines += [f'| `{PREFIX}{s.name}` | {s.meaning} | {s.unit} | {s.valid_range()} | `{s.default:g}` |'
+              for s in ROBUST_TABLE]
+    return '\n'.join(lines)
 
 
 def make_robust_gains(values: Mapping[str, Any]) -> RobustGains:

@@ -14,8 +14,9 @@ reduces the run to the figures the robust law is judged by:
 - tv_tau [N m/s]: total variation rate of each joint torque (report.total_variation_rate);
 - saturated_steps, max |e_p| [m] (true r_p minus r_pd).
 
-``python -m vsa_tools.robust_eval`` prints the comparison table of the robust law and the
-paper's law over ``SCENARIOS`` (2 s each).
+``python -m vsa_tools.robust_eval [--out docs/robust_results.md]`` prints (and writes) the
+comparison table of the robust law (as shipped, designed for d = 2 periods of delay, and
+designed for d = 0) and the paper's law over ``SCENARIOS`` (2 s each).
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ import argparse
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -148,7 +150,9 @@ def run_law(law: Any, params_file: Any, plant_overrides: Mapping[str, Any] | Non
 def compare(duration: float = 2.0, scenarios: Mapping[str, tuple[dict[str, Any], int]] | None = None,
             robust_file: Any = ROBUST_CASE1, paper_file: Any = PAPER_CASE1) -> list[dict[str, Any]]:
     """Both laws on every scenario; one row per (scenario, law) without the traces."""
-    laws = {'robust_vsa': build_robust(load_params(robust_file)[CONTROLLER]),
+    robust = load_params(robust_file)[CONTROLLER]
+    laws = {'robust_vsa': build_robust(robust),
+            'robust_vsa, design_delay 0': build_robust({**robust, 'robust.design_delay': 0.0}),
             'vsa (paper)': paper_law(load_params(paper_file)[CONTROLLER])}
     rows = []
     for name, (over, delay) in (scenarios or SCENARIOS).items():
@@ -162,15 +166,21 @@ def compare(duration: float = 2.0, scenarios: Mapping[str, tuple[dict[str, Any],
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='robust_eval', description=__doc__.split('\n\n')[0])
     ap.add_argument('--duration', type=float, default=2.0, help='simulated time per run [s] (default 2)')
+    ap.add_argument('--out', type=Path, help='also write the table here (Markdown)')
     args = ap.parse_args(argv)
-    print('| scenario | law | rms e_f [N] | rms e_f, t >= 0.5 s [N] | contact kept | peak abs f_n [N] | '
-          'TV tau [N m/s] | saturated steps | max abs e_p [mm] |')
-    print('|---|---|---|---|---|---|---|---|---|')
+    lines = ['| scenario | law | rms e_f [N] | rms e_f, t >= 0.5 s [N] | contact kept | peak abs f_n [N] | '
+             'TV tau [N m/s] | saturated steps | max abs e_p [mm] |', '|---|---|---|---|---|---|---|---|---|']
+    print('\n'.join(lines), flush=True)
     for r in compare(args.duration):
         tv = ', '.join(f'{v:.3g}' for v in r['tv_tau'])
-        print(f"| {r['scenario']} | {r['law']} | {r['rms_e_f']:.3f} | {r['rms_e_f_late']:.3f} | "
-              f"{'yes' if r['contact_kept'] else 'NO'} | {r['peak_f_n']:.1f} | {tv} | {r['saturated_steps']} | "
-              f"{1e3 * r['max_e_p']:.2f} |", flush=True)
+        lines.append(f"| {r['scenario']} | {r['law']} | {r['rms_e_f']:.3f} | {r['rms_e_f_late']:.3f} | "
+                     f"{'yes' if r['contact_kept'] else 'NO'} | {r['peak_f_n']:.1f} | {tv} | {r['saturated_steps']} | "
+                     f"{1e3 * r['max_e_p']:.2f} |")
+        print(lines[-1], flush=True)
+    if args.out:
+        args.out.write_text(f'Written by `python -m vsa_tools.robust_eval --duration {args.duration:g} --out {args.out}`; '
+                            f'{args.duration:g} s per run, plant of config/robust_case1.yaml (case 1) with the '
+                            'scenario\'s overrides.\n\n' + '\n'.join(lines) + '\n')
     return 0
 
 
