@@ -168,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=2.0, help='simulated time per run [s] (default 2)')
     ap.add_argument('--out', type=Path, help='also write the table here (Markdown)')
     args = ap.parse_args(argv)
-    lines = ['| scenario | law | rms e_f [N] | rms e_f, t >= 0.5 s [N] | contact kept | peak abs f_n [N] | '
-             'TV tau [N m/s] | saturated steps | max abs e_p [mm] |', '|---|---|---|---|---|---|---|---|---|']
+    header = ('| scenario | law | rms e_f [N] | rms e_f, t >= 0.5 s [N] | contact kept | peak abs f_n [N] | '
+              'TV tau [N m/s] | saturated steps | max abs e_p [mm] |')
+    lines = [header, '|---|---|---|---|---|---|---|---|---|']
     print('\n'.join(lines), flush=True)
     for r in compare(args.duration):
         tv = ', '.join(f'{v:.3g}' for v in r['tv_tau'])
