@@ -260,3 +260,28 @@ def test_build_robust_refuses_bad_input():
         build_robust({**p, 'robust.Delta': [0.1, 0.1]})
     with pytest.raises(ValueError, match='^K_s:'):
         build_robust({**p, 'K_s': [-1.0, 1.0]})
+
+
+def continuous_part(d) -> np.ndarray:
+    """T_r of (23) without its feedback on s: T_r + (delta_r + eps) sat(s/Delta) + K_s s."""
+    return d.T_r + (d.delta_r + 1.0) * np.clip(d.s / d.Delta, -1, 1) + d.K_s @ d.s
+
+
+@pytest.mark.parametrize('accel', [[4.0, -3.0], [-5.0, 5.0], [0.5, 2.0]])
+def test_lag_bound_covers_what_the_filtered_velocity_changes(law, accel):
+    """(R1): the same state seen through the lagging filter and through a filter already at
+    the true q' differs, in T_r's continuous part plus K_s s, by no more than delta_lag."""
+    assert np.all(law.gains.epsilon == 1.0)
+    q, a = np.array([1.0, -2.0]), np.array(accel)          # |q''| <= robust.qdd_max = 5 rad/s^2
+    st = RobustState(np.array([1.8e-4]), None, None, phase_state(TRACK, -1.0, 5000.0))
+    K = 120
+    for k in range(K):                                    # constant acceleration from rest
+        st = law.step(st, Measurement(k * T, q, a * k * T, np.array([-8.0])), freeze_adaptation=True).state
+    meas = Measurement(K * T, q, a * K * T, np.array([-8.0]))
+    lagging = law.step(st, meas, freeze_adaptation=True).diagnostics
+    exact = law.step(RobustState(st.beta_hat, meas.qd.copy(), st.f_f, st.phase, st.e_I, st.e_Ip), meas,
+                     freeze_adaptation=True).diagnostics
+    lag = np.abs(a * K * T - law.step(st, meas).state.qd_f)
+    assert np.all(lag <= law.e_qd * (1 + 1e-9)) and np.all(lag > 0.5 * law.e_qd * np.abs(a) / 5.0)   # a real lag
+    diff = np.abs(continuous_part(lagging) - continuous_part(exact)) + np.abs(lagging.K_s) @ np.abs(lagging.s - exact.s)
+    assert np.all(diff <= lagging.delta_lag), (diff, lagging.delta_lag)

@@ -14,7 +14,10 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    [|D_f ^K_e| e_r'f + omega_I |D_f| e_f + |Y_1 Gamma Y_1^T| e_f; |D_p| e_r'p] and f_n by
    e_f, so T_r of (23) differs from the law on true signals by at most
 
-       delta_lag = |^H| dz1 + |^C_r| dz + (|^L_r| + delta_Lr) e_f + |K_s| ds,       (R1)
+       delta_lag = |^H| dz1 + |^C_r| dz + (|^L_r| + delta_Lr) e_f + |K_s| ds
+                   + sum_j |A_j| e_q' (|z| + |v_t|) + |J_q^-T| b_v e_q',             (R1)
+
+   (A_j the change of ^C_r per unit of q'_j, see ``_velocity_terms_lag``)
 
    which is added to delta_r of (25): the sliding condition of Theorem 1 then holds for
    the true s outside the layer, as (25) makes it hold for the other model errors.
@@ -112,7 +115,7 @@ class RobustDiagnostics(Diagnostics):
     """The core's Diagnostics plus: loop_gain (in-layer T rho(H^-1 (K_s + W))) and
     loop_gain_max (its bound g_max), Delta (n,) [m/s] used, phase name, f_d (m,) [N] the
     phase's desired force, k_e_id (m,) [N/m] (nan until identified), D_f (m, m) used,
-    delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step)."""
+    delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step), K_s (n, n) used (M3)."""
 
     loop_gain: float = float('nan')
     loop_gain_max: float = float('nan')
@@ -123,6 +126,7 @@ class RobustDiagnostics(Diagnostics):
     D_f: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     delta_lag: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adapting: bool = False
+    K_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 class RobustVSA:
@@ -271,7 +275,7 @@ class RobustVSA:
         z_1_dot[m:] -= g.D_p @ e_Ip_rate
         s = ts.r_dot - z
         delta_lag = (np.abs(ts.H) @ dz1 + np.abs(ts.C_r) @ dz + (np.abs(ts.L_r) + ts.delta_Lr) @ e_f_lag
-                     + np.abs(g.K_s) @ (e_r + dz))
+                     + np.abs(g.K_s) @ (e_r + dz) + self._velocity_terms_lag(q, ts, geo, z))
         delta_r = law.robust_bound(ts.delta_H, ts.H, z_1_dot, dz2, ts.delta_C, z, ts.delta_G, ts.delta_Ft,
                                    ts.delta_Ftilde, ts.delta_Lr, f_f) + delta_lag
         # 5. the layer from the margin (M3)
@@ -289,8 +293,24 @@ class RobustVSA:
             tau_raw=tau_raw, K_f_hat=P.K_f(beta_hat), saturated=bool(np.any(np.abs(tau_raw) > self.effort_limits)),
             contact_lost=contact_lost, sigma_min=ts.sigma_min, loop_gain=layer.gain, loop_gain_max=layer.gain_max,
             Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=f_d, k_e_id=ph.k_e_id, D_f=D_f,
-            delta_lag=delta_lag, adapting=adapting)
+            delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s)
         return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next), diagnostics=diag)
+
+    def _velocity_terms_lag(self, q: np.ndarray, ts, geo, z: np.ndarray) -> np.ndarray:
+        """The part of (R1) from the model terms evaluated at the filtered q': C_r z and
+        F_t = -H v_t' - C_r v_t of (7) change with q' only through C(q, q') and J'(q, q'),
+        both linear in q', so with A_j = J_q^-T C(q, e_j) J_q^-1 - ^H J_r J'(q, e_j) J_q^-1
+        (the change of C_r per unit of q'_j) the change is at most
+        sum_j |A_j| e_q' (|z| + |v_t|); the viscous friction bound b_v |q'| of delta_F~
+        (10) adds |J_q^-T| b_v e_q'. (n,) [N]."""
+        n, model, e = self.dims.n, self.core.model, self.e_qd
+        Ji, A = ts.J_q_inv, np.zeros((n, n))
+        for j in range(n):
+            e_j = np.zeros(n)
+            e_j[j] = 1.0
+            C_j, Jd_j = model.dynamics(q, e_j)[1], model.kinematics(q, e_j)[2]
+            A += np.abs(Ji.T @ C_j @ Ji - ts.H @ geo.J_r @ Jd_j @ Ji)
+        return e * (A @ (np.abs(z) + np.abs(geo.v_t)) + np.abs(Ji.T) @ self.gains.joint_viscous_bound)
 
     def reset_adaptation(self, state: RobustState) -> RobustState:
         """beta_hat back to beta_hat_0 (filters and phase kept; the phase sets it again on
