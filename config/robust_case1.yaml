@@ -105,6 +105,7 @@ vsa_controller:
       f_cutoff: 40.0
       qdd_max: 5.0
       dead_zone: 0.2
+      adaptation_ratio: 0.1
       integral_ratio: 0.5
       integral_limit: 5.0
       integral_limit_p: 0.005

@@ -42,8 +42,12 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    periods) as delay;                                                               (R2)
    (d) the boundary layer follows delta_r (M3), so a large delta_z2 (impact, a wide
    prior) widens Delta instead of raising the in-layer gain past the margin.
-   Gamma is scaled with D_f: on s = 0 the adaptation converges at about
-   Gamma |Y_1|^2 / D_f, which the scaling keeps.
+   Gamma: on s = 0, k_f e_f' = -D_f e_f - (beta_hat - k_f) f_d', so e_f follows
+   -(beta_hat - k_f) f_d' / D_f and (17) makes beta_hat converge at about
+   lambda_a = Gamma |Y_1|^2 / D_f. That is only an adaptation (and not a second,
+   oscillating loop) while lambda_a is well below the force loop rate lambda_f =
+   lambda_min(D_f diag(k_low)); so Gamma is scaled with D_f (which keeps lambda_a) and at
+   most to lambda_a = adaptation_ratio lambda_f, with |Y_1| <= max |f_nd'|.       (R4)
 4. Integral design terms (R3). The layer leaves s at about (disturbance)/(K_s + W), which
    the force loop turns into e_f ~ s / D_f: large where D_f must be small (stiff
    surfaces, delay). So z_f = Y_1 beta_hat + Y_2 - D_f (e_f + e_I) with e_I' = omega_I e_f,
@@ -147,6 +151,7 @@ class RobustVSA:
         self.gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_v)
         self.force_gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_f + l_v + 1.0 / self.gain_max)
         self.e_qd = float(lag_bound(r.qd_cutoff, T, r.qdd_max))
+        self.f_nd_rate_max = float(np.linalg.norm(core.f_nd.amplitude * core.f_nd.omega))
         self.f_lag_time = l_f * T
         k_prior = np.diag(gains.K_e_hat)
         self.k_hi = k_prior + gains.delta_Ke.sum(axis=1)
@@ -214,7 +219,13 @@ class RobustVSA:
         K_e_hat = np.where(np.diag(identified), np.diag(0.5 * (k_low + k_up)), g.K_e_hat)
         delta_Ke = np.where(identified[:, None] | identified[None, :], np.diag(0.5 * (k_up - k_low)), g.delta_Ke)
         scale = min(1.0, self.force_gain_max / (T * float(np.max(np.abs(np.linalg.eigvals(g.D_f @ np.diag(k_up)))))))
-        D_f, Gamma = scale * g.D_f, scale * g.Gamma
+        D_f = scale * g.D_f
+        # Gamma: the adaptation's rate Gamma |Y_1|^2 / D_f (on s = 0) at most adaptation_ratio of
+        # the slowest force loop rate lambda_min(D_f diag(k_low)), |Y_1| <= max |f_nd'| (R4)
+        lam_f = float(np.min(np.abs(np.linalg.eigvals(D_f @ np.diag(k_low)))))
+        lam_a = float(np.max(np.abs(np.linalg.eigvals(g.Gamma)))) * self.f_nd_rate_max ** 2 / float(
+            np.min(np.abs(np.linalg.eigvals(D_f))))
+        Gamma = g.Gamma * min(scale, rb.adaptation_ratio * lam_f / lam_a) if lam_a > 0 else g.Gamma
         # desired trajectories
         r_pd, r_pd_dot, r_pd_ddot = core.r_pd(t)
         f_d, f_d_dot, f_d_ddot = desired_force(ph, t, f_nd, rb.touch_force, rb.ramp_time)

@@ -60,6 +60,8 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
     RobustSpec('f_cutoff', 'cut-off of the first-order low-pass on f_n', 'Hz', 40.0, 0.0, float('inf'), low_open=True),
     RobustSpec('qdd_max', "bound on |q''| for the velocity filter's lag bound", 'rad/s^2', 5.0, 0.0),
     RobustSpec('dead_zone', 'dead zone on e_f of the adaptation (17)', 'N', 0.2, 0.0),
+    RobustSpec('adaptation_ratio', "largest adaptation rate Gamma |Y_1|^2 / D_f of (17), in units of the force "
+               'loop rate D_f k_e (R4)', '-', 0.1, 0.0, 1.0, low_open=True),
     RobustSpec('integral_ratio', 'rate of the integral terms (R3) in units of their loop rates: omega_I = this '
                'D_f k_e,id (1 - k_e_rel_error), omega_p = this lambda_min(D_p); 0 = off', '-', 0.5, 0.0, 1.0),
     RobustSpec('integral_limit', 'limit on |omega_I int e_f dt| (R3) (anti-windup)', 'N', 5.0, 0.0),
@@ -93,6 +95,7 @@ class RobustGains:
     f_cutoff: float
     qdd_max: float
     dead_zone: float
+    adaptation_ratio: float
     integral_ratio: float
     integral_limit: float
     integral_limit_p: float
