@@ -26,6 +26,7 @@ from vsa_controller.robust_gains import (
     RobustGains,
     make_robust_gains,
     robust_defaults,
+    spec_markdown,
 )
 from vsa_tools.fast_run import load_params
 
@@ -211,6 +212,9 @@ def test_robust_settings_table():
     for key in ('robust.nope', 'gain_fraction'):
         with pytest.raises(ValueError, match=f'^{key}:'):
             make_robust_gains({key: 0.5})
+    rows = spec_markdown().splitlines()[2:]
+    assert [r.split('|')[1].strip(' `') for r in rows] == list(ROBUST_NAMES)
+    assert all(r.count('|') == 6 for r in rows)           # no stray '|' inside a cell
 
 
 @pytest.fixture(scope='module')
