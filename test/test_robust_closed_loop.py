@@ -1,8 +1,8 @@
 """The robust VSA law in closed loop with the plant world (ROS-free, 2 s runs): contact
 kept on soft to stiff surfaces, with friction, offset surfaces, sensor noise and command
 delay; the in-layer margin held at every step; noise does not become chattering; the
-stiffness identified within its stated bound; the paper's law on the same scenarios for
-contrast."""
+stiffness identified within its stated bound; a few scenarios with every factor of the
+issue's Monte Carlo drawn at once; the paper's law on the same scenarios for contrast."""
 from __future__ import annotations
 
 import numpy as np
@@ -73,3 +73,22 @@ def test_delay_and_stiff_start_where_the_papers_law_fails():
     for name in ('delay 2', 'k_e 50000'):
         assert not run(name, 'paper')['contact_kept'] and run(name)['contact_kept']
     assert run('delay 2')['rms_e_f'] < 0.1 * run('delay 2', 'paper')['rms_e_f']
+
+
+def combined(seed: int) -> tuple[dict, int]:
+    """One scenario drawn from issue 9's Monte Carlo ranges (all factors at once)."""
+    rng = np.random.default_rng(seed)
+    over = {'surface.k_e': float(np.exp(rng.uniform(np.log(500.0), np.log(50000.0)))),
+            'surface.mu': float(rng.uniform(0.0, 0.6)), 'inertia_scale': [float(rng.uniform(0.7, 1.6))],
+            'surface.r_fe': 0.0008 + float(rng.uniform(-0.002, 0.002)),
+            'noise.force_std': [float(rng.uniform(0.0, 0.5))], 'noise.qd_std': [float(rng.uniform(0.0, 0.01))],
+            'noise.seed': seed}
+    return over, int(rng.integers(0, 3))
+
+
+@pytest.mark.parametrize('seed', [101, 102, 103, 104])
+def test_keeps_contact_with_every_factor_drawn_at_once(seed):
+    over, delay = combined(seed)
+    res = run_law(build_robust(load_params(ROBUST_CASE1)[CONTROLLER]), ROBUST_CASE1, over, DURATION, delay)
+    assert res['contact_kept'] and res['saturated_steps'] == 0, (over, delay)
+    assert res['rms_e_f_late'] <= RMS_E_F_LATE_MAX, (over, delay, res['rms_e_f_late'])
