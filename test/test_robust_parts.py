@@ -289,3 +289,13 @@ def test_lag_bound_covers_what_the_filtered_velocity_changes(law, accel):
     assert np.all(lag <= law.e_qd * (1 + 1e-9)) and np.all(lag > 0.5 * law.e_qd * np.abs(a) / 5.0)   # a real lag
     diff = np.abs(continuous_part(lagging) - continuous_part(exact)) + np.abs(lagging.K_s) @ np.abs(lagging.s - exact.s)
     assert np.all(diff <= lagging.delta_lag), (diff, lagging.delta_lag)
+
+
+def test_reset_adaptation_forgets_the_surface(law):
+    st = RobustState(np.array([1.8e-4]), np.zeros(2), np.array([-5.0]), phase_state(TRACK, -1.0, 5000.0))
+    reset = law.reset_adaptation(st)
+    np.testing.assert_array_equal(reset.beta_hat, law.gains.beta_hat_0)
+    assert np.isnan(reset.phase.k_e_id[0]) and reset.phase.phase == TRACK
+    res = law.step(reset, Measurement(0.0, np.array([1.0, -2.0]), np.zeros(2), np.array([-5.0])))
+    assert np.isnan(res.diagnostics.k_e_id[0])            # the prior holds until identified anew
+    np.testing.assert_array_equal(res.diagnostics.K_f_hat[0], law.gains.beta_hat_0)

@@ -324,9 +324,14 @@ class RobustVSA:
         return e * (A @ (np.abs(z) + np.abs(geo.v_t)) + np.abs(Ji.T) @ self.gains.joint_viscous_bound)
 
     def reset_adaptation(self, state: RobustState) -> RobustState:
-        """beta_hat back to beta_hat_0 (filters and phase kept; the phase sets it again on
-        the next identification)."""
-        return dataclasses.replace(state, beta_hat=self.gains.beta_hat_0.copy())
+        """Forget what was learnt about the surface: beta_hat back to beta_hat_0 and the
+        identified stiffness (and its least-squares sums) cleared, so the prior (10) holds
+        again until k_e is identified anew from the current touch point (filters, phase and
+        integral terms kept)."""
+        ps = state.phase
+        m = self.dims.m
+        fresh = dataclasses.replace(ps, k_e_id=np.full(m, np.nan), sums=np.zeros((m, 6)))
+        return dataclasses.replace(state, beta_hat=self.gains.beta_hat_0.copy(), phase=fresh)
 
 
 def split_params(params: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
