@@ -1,8 +1,9 @@
 # Case 1 of Yao, Chan and Wang 1994, Section 4 (the plant exactly as config/paper_case1.yaml),
 # controlled by the robust VSA law beyond the paper (law: robust_vsa, vsa_controller/robust.py):
-# the paper's gains, a stiffness prior K_e_hat +- delta_Ke = 25000 +- 25000 N/m that covers
-# soft to stiff surfaces (k_e 500 .. 50000 N/m), and the robust.* settings of ROBUST_TABLE
-# (vsa_controller/robust_gains.py; checked by test/test_controller_params.py).
+# the paper's gains (K_e_hat, delta_Ke and switching unused by this law) and the robust.*
+# settings of ROBUST_TABLE (vsa_controller/robust_gains.py; checked by
+# test/test_controller_params.py), whose prior stiffness interval 100 .. 60000 N/m covers
+# soft to stiff surfaces.
 # Numbers are floats: the ROS parameters are typed.
 vsa_plant_sim:
   ros__parameters:
@@ -86,8 +87,8 @@ vsa_controller:
     beta_min: [1.0e-05]
     beta_max: [0.01]
     K_e_hat_mode: constant
-    K_e_hat: [25000.0]
-    delta_Ke: [25000.0]
+    K_e_hat: [500.0]
+    delta_Ke: [5000.0]
     mu_max: [0.2]
     joint_viscous_bound: [0.1, 0.1]
     joint_coulomb_bound: [0.2, 0.2]
@@ -116,4 +117,6 @@ vsa_controller:
       ramp_time: 0.1
       lost_time: 0.05
       id_force: 1.0
+      k_e_min: 100.0
+      k_e_max: 60000.0
       k_e_rel_error: 0.3

@@ -56,8 +56,8 @@ def test_params_file_gain_keys_are_the_gain_table(case):
 
 
 def test_robust_params_file_is_case_1_with_the_robust_law():
-    """Every robust.* name given and valid; the plant is case 1's; the paper's gains are case
-    1's except the stiffness prior (K_e_hat +- delta_Ke covers k_e 500 .. 50000 N/m)."""
+    """Every robust.* name given and valid; the plant and the paper's gains are case 1's; the
+    prior stiffness interval covers the soft and the stiff surfaces (500 .. 50000 N/m)."""
     from vsa_controller.robust import build_robust
     plant, ctrl = sections('robust_case1')
     plant_1, ctrl_1 = sections(LAW_FILES['robust_case1'])
@@ -67,8 +67,8 @@ def test_robust_params_file_is_case_1_with_the_robust_law():
     make_robust_gains(robust)
     assert plant == plant_1
     changed = {k for k in set(ctrl) | set(ctrl_1) if ctrl.get(k) != ctrl_1.get(k)}
-    assert changed == {'law', 'K_e_hat', 'delta_Ke'} | set(ROBUST_NAMES), changed
-    assert ctrl['K_e_hat'][0] - ctrl['delta_Ke'][0] <= 500.0 and ctrl['K_e_hat'][0] + ctrl['delta_Ke'][0] >= 50000.0
+    assert changed == {'law'} | set(ROBUST_NAMES), changed
+    assert ctrl['robust.k_e_min'] <= 500.0 and ctrl['robust.k_e_max'] >= 50000.0
     build_robust(ctrl)
 
 

@@ -34,7 +34,7 @@ sigma^2 = (S_ff - S_rf^2 / S_rr) / (N - 2), the slope's standard error sigma / s
 must be at most rho_k / 3 of the slope (three standard errors inside the relative error
 bound rho_k = ``robust.k_e_rel_error`` that the law then assumes; filter lag and
 nonlinearity enlarge the residuals, so they delay the identification rather than spoil
-it); N >= 5. The estimate is clipped to the prior interval [K_e_hat - delta_Ke, K_e_hat + delta_Ke] of (10),
+it); N >= 5. The estimate is clipped to the prior interval [k_lo, k_hi] of (10),
 and held from TRACK on (a normal not yet identified when the ramp ends keeps learning in
 TRACK until it is).
 """

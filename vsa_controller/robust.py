@@ -30,8 +30,8 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    stiffness uncertainty times the normal speed into delta_r, and the force loop
    r_f' = -D_f K_e (r_f - r_f*) on s = 0 is a discrete loop of gain T D_f k_e. So:
    (a) in APPROACH z_f' = 0 exactly and neither ^K_e nor delta_Ke enters (22), (25);
-   (b) until k_e is identified the prior (10), k_e in [k_lo, k_hi] = [K_e_hat - delta_Ke,
-   K_e_hat + delta_Ke], is used; once identified (least squares, ``contact_phase``) the
+   (b) until k_e is identified the prior (10), k_e in [k_lo, k_hi] = [``robust.k_e_min``,
+   ``robust.k_e_max``] (^K_e its centre, delta_Ke its half width), is used; once identified (least squares, ``contact_phase``) the
    interval becomes the prior's intersected with k_e,id (1 -+ rho_k) (rho_k =
    ``robust.k_e_rel_error``), [k_low, k_up], with ^K_e its centre and delta_Ke its half
    width, so (22) shrinks by the ratio of the intervals instead of carrying the prior's
@@ -67,7 +67,9 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    tau = J_q^T T_r within the limits.
 
 Supported: K_f_parameterization 'diagonal' (k = m; the identification is per normal).
-K_e_hat_mode is not used (^K_e comes from the prior, then from the identification).
+The paper's K_e_hat, delta_Ke and K_e_hat_mode are not used (^K_e and delta_Ke come from
+the prior interval, then from the identification), nor is ``switching``; so the law runs
+on any of the paper's params files with only ``law: robust_vsa`` added.
 """
 from __future__ import annotations
 
@@ -153,9 +155,9 @@ class RobustVSA:
         self.e_qd = float(lag_bound(r.qd_cutoff, T, r.qdd_max))
         self.f_nd_rate_max = float(np.linalg.norm(core.f_nd.amplitude * core.f_nd.omega))
         self.f_lag_time = l_f * T
-        k_prior = np.diag(gains.K_e_hat)
-        self.k_hi = k_prior + gains.delta_Ke.sum(axis=1)
-        self.k_lo = np.maximum(k_prior - gains.delta_Ke.sum(axis=1), 1e-3 * self.k_hi)
+        self.k_lo, self.k_hi = np.full(core.dims.m, r.k_e_min), np.full(core.dims.m, r.k_e_max)
+        self.K_e_prior = np.diag(np.full(core.dims.m, 0.5 * (r.k_e_min + r.k_e_max)))
+        self.delta_Ke_prior = np.diag(np.full(core.dims.m, 0.5 * (r.k_e_max - r.k_e_min)))
         self.bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound,
                                        gains.disturbance_bound, gains.mu_max)
         self.phase_cfg = PhaseSettings(r.detect_force, r.detect_time, r.lost_time, r.ramp_time, r.id_force,
@@ -216,8 +218,9 @@ class RobustVSA:
         rho_k = rb.k_e_rel_error
         k_low = np.where(identified, np.maximum(self.k_lo, (1.0 - rho_k) * k_id), self.k_lo)
         k_up = np.where(identified, np.minimum(self.k_hi, (1.0 + rho_k) * k_id), self.k_hi)
-        K_e_hat = np.where(np.diag(identified), np.diag(0.5 * (k_low + k_up)), g.K_e_hat)
-        delta_Ke = np.where(identified[:, None] | identified[None, :], np.diag(0.5 * (k_up - k_low)), g.delta_Ke)
+        K_e_hat = np.where(np.diag(identified), np.diag(0.5 * (k_low + k_up)), self.K_e_prior)
+        delta_Ke = np.where(identified[:, None] | identified[None, :], np.diag(0.5 * (k_up - k_low)),
+                            self.delta_Ke_prior)
         scale = min(1.0, self.force_gain_max / (T * float(np.max(np.abs(np.linalg.eigvals(g.D_f @ np.diag(k_up)))))))
         D_f = scale * g.D_f
         # Gamma: the adaptation's rate Gamma |Y_1|^2 / D_f (on s = 0) at most adaptation_ratio of

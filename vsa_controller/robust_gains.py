@@ -77,6 +77,10 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
                0.05, 0.0, low_open=True),
     RobustSpec('id_force', 'force change from the touch point needed to identify k_e (least squares)', 'N', 1.0, 0.0,
                low_open=True),
+    RobustSpec('k_e_min', 'lower end of the prior stiffness interval (10) of every surface', 'N/m', 100.0, 0.0,
+               low_open=True),
+    RobustSpec('k_e_max', 'upper end of the prior stiffness interval (10): the stiffest surface the start must '
+               'survive', 'N/m', 60000.0, 0.0, low_open=True),
     RobustSpec('k_e_rel_error', 'relative error bound rho_k of the identified stiffness: k_e within k_e,id (1 +- rho_k)',
                '-', 0.3, 0.0, 1.0, low_open=True, high_open=True),
 )
@@ -106,6 +110,8 @@ class RobustGains:
     ramp_time: float
     lost_time: float
     id_force: float
+    k_e_min: float
+    k_e_max: float
     k_e_rel_error: float
 
 
@@ -125,10 +131,14 @@ def spec_markdown() -> str:
 
 def make_robust_gains(values: Mapping[str, Any]) -> RobustGains:
     """Validate ``robust.*`` values (missing ones take the defaults). Keys without the
-    prefix are refused, as are unknown ``robust.*`` names (ValueError naming the key)."""
+    prefix are refused, as are unknown ``robust.*`` names and k_e_min >= k_e_max
+    (ValueError naming the key)."""
     checked: dict[str, float] = {}
     for key, value in values.items():
         if not key.startswith(PREFIX) or key[len(PREFIX):] not in _SPEC:
             raise ValueError(f'{key}: not a parameter of the robust VSA law (known: {", ".join(ROBUST_NAMES)})')
         checked[key[len(PREFIX):]] = _SPEC[key[len(PREFIX):]].check(value)
-    return RobustGains(**{s.name: checked.get(s.name, s.default) for s in ROBUST_TABLE})
+    out = RobustGains(**{s.name: checked.get(s.name, s.default) for s in ROBUST_TABLE})
+    if out.k_e_min >= out.k_e_max:
+        raise ValueError(f'{PREFIX}k_e_min: {out.k_e_min!r} must be below {PREFIX}k_e_max {out.k_e_max!r}')
+    return out
