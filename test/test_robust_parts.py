@@ -212,6 +212,8 @@ def test_robust_settings_table():
     for key in ('robust.nope', 'gain_fraction'):
         with pytest.raises(ValueError, match=f'^{key}:'):
             make_robust_gains({key: 0.5})
+    with pytest.raises(ValueError, match='^robust.k_e_min:'):
+        make_robust_gains({'robust.k_e_min': 7e4, 'robust.k_e_max': 6e4})
     rows = spec_markdown().splitlines()[2:]
     assert [r.split('|')[1].strip(' `') for r in rows] == list(ROBUST_NAMES)
     assert all(r.count('|') == 6 for r in rows)           # no stray '|' inside a cell
