@@ -57,7 +57,7 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
     RobustSpec('gain_fraction', 'fraction of the delayed-loop stability limit 2 sin(pi/(2(2d+1))) used',
                '-', 0.8, 0.0, 1.0, low_open=True, high_open=True),
     RobustSpec('qd_cutoff', "cut-off of the first-order low-pass on q'", 'Hz', 40.0, 0.0, float('inf'), low_open=True),
-    RobustSpec('f_cutoff', 'cut-off of the first-order low-pass on f_n', 'Hz', 40.0, 0.0, float('inf'), low_open=True),
+    RobustSpec('f_cutoff', 'cut-off of the first-order low-pass on f_n', 'Hz', 80.0, 0.0, float('inf'), low_open=True),
     RobustSpec('qdd_max', "bound on abs(q'') for the velocity filter's lag bound (L)", 'rad/s^2', 5.0, 0.0),
     RobustSpec('dead_zone', 'dead zone on e_f of the adaptation (17)', 'N', 0.2, 0.0),
     RobustSpec('adaptation_ratio', "largest adaptation rate Gamma Y_1^2 / D_f of (17), in units of the force "
