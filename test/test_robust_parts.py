@@ -81,7 +81,8 @@ def test_filter_lag_bound_is_reached_by_a_ramp_and_never_exceeded():
     assert np.isclose(a, 1 - np.exp(-2 * np.pi * f_c * T))
     t = np.arange(400) * T
     rng = np.random.default_rng(2)
-    for x in (rate * t, rate / (2 * np.pi * 4.0) * np.sin(2 * np.pi * 4.0 * t), np.cumsum(rng.uniform(-1, 1, 400)) * rate * T):
+    walk = np.cumsum(rng.uniform(-1, 1, 400)) * rate * T
+    for x in (rate * t, rate / (2 * np.pi * 4.0) * np.sin(2 * np.pi * 4.0 * t), walk):
         y, err = x[0], []
         for xk in x:
             y = cond.low_pass(y, xk, a)
@@ -111,15 +112,17 @@ def test_smoothstep_derivatives_and_ramp_continuity():
         assert np.isclose(h1, (smoothstep(s + e)[0] - smoothstep(s - e)[0]) / (2 * e), atol=1e-6)
         assert np.isclose(h2, (smoothstep(s + e)[1] - smoothstep(s - e)[1]) / (2 * e), atol=1e-5)
     assert smoothstep(0.0) == (0.0, 0.0, 0.0) and smoothstep(1.0) == (1.0, 0.0, 0.0)
-    f_nd = lambda t: (np.array([-10 + 5 * np.cos(np.pi * t)]), np.array([-5 * np.pi * np.sin(np.pi * t)]),
-                      np.array([-5 * np.pi ** 2 * np.cos(np.pi * t)]))
+    def f_nd(t):
+        return (np.array([-10 + 5 * np.cos(np.pi * t)]), np.array([-5 * np.pi * np.sin(np.pi * t)]),
+                np.array([-5 * np.pi ** 2 * np.cos(np.pi * t)]))
     ps = phase_state(RAMP, 0.3, np.nan, f_start=-1.0)
     start = desired_force(ps, 0.3, f_nd(0.3), 1.0, 0.25)
     np.testing.assert_allclose([v[0] for v in start], [-1.0, 0.0, 0.0], atol=1e-12)
     end = desired_force(ps, 0.55, f_nd(0.55), 1.0, 0.25)
     np.testing.assert_allclose([v[0] for v in end], [v[0] for v in f_nd(0.55)], atol=1e-9)
     e = 1e-6   # f_d' and f_d'' are the derivatives of f_d
-    mid = lambda t: desired_force(ps, t, f_nd(t), 1.0, 0.25)
+    def mid(t):
+        return desired_force(ps, t, f_nd(t), 1.0, 0.25)
     assert np.isclose(mid(0.4)[1][0], (mid(0.4 + e)[0][0] - mid(0.4 - e)[0][0]) / (2 * e), rtol=1e-6)
     assert np.isclose(mid(0.4)[2][0], (mid(0.4 + e)[1][0] - mid(0.4 - e)[1][0]) / (2 * e), rtol=1e-5)
 
@@ -138,7 +141,8 @@ def settings(**kw):
 def test_phase_detects_ramps_identifies_tracks_and_falls_back_on_loss():
     cfg, k_e, r_fe = settings(), 12345.0, 0.0007
     ps, t, f_task = PhaseState.initial(1), 0.0, np.array([-5.0])
-    force = lambda r: np.array([min(0.0, k_e * (r - r_fe))])
+    def force(r):
+        return np.array([min(0.0, k_e * (r - r_fe))])
     for r in (0.002, 0.001):                       # free: stays in APPROACH
         ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
         t += T
@@ -206,7 +210,8 @@ def test_robust_settings_table():
     for spec in ROBUST_TABLE:
         spec.check(spec.default)
     for key, bad in (('robust.gain_fraction', 1.0), ('robust.f_cutoff', 0.0), ('robust.dead_zone', -0.1),
-                     ('robust.ramp_time', float('nan')), ('robust.k_e_rel_error', 'x'), ('robust.qd_cutoff', [1.0, 2.0])):
+                     ('robust.ramp_time', float('nan')), ('robust.k_e_rel_error', 'x'),
+                     ('robust.qd_cutoff', [1.0, 2.0])):
         with pytest.raises(ValueError, match=f'^{key}:'):
             make_robust_gains({key: bad})
     for key in ('robust.nope', 'gain_fraction'):
@@ -233,6 +238,8 @@ def test_one_step_reports_its_margin_and_freezing_keeps_beta(law):
     assert np.all(np.isfinite(res.tau)) and np.all(np.abs(res.tau) <= law.effort_limits)
     assert d.loop_gain <= d.loop_gain_max * (1 + 1e-12) and d.phase == 'approach'
     assert np.all(d.Delta >= law.gains.Delta) and np.all(d.delta_lag >= 0)
+    # e_f against the task (like every law), e_f_d against the phase's own f_d (approach: -touch)
+    np.testing.assert_allclose(d.e_f, -3.0 - (-5.0)) and np.testing.assert_allclose(d.e_f_d, -3.0 + 1.0)
     assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + cond.lag_periods(40.0, T)))
     st = RobustState(np.array([1.8e-4]), res.state.qd_f, res.state.f_f, phase_state(TRACK, -1.0, 5000.0))
     big = Measurement(0.01, q0, np.array([0.05, -0.1]), np.array([-12.0]))
@@ -254,7 +261,7 @@ def test_dead_zone_stops_adaptation_on_small_force_errors(law):
     f = -10 + 5 * np.cos(0.7 * np.pi) + 0.1
     st = RobustState(st.beta_hat, st.qd_f, np.array([f]), st.phase)
     res = law.step(st, Measurement(t, q0, np.zeros(2), np.array([f])))
-    assert res.diagnostics.adapting and abs(res.diagnostics.e_f[0]) < law.robust.dead_zone
+    assert res.diagnostics.adapting and abs(res.diagnostics.e_f_d[0]) < law.robust.dead_zone
     np.testing.assert_array_equal(res.state.beta_hat, st.beta_hat)
 
 

@@ -1,10 +1,22 @@
 """ROS 2 node around the VSA core (Yao, Chan and Wang, Automatica 30(9), 1994).
 
-One control step of the core per joint state: ``/joint_states`` + ``/ft_sensor/wrench``
-(matched by stamp; whichever of the pair arrives second triggers the step) in,
-``/effort_controller/commands`` (ordered by ``joints``) out, computed at t = the stamp of
-the answered joint state, never the node's own clock. ``~/errors`` and ``~/state`` carry
-e_p, e_f and the step's diagnostics (layout: docs/topics.md).
+One control step of the core per answered joint state: ``joint_states`` +
+``ft_sensor/wrench`` (matched by stamp) in; ``effort_controller/commands_stamped``
+(sensor_msgs/JointState: header.stamp = the answered joint state's stamp, name = ``joints``,
+effort [N m]) and ``effort_controller/commands`` (std_msgs/Float64MultiArray ordered by
+``joints``, the ros2_control JointGroupEffortController convention) out, computed at t = the
+stamp of the answered joint state, never the node's own clock. ``~/errors`` and ``~/state``
+carry e_p, e_f and the step's diagnostics (layout: docs/topics.md). All names relative.
+
+Loop modes (``mode``, docs/architecture.md "Time"). ``lockstep``: every joint state is
+answered, in order, from reliable deep queues; a joint state whose wrench is not there
+waits up to ``wrench_wait`` wall seconds for it (plus a 1 ms grace for a wrench already
+queued behind the deadline). ``realtime``: the node reads sensor-data QoS (best effort,
+depth 1) and answers the newest joint state; states it never saw are counted
+(``dropped_states``, from the stamps), never silently lost; a joint state whose wrench of
+the same stamp is not there within ``wrench_wait`` (realtime params: 0.5 ms, as the plant
+sends the pair back to back) uses the newest wrench at most ``wrench_timeout`` old with the
+adaptation frozen.
 
 Parameters: every gain of ``gains.GAIN_TABLE`` under its paper symbol (live; validated
 with ``make_gains`` on the merged values, refused with the ValueError text), every
@@ -14,24 +26,27 @@ structural key of ``config.STRUCTURAL_DEFAULTS`` (read-only) and the node's own
 Input policy: a JointState must name every joint of ``joints`` exactly once, with as many
 positions and velocities as names and finite values for our joints; extra joints (e.g. a
 gripper) are ignored. Anything else is rejected (throttled error) and answered with
-nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench after
-``wrench_wait`` wall seconds (or when the next joint state comes first) the step uses the
-last wrench if it is at most ``wrench_timeout`` sim seconds old, with the adaptation
-frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrench the step
+uses the last wrench if it is at most ``wrench_timeout`` sim seconds old, with the
+adaptation frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
+``main`` spins the two sensor subscriptions with :class:`vsa_shared.ros_loop.LeanLoop`.
 """
 from __future__ import annotations
 
 import sys
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
 import rclpy.logging
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,26 +56,35 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from vsa_shared.param_check import ParamSpec
+from vsa_shared.ros_loop import LeanLoop
+from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
+from vsa_shared.throttle import Throttle
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
+from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
+from .input_gate import InputGate
+from .node_params import CONTROLLER_SPECS, validate_controller_parameters
+from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits
+from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
+                         make_limits, safe_torque, supervise)
 
 NODE_NAME = 'vsa_controller'
 READY = 'vsa_controller ready'
 """Logged once the node listens (the launcher waits for it)."""
 
-#: The node's own parameters: default, meaning, lower bound.
-NODE_PARAMS: dict[str, tuple[float, str, float]] = {
-    'wrench_timeout': (0.05, 'oldest wrench used (adaptation frozen) when the matching one is missing [sim s]; '
-                       'older: hold_torque', 0.0),
-    'wrench_wait': (0.05, 'how long a joint state waits for its wrench before the stale policy applies [wall s]', 0.0),
-    'hold_damping': (2.0, 'joint damping of hold_torque [N m s/rad]', 0.0),
-    'log_throttle': (1.0, 'shortest interval between repeats of one warning [s]', 0.0),
-    'wait_for_state_subscribers': (0.0, 'listen and command only once ~/state has this many subscribers '
-                                   '(a recorder: a lockstep plant starts on our command publisher)', 0.0),
-}
+MODES = ('lockstep', 'realtime')
+WRENCH_CONVENTIONS = ('force_on_environment', 'force_on_sensor')
+SIGN_CHECK_STEPS = 40
+"""Steps that want contact after which the measured normal force's sign is checked once."""
+NODE_PARAMS: dict[str, ParamSpec] = CONTROLLER_SPECS
+"""The node's own parameters (vsa_controller.node_params.NODE_TABLE) and the input gates'
+(gate.*, vsa_controller.plausibility.GATE_TABLE), validated by their specs."""
+EXIT_SAFE_MODE = 3
+"""Exit status of a controller that ended in the supervisor's safe mode (the launcher reports it)."""
 GRACE_NS = 1_000_000
 """When wrench_wait expires, one more millisecond in which a wrench already queued (the
 process was descheduled past the deadline) is taken before the stale policy applies."""
@@ -69,8 +93,10 @@ STAMP_BUFFER = 32
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable with a deep history on both sides: a momentarily slow reader (a recorder on a
 loaded machine) still gets every sample we write, and a burst from a second, broken
-/joint_states publisher cannot push the plant's real state out of our reader queue."""
-_BIG = sys.float_info.max
+joint_states publisher cannot push the plant's real state out of our reader queue."""
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""Realtime inputs (REP 2003 sensor data): only the newest sample matters; a late one is
+worth less than the next."""
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
           bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
 
@@ -81,6 +107,8 @@ class _Pending(NamedTuple):
     q: np.ndarray
     qd: np.ndarray
     stamp: Any
+    sent_ns: int = 0        # the joint state's source timestamp (the plant's wall clock) [ns]
+    received_ns: int = 0    # when our middleware received it [ns]
 
 
 def stamp_key(stamp: Any) -> tuple[int, int]:
@@ -101,23 +129,42 @@ def gain_descriptor(spec: GainSpec) -> tuple[Any, ParameterDescriptor]:
         if spec.kind == 'choice':
             desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
         return spec.default, desc
+    # numbers: dynamic typing, so `ros2 param set ... K_s "[50, 50]"` (integers) works; make_gains
+    # validates the value (and _validate_parameters its type)
+    desc.dynamic_typing = True
     if spec.kind.startswith('scalar_'):
-        desc.type = ParameterType.PARAMETER_DOUBLE
-        desc.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=_BIG, step=0.0)]
         return float(spec.default), desc
-    desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
     return [float(v) for v in spec.default], desc
 
 
 def structural_descriptor(name: str, default: Any) -> tuple[Any, ParameterDescriptor]:
-    """Default and read-only descriptor of one structural parameter."""
+    """Default and read-only descriptor of one structural parameter (numbers: dynamic typing,
+    so an integer in a params file or on the command line is accepted; build() validates)."""
     desc = ParameterDescriptor(description=STRUCTURAL_DOC.get(name, name), read_only=True)
     if isinstance(default, (list, tuple)):
         is_str = bool(default) and isinstance(default[0], str)
-        desc.type = ParameterType.PARAMETER_STRING_ARRAY if is_str else ParameterType.PARAMETER_DOUBLE_ARRAY
-        return (list(default) if is_str else [float(v) for v in default]), desc
-    desc.type = _TYPES[type(default) if isinstance(default, (str, bool, int)) else float]
-    return (float(default) if desc.type == ParameterType.PARAMETER_DOUBLE else default), desc
+        if is_str:
+            desc.type = ParameterType.PARAMETER_STRING_ARRAY
+            return list(default), desc
+        desc.dynamic_typing = True
+        return [float(v) for v in default], desc
+    if isinstance(default, (str, bool)):
+        desc.type = _TYPES[type(default)]
+        return default, desc
+    desc.dynamic_typing = True
+    return default, desc
+
+
+GAIN_KINDS = {spec.name: spec.kind for spec in GAIN_TABLE}
+
+
+def _check_number_type(name: str, value: Any, kind: str) -> None:
+    """A numeric gain must be numbers (int or float), never a bool or a string."""
+    if kind in ('choice', 'bool'):
+        return
+    items = value if isinstance(value, (list, tuple)) else [value]
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in items):
+        raise ValueError(f'{name}: {value!r} must be a number or a list of numbers')
 
 
 def _plain(value: Any) -> Any:
@@ -130,33 +177,88 @@ class VSAControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._declare()
-        structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS}
-        structural['effort_limits'] = structural['effort_limits'] or []
-        self._ctrl, self._gains = build({**structural, **self._gain_values()})
+        structural = {k: self._value(k) for k in STRUCTURAL_DEFAULTS if k != 'effort_limits'}
+        self._ctrl, self._gains = build({**structural, **self._gain_values(), 'effort_limits': []})
+        limits = self._declare_effort_limits(self._ctrl.effort_limits)
+        if not np.array_equal(limits, self._ctrl.effort_limits):
+            self._ctrl, self._gains = build({**structural, **self._gain_values(), 'effort_limits': limits})
+        self._ctrl.warm_up()    # compile (or load from numba's cache) the fast path before the first state
         self.dims = self._ctrl.dims
         self.joints: list[str] = list(structural['joints'])
         self.tool_frame: str = structural['tool_frame']
+        self.mode: str = self._value('mode')
+        if self.mode not in MODES:
+            raise ValueError(f'mode: {self.mode!r} must be one of {", ".join(MODES)}')
+        self._T_ns = round(self._ctrl.T * 1e9)
+        self.wrench_frame: str = self._value('wrench_frame') or self.tool_frame
+        self._wrench_frame_id = self._ctrl.model.frame_id(self.wrench_frame)
+        convention = self._value('wrench_convention')
+        if convention not in WRENCH_CONVENTIONS:
+            raise ValueError(f'wrench_convention: {convention!r} must be one of {", ".join(WRENCH_CONVENTIONS)}')
+        self._wrench_sign = 1.0 if convention == 'force_on_environment' else -1.0
+        self._sign_check: list[float] = []    # f_n of the first steps that want contact
         self._state = self._ctrl.initial_state(self._gains)
+        self.loop_delay = check_loop_delay(self._value('loop_delay'))
+        self._comp: DelayCompensator | None = None
+        self._history: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)  # (state index, tau)
+        self._prev: tuple[int, np.ndarray, np.ndarray] | None = None   # last answered: index, f_n, q'
+        self._w_hat: np.ndarray | None = None
+        self._limits = make_limits(self._supervisor_values())
+        self._sup = initial_supervisor_state()
+        self.trips: list[str] = []
+        self._throttler = Throttle(self._value('log_throttle'))
+        self._input_gate = InputGate(make_gate_limits(self._gate_values(), structural['robot_description_file'],
+                                                      self.joints))
+        self._last_arrival = time.monotonic()
+        self._silent = False
+        self._frozen = True
+        self._clock_seen = False
         self._pending: _Pending | None = None
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
         self._last_state_t = -np.inf   # joint states come in order from one writer: a step back is a reset
+        self._last_state_ns: int | None = None
+        self.counters = dict(steps=0, dropped_states=0, rejected_joint_states=0, rejected_wrenches=0,
+                             stale_wrench_steps=0, hold_steps=0)
+        self._steps = 0
+        self._age_ns = 0               # realtime: how old the answered state was when we published [ns]
         self.step_times: list[float] = []
+        self.answer_times: list[float] = []
         self._names_state = self._state_names()
         n, m = self.dims.n, self.dims.m
         self._names_errors = indexed('e_p', n - m, True) + indexed('e_f', m, True)
 
+        self._other_names = frozenset(GAIN_NAMES) | frozenset(STRUCTURAL_DEFAULTS) | frozenset(DELAY_PARAMS) | {
+            PREFIX + spec.name for spec in SUPERVISOR_TABLE} | {
+            'mode', 'wrench_frame', 'wrench_convention', 'use_sim_time', 'start_type_description_service'}
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self._sensor_qos = QOS if self.mode == 'lockstep' else SENSOR_QOS
+        self.hot_subscriptions: list[Any] = []
         self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
         self._pub_state = self.create_publisher(JointState, '~/state', QOS)
         self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
+        self.create_service(Trigger, '~/reset_supervisor', self._reset_supervisor)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._last_t = 0.0
+        self._window = dict(steps=0, dropped=0, stale=0, hold=0, saturated=0, contact_lost=0, fault=0)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_status, clock=steady)
+        self.create_timer(0.05, self._watch_plant, clock=steady)
         self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
                                              autostart=False)
+        self._warm_up()
         self._gate = self.create_timer(0.02, self._listen, clock=steady)
         self._listen()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's cache) the fast path and build the predictor now, so
+        that the first control step costs what every other does: in realtime a first step of
+        seconds would leave the arm uncommanded."""
+        self._ctrl.warm_up()
+        if self.loop_delay:
+            self._comp = DelayCompensator(self._ctrl)
 
     def _listen(self) -> None:
         """Create the command publisher and the subscriptions (once ``wait_for_state_subscribers`` hear us)."""
@@ -165,24 +267,59 @@ class VSAControllerNode(Node):
         self._gate.cancel()
         if hasattr(self, '_pub_cmd'):
             return
-        self._pub_cmd = self.create_publisher(Float64MultiArray, '/effort_controller/commands', QOS)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_state, QOS)
-        self.create_subscription(WrenchStamped, '/ft_sensor/wrench', self._on_wrench, QOS)
-        self.get_logger().info(f'{READY}: joints {self.joints}, n={self.dims.n} m={self.dims.m} k={self.dims.k}, '
-                               f'switching {self._gains.switching}, adaptation {self._gains.adaptation}')
+        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
+        self._msg_cmd = JointState(name=list(self.joints))
+        # the clock first (the stamp gate compares with it), then the wrench: a pair that arrived
+        # together is matched in one turn of the loop. (rclpy's sim-time subscription is private:
+        # without it the executor's turns serve /clock, tens of ms late.)
+        clock_sub = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
+        if clock_sub is not None:
+            self.hot_subscriptions.append(clock_sub)
+        self.hot_subscriptions += [
+            self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench, self._sensor_qos),
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
+        self.get_logger().info(f'{READY}: {self.mode}, joints {self.joints}, n={self.dims.n} m={self.dims.m} '
+                               f'k={self.dims.k}, switching {self._gains.switching}, '
+                               f'adaptation {self._gains.adaptation}')
 
     # --- parameters ------------------------------------------------------------------
     def _declare(self) -> None:
         decl = [(s.name, *gain_descriptor(s)) for s in GAIN_TABLE]
         for name, default in STRUCTURAL_DEFAULTS.items():
+            if name == 'effort_limits':
+                continue        # declared once the URDF is read, with its limits (_declare_effort_limits)
             value, desc = structural_descriptor(name, default)
-            # An empty list has no type of its own: declare by type, read with a default.
-            decl.append((name, Parameter.Type(desc.type) if value == [] else value, desc))
-        for name, (default, meaning, low) in NODE_PARAMS.items():
-            decl.append((name, default, ParameterDescriptor(
-                description=meaning, type=ParameterType.PARAMETER_DOUBLE,
-                floating_point_range=[FloatingPointRange(from_value=low, to_value=_BIG, step=0.0)])))
+            decl.append((name, value, desc))
+        for spec in NODE_PARAMS.values():
+            decl.append((spec.name, spec.default, ParameterDescriptor(
+                description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}', dynamic_typing=True)))
+        for name, (default, meaning, _low) in DELAY_PARAMS.items():
+            decl.append((name, default, ParameterDescriptor(description=meaning, dynamic_typing=True)))
+        for spec in SUPERVISOR_TABLE:
+            decl.append((PREFIX + spec.name, spec.default, ParameterDescriptor(
+                description=f'{spec.meaning} [{spec.unit}]; valid: {spec.valid_range()}',
+                dynamic_typing=not isinstance(spec.default, bool))))
+        decl.append(('wrench_frame', '', ParameterDescriptor(
+            description="URDF frame the wrench is measured in ('' = tool_frame); its force is rotated into "
+                        'the tool frame with our kinematics (only the force is used, so no lever arm)',
+            type=ParameterType.PARAMETER_STRING, read_only=True)))
+        decl.append(('wrench_convention', 'force_on_environment', ParameterDescriptor(
+            description="the wrench's sign: 'force_on_environment' (the force the tool exerts on the surface, "
+                        "this project's plant) or 'force_on_sensor' (the force acting on the sensor, common "
+                        'for F/T drivers and force_torque_sensor_broadcaster)', type=ParameterType.PARAMETER_STRING,
+            read_only=True, additional_constraints='one of: ' + ', '.join(WRENCH_CONVENTIONS))))
+        decl.append(('mode', 'lockstep', ParameterDescriptor(
+            description="the plant's loop: 'lockstep' (answer every state, in order) or 'realtime' (answer "
+                        'the newest state, count the dropped ones)', type=ParameterType.PARAMETER_STRING,
+            read_only=True, additional_constraints='one of: ' + ', '.join(MODES))))
         self.declare_parameters('', decl)
+
+    def _declare_effort_limits(self, urdf_limits: np.ndarray) -> list[float]:
+        """effort_limits, declared with the URDF's limits as its value (so `ros2 param dump`
+        shows what is used and a dump starts the node unchanged); read-only."""
+        value, desc = structural_descriptor('effort_limits', [float(v) for v in urdf_limits])
+        return [float(v) for v in self.declare_parameter('effort_limits', value, desc).value]
 
     def _value(self, name: str) -> Any:
         return _plain(self.get_parameter_or(name, Parameter(name, value=[])).value)
@@ -190,12 +327,33 @@ class VSAControllerNode(Node):
     def _gain_values(self) -> dict[str, Any]:
         return {name: self._value(name) for name in GAIN_NAMES}
 
+    def _gate_values(self) -> dict[str, Any]:
+        return {name: self._value(name) for name in GATE_SPECS}
+
+    def _supervisor_values(self) -> dict[str, Any]:
+        return {spec.name: self._value(PREFIX + spec.name) for spec in SUPERVISOR_TABLE}
+
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changed = {p.name: _plain(p.value) for p in params if p.name in GAIN_NAMES}
-        if not changed:
-            return SetParametersResult(successful=True)
+        """Every write, by its table: names (no '' or other non-names), types (an int for a
+        double is fine, a bool or a string for a number is not), ranges, times that must fit a
+        timer; gains, supervisor limits and gates as a whole. A refusal changes nothing."""
+        updates = {p.name: _plain(p.value) for p in params}
+        changed = {k: v for k, v in updates.items() if k in GAIN_NAMES}
+        limits = {k[len(PREFIX):]: v for k, v in updates.items() if k.startswith(PREFIX)}
+        gates = {k: v for k, v in updates.items() if k in GATE_SPECS}
         try:
-            make_gains({**self._gain_values(), **changed}, self.dims)
+            validate_controller_parameters(updates, self._other_names)
+            for name, value in changed.items():
+                _check_number_type(name, value, GAIN_KINDS[name])
+            if changed:
+                make_gains({**self._gain_values(), **changed}, self.dims)
+            if gates:
+                make_gate_limits({**self._gate_values(), **gates}, self._value('robot_description_file'), self.joints)
+            if limits:
+                make_limits({**self._supervisor_values(), **limits})
+            for p in params:
+                if p.name == 'loop_delay':
+                    check_loop_delay(p.value)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -204,7 +362,26 @@ class VSAControllerNode(Node):
         if any(p.name in GAIN_NAMES for p in params):
             self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
+        if any(p.name.startswith(PREFIX) for p in params):
+            self._limits = make_limits(self._supervisor_values())   # validated just before
+        if any(p.name in GATE_SPECS for p in params):
+            self._input_gate.set_limits(make_gate_limits(self._gate_values(), self._value('robot_description_file'),
+                                                         self.joints))
+        for p in params:
+            if p.name == 'log_throttle':
+                self._throttler.period = float(p.value)
+            if p.name == 'loop_delay':
+                self.loop_delay = check_loop_delay(p.value)
         # (a new wrench_wait applies from the next joint state on: _arm_wait reads it)
+
+    def _reset_supervisor(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        """Leave the safe mode (the only way out of it): the law commands again from the next step."""
+        was = self._sup.reason
+        self._sup = initial_supervisor_state()
+        resp.success = True
+        resp.message = f'supervisor reset (was: {was})' if was else 'supervisor reset (was not tripped)'
+        self.get_logger().info(resp.message)
+        return resp
 
     def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._state = self._ctrl.initial_state(self._gains)
@@ -213,35 +390,56 @@ class VSAControllerNode(Node):
         return resp
 
     # --- input -----------------------------------------------------------------------
-    @property
-    def _throttle(self) -> float:
-        return self._value('log_throttle')
+    def _log(self, level: str, key: str, text: str) -> None:
+        """A warning or error at most once per ``log_throttle`` seconds per key (our own
+        throttle: rclpy's per-call-site filter cannot change its period and inspects the
+        caller's frame on every call, suppressed or not)."""
+        if self._throttler.ready(key, time.monotonic()):
+            n = self._throttler.suppressed(key)
+            text += f' (and {n} more since the last)' if n else ''
+            if level == 'error':     # one call site per severity: rclpy refuses a site that changes it
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     def _parse_joint_state(self, msg: JointState) -> _Pending | None:
         names = list(msg.name)
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            self.get_logger().error(f'joint state rejected: {len(names)} names, {len(msg.position)} positions, '
-                                    f'{len(msg.velocity)} velocities', throttle_duration_sec=self._throttle)
+            self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, '
+                      f'{len(msg.position)} positions, '
+                                    f'{len(msg.velocity)} velocities')
             return None
         bad = [j for j in self.joints if names.count(j) != 1]
         if bad:
-            self.get_logger().error(f'joint state rejected: joints {bad} missing or repeated in {names}',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'js_names', f'joint state rejected: joints {bad} missing or repeated in {names}')
             return None
         idx = [names.index(j) for j in self.joints]
         q = np.array([msg.position[i] for i in idx], dtype=float)
         qd = np.array([msg.velocity[i] for i in idx], dtype=float)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            self.get_logger().error(f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'js_nonfinite', f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}')
             return None
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, msg: JointState, info: dict[str, int]) -> None:
+        self._arrived()
         new = self._parse_joint_state(msg)
         if new is None:
+            self._input_gate.reject('joint_state', 'shape: names, positions and velocities do not match')
+            self._count_rejections()
             return
+        reason = self._input_gate.joint_state(new.t, new.q, new.qd, self._clock_now())
+        if reason is not None:          # implausible: answered like a missing sample (no command)
+            self._count_rejections()
+            self._log('error', 'js_implausible', f'joint state at t = {new.t:.4f} s rejected: {reason}')
+            return
+        new = new._replace(sent_ns=int(info.get('source_timestamp', 0)),
+                           received_ns=int(info.get('received_timestamp', 0)))
+        ns = new.key[0] * 1_000_000_000 + new.key[1]
+        if self.mode == 'realtime' and self._last_state_ns is not None and ns > self._last_state_ns:
+            self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)
+        self._last_state_ns = ns
         if self._pending is not None:  # its wrench did not come within a whole period
             self._answer_stale()
         if new.t < self._last_state_t - 1e-12:
@@ -250,12 +448,57 @@ class VSAControllerNode(Node):
             for key in [k for k, (t_w, _) in self._wrenches.items() if t_w > new.t + 1e-12]:
                 del self._wrenches[key]
             self._last_wrench = None
+            self._history.clear()
+            self._prev, self._w_hat = None, None
         self._last_state_t = new.t
         self._pending = new
-        if new.key in self._wrenches:
-            self._answer(self._wrenches[new.key][1], stale=False)
+        match = self._wrenches.get(new.key) or self._nearest_wrench(new.t)
+        if match is not None:
+            self._answer(match[1], stale=False)
         else:
             self._arm_wait()
+
+    def _clock_now(self) -> float | None:
+        """The node's clock [s] for the stamp window (sim time from /clock; None before it runs)."""
+        ns = self.get_clock().now().nanoseconds
+        self._clock_seen = self._clock_seen or ns > 0     # (a plant reset takes sim time back to 0)
+        return 1e-9 * ns if self._clock_seen else None
+
+    def _count_rejections(self) -> None:
+        counts = self._input_gate.counts()
+        self.counters['rejected_joint_states'] = counts['rejected_joint_states']
+        self.counters['rejected_wrenches'] = counts['rejected_wrenches']
+        for stream in self._input_gate.take_failure_news():
+            self.get_logger().error(f'{stream} input failed: {self._input_gate.limits.max_consecutive_rejects} '
+                                    'implausible samples in a row (answered like missing ones)')
+
+    def _arrived(self) -> None:
+        self._last_arrival = time.monotonic()
+        if self._silent:
+            self._silent = False
+            self.get_logger().info('the plant is back: joint states arrive again')
+
+    def _watch_plant(self) -> None:
+        """Watchdog: no joint state for silent_plant_timeout wall seconds once the loop ran
+        says so once (log, /diagnostics) until states arrive again."""
+        if self._steps and not self._silent and \
+                time.monotonic() - self._last_arrival > float(self._value('silent_plant_timeout')):
+            self._silent = True
+            self.get_logger().warning('the plant is silent: no joint state for '
+                                      f'{self._value("silent_plant_timeout")} s')
+            self._publish_status()
+
+    @property
+    def _tolerance(self) -> float:
+        return self._value('stamp_tolerance')
+
+    def _nearest_wrench(self, t: float) -> tuple[float, np.ndarray] | None:
+        """The buffered wrench nearest in stamp to t, if within stamp_tolerance."""
+        tol = self._tolerance
+        if tol <= 0.0 or not self._wrenches:
+            return None
+        best = min(self._wrenches.values(), key=lambda w: abs(w[0] - t))
+        return best if abs(best[0] - t) <= tol else None
 
     def _arm_wait(self) -> None:
         self._grace = False
@@ -263,21 +506,27 @@ class VSAControllerNode(Node):
         self._wait_timer.reset()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        f = msg.wrench.force
+        f, tq = msg.wrench.force, msg.wrench.torque
         force = np.array([f.x, f.y, f.z], dtype=float)
-        if msg.header.frame_id != self.tool_frame or not np.all(np.isfinite(force)):
-            self.get_logger().error(f'wrench rejected: frame {msg.header.frame_id!r} (need {self.tool_frame!r}), '
-                                    f'force {force.tolist()}', throttle_duration_sec=self._throttle)
+        t_w = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        reason = self._input_gate.wrench(t_w, force, [tq.x, tq.y, tq.z], self._clock_now(),
+                                         frame_ok=msg.header.frame_id == self.wrench_frame)
+        if reason is not None:          # never used: the stale path takes the last trusted one
+            self._count_rejections()
+            self._log('error', 'wrench_rejected', f'wrench at t = {t_w:.4f} s in frame {msg.header.frame_id!r} '
+                      f'(need {self.wrench_frame!r}) rejected: {reason}')
             return
+        force = self._wrench_sign * force
         key = stamp_key(msg.header.stamp)
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
         while len(self._wrenches) > STAMP_BUFFER:
             self._wrenches.popitem(last=False)
-        if self._pending is not None and self._pending.key == key:
+        if self._pending is not None and (self._pending.key == key or
+                                          abs(self._pending.t - self._last_wrench[0]) <= self._tolerance):
             self._answer(force, stale=False)
 
     def _on_wait_expired(self) -> None:
-        if self._pending is not None and not self._grace:
+        if self._pending is not None and not self._grace and self.mode == 'lockstep':
             # A deadline seen late (the process was descheduled) may find the wrench already
             # queued behind this timer: let the executor take it first.
             self._grace = True
@@ -291,102 +540,269 @@ class VSAControllerNode(Node):
     def _answer_stale(self) -> None:
         t = self._pending.t
         last = self._last_wrench
+        self.counters['stale_wrench_steps'] += 1
         if last is not None and 0.0 <= t - last[0] <= self._value('wrench_timeout'):
-            self.get_logger().warning(f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
-                                      'adaptation frozen', throttle_duration_sec=self._throttle)
+            self._log('warning', 'wrench_stale', f'no wrench for t = {t:.4f} s: using the one of {last[0]:.4f} s, '
+                                      'adaptation frozen')
             self._answer(last[1], stale=True)
         else:
-            self.get_logger().error(f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)',
-                                    throttle_duration_sec=self._throttle)
+            self.counters['hold_steps'] += 1
+            self._log('error', 'wrench_hold',
+                      f'no wrench within wrench_timeout for t = {t:.4f} s: holding (hold_torque)')
             self._answer(None, stale=True)
 
     # --- the step --------------------------------------------------------------------
+    def _acting(self, j: int) -> np.ndarray:
+        """The command that acts over [t_j, t_j+1) when every answer acts loop_delay periods
+        after its state: the newest one sent for a state index <= j - loop_delay (zeros before any)."""
+        for i, tau in reversed(self._history):
+            if i <= j - self.loop_delay:
+                return tau
+        return np.zeros(self.dims.n)
+
+    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool) -> tuple[Any, np.ndarray, np.ndarray]:
+        """One step of the law for the pending state k; with loop_delay L > 0 computed for the
+        measurement predicted L periods ahead (vsa_controller.delay). Returns the step result
+        and e_p, e_f at the measurement."""
+        meas = Measurement(p.t, p.q, p.qd, f_n)
+        L = self.loop_delay
+        if not L:
+            res = self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale)
+            return res, res.diagnostics.e_p, res.diagnostics.e_f
+        if self._comp is None:
+            self._comp = DelayCompensator(self._ctrl)
+        prev = self._prev if self._prev is not None and self._prev[0] == k - 1 else None
+        f_prev = prev[1] if prev is not None else None
+        if prev is not None:
+            self._w_hat = self._comp.observe(meas, prev[2], self._acting(k - 1), f_prev, self._w_hat)
+        sent = [self._acting(j) for j in range(k, k + L)]
+        res = self._comp.step(self._gains, self._state, meas, sent, f_prev, self._w_hat, freeze_adaptation=stale)
+        e_p, e_f = measured_errors(self._ctrl, meas)
+        return res, e_p, e_f
+
     def _answer(self, force: np.ndarray | None, stale: bool) -> None:
         """One control step for the pending joint state; ``force`` None = hold."""
         p, self._pending = self._pending, None
         self._wait_timer.cancel()
         c0 = time.perf_counter()
         beta_used = self._state.beta_hat
+        k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
+        e = None
+        self._frozen = True
         if force is None:
-            tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, self._value('hold_damping')), None, None
+            tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, float(self._value('hold_damping'))), None, None
         else:
+            if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
+                force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
-            res = self._ctrl.step(self._gains, self._state, Measurement(p.t, p.q, p.qd, f_n), freeze_adaptation=stale)
-            tau, diag, self._state = res.tau, res.diagnostics, res.state
+            self._check_sign(p.t, f_n)
+            # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
+            frozen = stale or not adaptation_allowed(self._input_gate.limits, None, p.t, p.t, f_n,
+                                                     self._gains.contact_threshold)
+            self._frozen = frozen
+            res, e_p, e_f = self._law(p, k, f_n, frozen)
+            tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
+            self._prev = (k, f_n, p.qd)
+        tau = self._supervise(p, tau, diag, f_n, e, stale)
         compute = time.perf_counter() - c0
+        tau_list = tau.tolist()
+        cmd = self._msg_cmd
+        cmd.header.stamp = p.stamp
+        cmd.effort = tau_list
+        self._pub_cmd_stamped.publish(cmd)
+        self._pub_cmd.publish(Float64MultiArray(data=tau_list))
+        self._history.append((k, tau))
+        now_ns = time.time_ns()
+        self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
-        self._pub_cmd.publish(Float64MultiArray(data=[float(v) for v in tau]))
-        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute)
+        self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
+        self._steps += 1
+        self.counters['steps'] = self._steps
+        self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
+
+    def _check_sign(self, t: float, f_n: np.ndarray) -> None:
+        """Once, after SIGN_CHECK_STEPS steps that want contact: a normal force that is
+        mostly positive (pulling) means the wrench's sign convention is wrong, which turns
+        the force loop into positive feedback; say so (wrench_convention)."""
+        if len(self._sign_check) > SIGN_CHECK_STEPS or not np.any(self._ctrl.f_nd(t)[0] < 0):
+            return
+        self._sign_check.append(float(np.max(f_n)))
+        if len(self._sign_check) == SIGN_CHECK_STEPS + 1:
+            median = float(np.median(self._sign_check))
+            if median > self._gains.contact_threshold:
+                self.get_logger().error(
+                    f'the measured normal force is {median:+.3g} N (median of the first {SIGN_CHECK_STEPS} steps) '
+                    'while the task presses: f_n must be <= 0 in contact. Is wrench_convention right '
+                    f'({"force_on_environment" if self._wrench_sign > 0 else "force_on_sensor"})?')
+
+    def _supervise(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
+                   e: tuple[np.ndarray, np.ndarray] | None, stale: bool) -> np.ndarray:
+        """The supervisor's verdict on this step (vsa_controller.supervisor): the law's tau,
+        or, once tripped (latched until ~/reset_supervisor), its safe hold."""
+        f_nd = self._ctrl.f_nd(p.t)[0]
+        Delta = self._gains.Delta if self._gains.switching == 'sat' else None
+        if diag is not None:
+            inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1])
+        else:   # holding: no law quantities, the wrench is stale
+            n, m = self.dims.n, self.dims.m
+            inp = SupervisorInput(t=p.t, e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), f_n=np.full(m, np.nan),
+                                  f_nd=f_nd, s=np.full(n, np.nan), Delta=Delta, saturated=False, contact_lost=False,
+                                  wrench_stale=True, fault=False)
+        was = self._sup.tripped
+        self._sup = supervise(self._limits, self._sup, inp)
+        if not self._sup.tripped:
+            return tau
+        if not was:
+            self.trips.append(self._sup.reason)
+            self.get_logger().error(f'SAFE MODE at t = {p.t:.4f} s: {self._sup.reason}; holding (gravity, damping, '
+                                    f'back-off) until ~/reset_supervisor is called')
+            self._publish_status()
+        return safe_torque(self._ctrl, p.q, p.qd, p.t, self._limits)
 
     def _state_names(self) -> list[str]:
         n, m, k = self.dims.n, self.dims.m, self.dims.k
         sizes = [('q', n), ('qd', n), ('f_n', m), ('e_p', n - m), ('e_f', m), ('r', n), ('r_dot', n), ('s', n),
                  ('z', n), ('delta_r', n), ('T_r', n), ('tau_raw', n), ('tau', n), ('beta_hat', k)]
         return ([name for prefix, size in sizes for name in indexed(prefix, size)]
-                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time'])
+                + ['saturated', 'contact_lost', 'wrench_stale', 'hold', 'fault', 'compute_time',
+                   'dropped_states', 'delay_estimate', 'safe_mode', 'adaptation_frozen', 'rejected_inputs'])
+
+    def delay_estimate(self) -> float:
+        """The loop delay d [periods] this node measures: lockstep 0; realtime the number of
+        period boundaries the answered state had already passed when the answer left (the
+        plant latches commands at its boundaries, so the answer acts from the next one)."""
+        if self.mode == 'lockstep':
+            return 0.0
+        return float(max(0, self._age_ns) // self._T_ns + 1)
 
     def _publish_diagnostics(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
-                             beta: np.ndarray, stale: bool, compute: float) -> None:
+                             beta: np.ndarray, stale: bool, compute: float,
+                             e: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         n, m = self.dims.n, self.dims.m
         nan = np.full(n, np.nan)
         d = diag
-        law = ([d.e_p, d.e_f, d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
+        law = ([e[0], e[1], d.r, d.r_dot, d.s, d.z, d.delta_r, d.T_r, d.tau_raw] if d is not None
                else [np.full(n - m, np.nan), np.full(m, np.nan)] + [nan] * 7)
+        w = self._window
+        w['steps'] += 1
+        w['stale'] += int(stale)
+        w['hold'] += int(d is None)
+        if d is not None:
+            w['saturated'] += int(d.saturated)
+            w['contact_lost'] += int(d.contact_lost)
+            w['fault'] += int(d.fault)
+        self._last_t = p.t
         f = f_n if f_n is not None else np.full(m, np.nan)
         flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
         flags += [stale, d is None, bool(d.fault) if d is not None else False]
-        values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute]])
-        self._pub_state.publish(JointState(header=self._header(p), name=self._names_state, position=values.tolist()))
         self._pub_err.publish(JointState(header=self._header(p), name=self._names_errors,
                                          position=np.concatenate(law[:2]).tolist()))
+        if self._steps % max(1, int(self._value('state_decimation'))) == 0:
+            values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
+                                     [self.counters['dropped_states'], self.delay_estimate(),
+                                      float(self._sup.tripped), float(self._frozen),
+                                      self.counters['rejected_joint_states'] + self.counters['rejected_wrenches']]])
+            self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
+                                               position=values.tolist()))
         if d is not None and d.fault:
-            self.get_logger().error(f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)',
-                                    throttle_duration_sec=self._throttle)
+            self._log('error', 'fault', f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)')
         if d is not None and d.contact_lost:
-            self.get_logger().warning(f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N',
-                                      throttle_duration_sec=self._throttle)
+            self._log('warning', 'contact_lost', f'contact lost at t = {p.t:.4f} s: f_n = {f.tolist()} N')
         if d is not None and d.saturated:
-            self.get_logger().warning(f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m',
-                                      throttle_duration_sec=self._throttle)
+            self._log('warning', 'saturated',
+                      f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
 
     def _header(self, p: _Pending) -> Any:
         msg = JointState()
         msg.header.stamp = p.stamp
         return msg.header
 
+    def _publish_status(self) -> None:
+        """/diagnostics (1 Hz and at a trip), stamped with the sim time of the last answered
+        state: ERROR in safe mode or on faults, WARN when the last second had stale or held
+        wrenches, saturation, lost contact or dropped states, OK otherwise; counters since
+        the start and the last second's events."""
+        win = self._window
+        self._window = dict.fromkeys(win, 0)
+        win['dropped'] = self.counters['dropped_states'] - getattr(self, '_dropped_at_status', 0)
+        self._dropped_at_status = self.counters['dropped_states']
+        status = DiagnosticStatus(name=f'{self.get_name()}: control loop', hardware_id=self.get_namespace())
+        if self._sup.tripped or win['fault']:
+            status.level = DiagnosticStatus.ERROR
+        elif win['stale'] or win['hold'] or win['saturated'] or win['contact_lost'] or win['dropped'] or self._silent:
+            status.level = DiagnosticStatus.WARN
+        else:
+            status.level = DiagnosticStatus.OK
+        status.message = (f'SAFE MODE: {self._sup.reason}' if self._sup.tripped
+                          else 'the plant is silent' if self._silent
+                          else f'{self.mode}, t = {self._last_t:.3f} s, loop delay {self.loop_delay}')
+        values = {**self.counters, **self._input_gate.counts(), **{f'{k}_last_s': v for k, v in win.items()},
+                  'plant_silent': self._silent,
+                  'delay_estimate': self.delay_estimate(), 'safe_mode': self._sup.tripped}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        ns = round(self._last_t * 1e9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        self._pub_diag.publish(msg)
 
-def step_time_summary(times: list[float]) -> str:
-    """Median, p99 and max of the per-step compute times [s], in words."""
+
+def step_time_summary(times: list[float], answers: list[float] | None = None) -> str:
+    """Median, p99 and max of the per-step compute times [s] and of the whole answer (from
+    the joint state's arrival in our middleware: wake, take, step, commands out), in words."""
     if not times:
         return 'no control step computed'
-    ms = 1e3 * np.asarray(times)
-    return (f'{ms.size} steps, compute time per step: median {np.median(ms):.3f} ms, '
-            f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms')
+    out = []
+    for label, values in (('compute time per step', times), ('answer (arrival to commands out)', answers or [])):
+        if values:
+            ms = 1e3 * np.asarray(values)
+            out.append(f'{label}: median {np.median(ms):.3f} ms, p99 {np.percentile(ms, 99):.3f} ms, '
+                       f'max {ms.max():.3f} ms')
+    return f'{len(times)} steps, ' + '; '.join(out)
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run vsa_control vsa_controller``, ``python -m vsa_controller.node``)."""
+    print_help_and_exit_if_asked(sys.argv[1:] if args is None else args, NODE_NAME, __doc__,
+                                 'the README\'s "Parameters" (gains), docs/topics.md and '
+                                 '`ros2 param list /vsa_controller`')
+    # SIGINT / SIGTERM, however many and whenever (also during the shutdown below, as under
+    # `ros2 launch` or a repeated Ctrl-C), only set the flag: nothing is raised mid-call
+    with StopFlag(final=True) as stop:
+        return _run(args, stop)
+
+
+def _run(args: list[str] | None, stop: StopFlag) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node, code = None, 0
     try:
-        with StopFlag() as stop:   # SIGINT / SIGTERM end the loop; nothing raised mid-take
-            node = VSAControllerNode()
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            while not stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        node = VSAControllerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer])
+        while not stop and rclpy.ok():
+            loop.spin_once(0.05)   # (the sensor subscriptions exist once the node listens)
+    except ExternalShutdownException:
         pass
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError, ParameterException) as err:   # a bad parameter: one line
         print(f'[{NODE_NAME}] cannot start: {err}', file=sys.stderr)
         return 1
     finally:
         if node is not None:
-            summary = step_time_summary(node.step_times)
+            summary = step_time_summary(node.step_times, node.answer_times) + '; ' + ', '.join(
+                f'{k} {v}' for k, v in node.counters.items())
+            if node.trips:
+                summary += f'; supervisor trips {len(node.trips)}, the first: {node.trips[0]}'
+            if node._sup.tripped:
+                summary += '; ended in SAFE MODE'
+                code = EXIT_SAFE_MODE
+            if rclpy.ok() and hasattr(node, '_pub_cmd'):   # what we published reaches every reader
+                end = time.monotonic() + 2.0                   # (a lagging recorder) before we go
+                for pub in (node._pub_cmd_stamped, node._pub_cmd, node._pub_state, node._pub_err):
+                    pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':

@@ -113,6 +113,7 @@ class RobotModel:
         self.velocity_limits = full.velocityLimit[self._perm].copy()
 
         bodies = _split_bodies(full)
+        self._bodies = bodies
         self.body_names = tuple(name for name, _, _ in bodies)
         scale = dict(inertia_scale or {})
         rho = dict(inertia_uncertainty or {})
@@ -137,6 +138,42 @@ class RobotModel:
         self._datas = [mb.createData() for mb in self._models]
         self._kin = full
         self._kin_data = full.createData()
+
+    # -- what a fused evaluation (fast_step) needs ----------------------------------------
+    @property
+    def pinocchio_index(self) -> np.ndarray:
+        """(n,) Pinocchio's index of each of our joints (q_pin[pinocchio_index] = q)."""
+        return self._perm.copy()
+
+    @property
+    def workspace_rows(self) -> np.ndarray:
+        """(d,) the world axes (0, 1, 2 = x, y, z) of the workspace coordinates."""
+        return self._rows.copy()
+
+    @property
+    def tool_frame_id(self) -> int:
+        """Pinocchio's id of the tool frame."""
+        return self._tool_id
+
+    def weighted_model(self, weights: Sequence[float]) -> pin.Model:
+        """A new Pinocchio model of the arm whose inertia is sum_b w_b (inertia of body b).
+
+        M, C and G are linear in the inertial parameters, so its terms are sum_b w_b
+        (M_b, C_b, G_b) to rounding: weights = s gives the estimate in one evaluation,
+        a unit vector one body's terms. weights: (len(body_names),) >= 0.
+        """
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (len(self._bodies),) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f'weights: {weights!r} must be {len(self._bodies)} finite values >= 0')
+        params = np.zeros((self._kin.njoints, 10))
+        for w_b, (_, joint_id, p) in zip(w, self._bodies):
+            params[joint_id] += w_b * p
+        mw = copy.deepcopy(self._kin)
+        for j in range(mw.njoints):
+            # FromDynamicParameters divides by the mass: a massless joint gets Zero()
+            mw.inertias[j] = (pin.Inertia.FromDynamicParameters(params[j]) if params[j, 0] > 0.0
+                              else pin.Inertia.Zero())
+        return mw
 
     # -- conversions between our joint order and Pinocchio's --------------------------
     def _to_pin(self, v: np.ndarray) -> np.ndarray:
@@ -167,9 +204,9 @@ class RobotModel:
         """M, C, G of (1) for per-body scales ``scale`` (default: the estimate s_b)."""
         lam = self.s if scale is None else np.asarray(scale, dtype=float)
         terms = self.body_terms(q, qd)
-        M = sum(l * Mb for l, (Mb, _, _) in zip(lam, terms))
-        C = sum(l * Cb for l, (_, Cb, _) in zip(lam, terms))
-        G = sum(l * Gb for l, (_, _, Gb) in zip(lam, terms))
+        M = sum(w * Mb for w, (Mb, _, _) in zip(lam, terms))
+        C = sum(w * Cb for w, (_, Cb, _) in zip(lam, terms))
+        G = sum(w * Gb for w, (_, _, Gb) in zip(lam, terms))
         return M, C, G
 
     def kinematics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -193,6 +230,18 @@ class RobotModel:
         pin.framesForwardKinematics(self._kin, self._kin_data, self._to_pin(q))
         oMf = self._kin_data.oMf[self._tool_id]
         return oMf.translation[self._rows].copy(), oMf.rotation.copy()
+
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio's id of a URDF frame (ValueError naming it when the URDF has none)."""
+        if not self._kin.existFrame(frame):
+            raise ValueError(f'frame {frame!r} is not a frame of the URDF')
+        return self._kin.getFrameId(frame)
+
+    def rotation_to_tool(self, q: np.ndarray, frame_id: int) -> np.ndarray:
+        """R (3, 3) taking a vector given in the frame ``frame_id`` to the tool frame at q:
+        R_tool^T R_frame (a wrench measured at a sensor frame up the chain, as the force)."""
+        pin.framesForwardKinematics(self._kin, self._kin_data, self._to_pin(q))
+        return self._kin_data.oMf[self._tool_id].rotation.T @ self._kin_data.oMf[frame_id].rotation
 
     def workspace_part(self, v_world: np.ndarray) -> np.ndarray:
         """The workspace components (d,) of a world vector (3,)."""

@@ -31,11 +31,11 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    r_f' = -D_f K_e (r_f - r_f*) on s = 0 is a discrete loop of gain T D_f k_e. So:
    (a) in APPROACH z_f' = 0 exactly and neither ^K_e nor delta_Ke enters (22), (25);
    (b) until k_e is identified the prior (10), k_e in [k_lo, k_hi] = [``robust.k_e_min``,
-   ``robust.k_e_max``] (^K_e its centre, delta_Ke its half width), is used; once identified (least squares, ``contact_phase``) the
-   interval becomes the prior's intersected with k_e,id (1 -+ rho_k) (rho_k =
-   ``robust.k_e_rel_error``), [k_low, k_up], with ^K_e its centre and delta_Ke its half
-   width, so (22) shrinks by the ratio of the intervals instead of carrying the prior's
-   width through the whole task;
+   ``robust.k_e_max``] (^K_e its centre, delta_Ke its half width), is used; once
+   identified (least squares, ``contact_phase``) the interval becomes the prior's
+   intersected with k_e,id (1 -+ rho_k) (rho_k = ``robust.k_e_rel_error``), [k_low, k_up],
+   with ^K_e its centre and delta_Ke its half width, so (22) shrinks by the ratio of the
+   intervals instead of carrying the prior's width through the whole task;
    (c) D_f is scaled so that T rho(D_f diag(k_up)) <= g_f, with
    g_f = gain_fraction a_max(d + l_f + l_v + 1/g_max) of (M2): the force loop sees the
    command delay d, both filter lags l_f, l_v and the inner loop's settling (about 1/g_max
@@ -118,7 +118,9 @@ class RobustState:
 
 @dataclass(frozen=True)
 class RobustDiagnostics(Diagnostics):
-    """The core's Diagnostics plus: loop_gain (in-layer T rho(H^-1 (K_s + W))) and
+    """The core's Diagnostics (e_f = f_n - f_nd(t) as measured against the task, like every
+    law's) plus: e_f_d (m,) [N] the error the law works on, filtered f_n - the phase's f_d;
+    loop_gain (in-layer T rho(H^-1 (K_s + W))) and
     loop_gain_max (its bound g_max), Delta (n,) [m/s] used, phase name, f_d (m,) [N] the
     phase's desired force, k_e_id (m,) [N/m] (nan until identified), D_f (m, m) used,
     delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step), K_s (n, n) used (M3)."""
@@ -133,6 +135,7 @@ class RobustDiagnostics(Diagnostics):
     delta_lag: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adapting: bool = False
     K_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    e_f_d: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class RobustVSA:
@@ -303,11 +306,11 @@ class RobustVSA:
         tau = np.clip(tau_raw, -self.effort_limits, self.effort_limits)
         new_beta = np.clip(beta_hat + T * rate, beta_lo, beta_hi) if adapting else beta_hat
         diag = RobustDiagnostics(
-            e_p=e_p, e_f=e_f, s=s, z=z, z_1_dot=z_1_dot, delta_r=delta_r, r=ts.r, r_dot=ts.r_dot, T_r=T_r,
+            e_p=e_p, e_f=f_n - f_nd[0], s=s, z=z, z_1_dot=z_1_dot, delta_r=delta_r, r=ts.r, r_dot=ts.r_dot, T_r=T_r,
             tau_raw=tau_raw, K_f_hat=P.K_f(beta_hat), saturated=bool(np.any(np.abs(tau_raw) > self.effort_limits)),
             contact_lost=contact_lost, sigma_min=ts.sigma_min, loop_gain=layer.gain, loop_gain_max=layer.gain_max,
             Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=f_d, k_e_id=ph.k_e_id, D_f=D_f,
-            delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s)
+            delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s, e_f_d=e_f)
         return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next), diagnostics=diag)
 
     def _velocity_terms_lag(self, q: np.ndarray, ts, geo, z: np.ndarray) -> np.ndarray:

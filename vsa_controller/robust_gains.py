@@ -53,7 +53,8 @@ class RobustSpec:
 
 
 ROBUST_TABLE: tuple[RobustSpec, ...] = (
-    RobustSpec('design_delay', 'command delay d the margins are designed for (periods of T)', 'periods', 2.0, 0.0, 10.0),
+    RobustSpec('design_delay', 'command delay d the margins are designed for (periods of T)', 'periods', 2.0, 0.0,
+               10.0),
     RobustSpec('gain_fraction', 'fraction of the delayed-loop stability limit 2 sin(pi/(2(2d+1))) used',
                '-', 0.8, 0.0, 1.0, low_open=True, high_open=True),
     RobustSpec('qd_cutoff', "cut-off of the first-order low-pass on q'", 'Hz', 40.0, 0.0, float('inf'), low_open=True),
@@ -81,7 +82,8 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
                low_open=True),
     RobustSpec('k_e_max', 'upper end of the prior stiffness interval (10): the stiffest surface the start must '
                'survive', 'N/m', 60000.0, 0.0, low_open=True),
-    RobustSpec('k_e_rel_error', 'relative error bound rho_k of the identified stiffness: k_e within k_e,id (1 +- rho_k)',
+    RobustSpec('k_e_rel_error',
+               'relative error bound rho_k of the identified stiffness: k_e within k_e,id (1 +- rho_k)',
                '-', 0.3, 0.0, 1.0, low_open=True, high_open=True),
 )
 

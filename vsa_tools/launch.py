@@ -8,10 +8,19 @@ the recorder hears the plant, the controller, which listens and commands only on
 recorder subscribes to its state: on a loaded machine DDS discovery packets lost in the
 burst of a running loop delay a match by seconds, so every match is made before the loop
 (the lockstep plant itself also waits for the recorder's ground-truth subscription:
-``wait_for_observers``).
+``wait_for_observers``). ``--markers`` adds the visualizer (robot_description and RViz
+markers), started before the controller and waited for like the recorder.
 When the plant exits (``duration`` sim seconds reached) the others get SIGINT, then SIGKILL
-after ``stop_timeout``. Ctrl-C is forwarded as SIGINT to every
-child (children run in their own session, so a terminal's Ctrl-C reaches them once).
+after ``stop_timeout``; the recorder last, once the loop's nodes have exited: it keeps reading
+(and acknowledging) while they shut down, and nothing is published after its final drain.
+``--record out.npz`` writes the bag ``out_bag/`` (rosbag2, MCAP) and the table ``out.npz`` +
+``out.csv`` derived from it. Ctrl-C is forwarded as SIGINT to every child (children run in
+their own session, so a terminal's Ctrl-C reaches them once).
+No orphans: on Linux every child asks the kernel for SIGTERM when the launcher dies
+(``prctl(PR_SET_PDEATHSIG)``, set between fork and exec; it survives the rclpy wheels'
+re-exec of Python, an ``execve`` in the same process), so even a SIGKILL of the launcher
+stops the nodes, and the recorder writes what it has. The signal follows the *thread* that
+started the child: start a Launch from a thread that outlives it (the main thread).
 Each node's output goes to ``<output_dir>/<node>.log``.
 
     vsa_launch --params paper_case1 --duration 4 --record runs/case1.npz
@@ -20,7 +29,9 @@ Each node's output goes to ``<output_dir>/<node>.log``.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -28,22 +39,32 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vsa_shared.paths import resolve
+from vsa_shared.paths import resolve, shipped_params
+
+from .bag import bag_path
 
 MODULES = {'vsa_recorder': 'vsa_tools.recorder', 'vsa_controller': 'vsa_controller.node',
-           'vsa_plant_sim': 'vsa_plant_sim.node'}
+           'vsa_plant_sim': 'vsa_plant_sim.node', 'vsa_visualizer': 'vsa_tools.visualizer'}
 READY = {'vsa_recorder': 'vsa_recorder ready', 'vsa_controller': 'vsa_controller ready',
-         'vsa_recorder_plant': 'vsa_recorder hears the plant'}
+         'vsa_recorder_plant': 'vsa_recorder hears the plant', 'vsa_visualizer': 'vsa_visualizer ready'}
 """Log lines that say a node listens (the nodes' READY constants; a test keeps them equal)."""
 MODES = ('lockstep', 'realtime')
+EXIT_SAFE_MODE = 3
+"""The controller's exit status when it ended in the supervisor's safe mode (vsa_controller.node)."""
+EXIT_DIVERGED = 4
+"""The plant's exit status when it stopped because the arm left its URDF limits (vsa_plant_sim.node)."""
+SAFE_MODE_LINE = re.compile(r'SAFE MODE at (t = [0-9.]+ s: [^;\n]*)')
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+PR_SET_PDEATHSIG = 1
 
 
 @dataclass
 class LaunchResult:
-    """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 130
-    interrupted by Ctrl-C (143 by SIGTERM); exit_codes per node (None: killed); log_dir; recording path
-    (None without --record); wall_time [s]; message: what happened, in words."""
+    """returncode: 0 all nodes ended cleanly, 1 a node failed or the run timed out, 3 the
+    controller ended in the supervisor's safe mode, 130 interrupted by Ctrl-C (143 by SIGTERM);
+    exit_codes per node (None: killed); log_dir; recording path (None without --record);
+    wall_time [s]; message: what happened, in words; bag: the run's rosbag2 directory (None
+    without --record)."""
 
     returncode: int
     exit_codes: dict[str, int | None] = field(default_factory=dict)
@@ -51,6 +72,7 @@ class LaunchResult:
     recording: Path | None = None
     wall_time: float = 0.0
     message: str = ''
+    bag: Path | None = None
 
 
 def params_path(params: str | os.PathLike) -> Path:
@@ -61,8 +83,34 @@ def params_path(params: str | os.PathLike) -> Path:
     name = text if text.endswith(('.yaml', '.yml')) else f'{text}.yaml'
     try:
         return resolve(name if '/' in name else f'config/{name}')
-    except FileNotFoundError as err:
-        raise ValueError(f'params: {text!r} is neither a file nor a shipped params name ({err})') from None
+    except FileNotFoundError:
+        raise ValueError(f'params: {text!r} is neither a params file nor a shipped params name '
+                         f'({" | ".join(shipped_params())})') from None
+
+
+def _libc_prctl():
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith('linux') else None
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _libc_prctl()  # resolved here: the child between fork and exec only calls it
+
+
+def die_with_parent(signum: int = signal.SIGTERM):
+    """A ``preexec_fn`` that makes the child get ``signum`` when the process starting it
+    dies (Linux; elsewhere None: no such guarantee). A parent already gone by the time the
+    child runs it (the race between fork and prctl) ends the child at once."""
+    if _PRCTL is None:
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        _PRCTL(PR_SET_PDEATHSIG, int(signum), 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(128 + int(signum))
+    return preexec
 
 
 def _yaml_str(text: str) -> str:
@@ -76,7 +124,8 @@ class Launch:
     def __init__(self, params: str | os.PathLike, mode: str | None = None, duration: float | None = None,
                  record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
                  output_dir: str | os.PathLike | None = None, ready_timeout: float = 60.0,
-                 stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None) -> None:
+                 stop_timeout: float = 10.0, plant: bool = True, observers: int | None = None,
+                 markers: bool = False) -> None:
         if mode is not None and mode not in MODES:
             raise ValueError(f'mode: {mode!r} must be one of {", ".join(MODES)}')
         if duration is not None and not (duration > 0 and duration < float('inf')):
@@ -84,8 +133,12 @@ class Launch:
         self.params = params_path(params)
         self.mode, self.duration, self.gui, self.plant = mode, duration, gui, plant
         self.record = Path(record).resolve().with_suffix('.npz') if record else None
-        # subscribers besides the controller that the lockstep plant waits for (the recorder)
-        self.observers = (1 if self.record else 0) if observers is None else int(observers)
+        self.bag = bag_path(self.record) if self.record else None
+        self.markers = markers
+        # subscribers besides the controller that the lockstep plant waits for (the recorder and
+        # the visualizer each read joint_states and ground_truth; both read the controller's state)
+        self.state_observers = int(bool(self.record)) + int(markers)
+        self.observers = self.state_observers if observers is None else int(observers)
         stamp = time.strftime('%Y%m%d-%H%M%S')
         default_dir = (self.record.parent / f'{self.record.stem}_logs' if self.record
                        else Path.cwd() / 'vsa_runs' / f'{self.params.stem}_{stamp}')
@@ -97,8 +150,12 @@ class Launch:
     def command(self, node: str) -> list[str]:
         """The command line of one node."""
         cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(self.params)]
-        if node == 'vsa_controller' and self.record:
-            cmd += ['-p', 'wait_for_state_subscribers:=1.0']
+        if node == 'vsa_controller' and self.state_observers:
+            cmd += ['-p', f'wait_for_state_subscribers:={float(self.state_observers)!r}']
+        if node == 'vsa_visualizer':
+            cmd += ['-p', f'params_file:={_yaml_str(str(self.params))}']
+        if node == 'vsa_controller' and self.mode is not None:
+            cmd += ['-p', f'mode:={self.mode}']
         if node == 'vsa_plant_sim':
             if self.observers:
                 cmd += ['-p', f'wait_for_observers:={float(self.observers)!r}']
@@ -107,7 +164,8 @@ class Launch:
                 if value is not None:
                     cmd += ['-p', f'{name}:={float(value)!r}' if name == 'duration' else f'{name}:={value}']
         if node == 'vsa_recorder':
-            cmd += ['-p', f'output:={_yaml_str(str(self.record))}', '-p', f'scenario:={_yaml_str(self.params.stem)}',
+            cmd += ['-p', f'output:={_yaml_str(str(self.record))}', '-p', f'bag:={_yaml_str(str(self.bag))}',
+                    '-p', f'scenario:={_yaml_str(self.params.stem)}',
                     '-p', f'params_file:={_yaml_str(str(self.params))}']
         return cmd
 
@@ -123,7 +181,8 @@ class Launch:
         log = open(self.log_dir / f'{node}.log', 'w')
         self._logs[node] = log
         self.procs[node] = subprocess.Popen(self.command(node), stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True)
+                                            stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True,
+                                            preexec_fn=die_with_parent(signal.SIGTERM))
 
     def log(self, node: str) -> str:
         """The node's output so far."""
@@ -154,6 +213,9 @@ class Launch:
             elif self.record:
                 self._spawn('vsa_recorder')
                 self._wait_ready(['vsa_recorder'])
+            if self.markers:
+                self._spawn('vsa_visualizer')
+                self._wait_ready(['vsa_visualizer'])
             self._spawn('vsa_controller')
             self._wait_ready(['vsa_controller'])
             if self.plant:
@@ -179,19 +241,30 @@ class Launch:
 
     def stop(self) -> dict[str, int | None]:
         """SIGINT every running node, wait up to stop_timeout, SIGKILL the rest; exit codes
-        (None = had to be killed)."""
-        self.signal_all(signal.SIGINT)
+        (None = had to be killed). The loop's nodes first, the recorder once they have exited
+        (it reads and acknowledges their last samples while they shut down)."""
         end = time.monotonic() + self.stop_timeout
         codes: dict[str, int | None] = {}
-        for node, p in self.procs.items():
+        loop = [n for n in self.procs if n in ('vsa_plant_sim', 'vsa_controller')]
+        for group in (loop, [n for n in self.procs if n not in loop]):
+            codes.update(self._stop_nodes(group, end))
+        for log in self._logs.values():
+            log.close()
+        return {n: codes[n] for n in self.procs}
+
+    def _stop_nodes(self, nodes: list[str], end: float) -> dict[str, int | None]:
+        for node in nodes:
+            if self.procs[node].poll() is None:
+                self.procs[node].send_signal(signal.SIGINT)
+        codes: dict[str, int | None] = {}
+        for node in nodes:
+            p = self.procs[node]
             try:
                 codes[node] = p.wait(timeout=max(0.1, end - time.monotonic()))
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
                 codes[node] = None
-        for log in self._logs.values():
-            log.close()
         return codes
 
     def __enter__(self) -> Launch:
@@ -204,12 +277,13 @@ class Launch:
 
 def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, duration: float | None = None,
         record: str | os.PathLike | None = None, gui: bool = False, domain_id: int | None = None,
-        output_dir: str | os.PathLike | None = None, timeout: float | None = None) -> LaunchResult:
+        output_dir: str | os.PathLike | None = None, timeout: float | None = None,
+        markers: bool = False) -> LaunchResult:
     """Run one scenario through the nodes until the plant ends (``duration`` sim s), a node
     fails, ``timeout`` wall seconds pass or Ctrl-C; returns what happened (never raises for
     a failed node). ``mode``/``duration``/``gui`` override the plant's params-file values."""
     t0 = time.monotonic()
-    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir)
+    launch = Launch(params, mode, duration, record, gui, domain_id, output_dir, markers=markers)
     interrupted: list[int] = []
     # Ctrl-C and SIGTERM (a supervisor, `timeout`) both stop the nodes: they run in their own
     # sessions and would otherwise outlive the launcher
@@ -239,33 +313,47 @@ def run(params: str | os.PathLike = 'paper_case1', mode: str | None = None, dura
             signal.signal(s, handler)
     bad = {n: c for n, c in codes.items() if c != 0}
     rc = 128 + interrupted[0] if interrupted else (1 if bad or why.startswith('timeout') else 0)
+    trips = SAFE_MODE_LINE.findall(launch.log('vsa_controller'))
+    if trips:
+        why += f'; the supervisor tripped {len(trips)} time(s), first at {trips[0]}'
+    if codes.get('vsa_plant_sim') == EXIT_DIVERGED:
+        why += '; the loop DIVERGED: the plant stopped when the arm left its URDF limits'
+    if not interrupted and codes.get('vsa_controller') == EXIT_SAFE_MODE:
+        rc = EXIT_SAFE_MODE
+        why += '; the controller ENDED IN SAFE MODE'
     if bad:
         why += '; failed: ' + ', '.join(f'{n} ({"killed" if c is None else c})' for n, c in bad.items())
     recording = launch.record if launch.record and launch.record.exists() else None
-    return LaunchResult(rc, codes, launch.log_dir, recording, time.monotonic() - t0, why)
+    bag = launch.bag if launch.bag and (launch.bag / 'metadata.yaml').exists() else None
+    return LaunchResult(rc, codes, launch.log_dir, recording, time.monotonic() - t0, why, bag)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='vsa_launch', description=__doc__.split('\n\n')[0])
     ap.add_argument('--params', default='paper_case1',
-                    help='params file, or a shipped name: paper_case1 | paper_case2 | paper_case3 (default paper_case1)')
+                    help=f'params file, or a shipped name: {" | ".join(shipped_params())} (default paper_case1)')
     ap.add_argument('--mode', choices=MODES, help="plant loop (default: the params file's)")
     ap.add_argument('--duration', type=float, help='simulated seconds, then stop (default: run until Ctrl-C)')
     ap.add_argument('--gui', action='store_true', help='show the PyBullet GUI')
-    ap.add_argument('--record', type=Path, metavar='PATH', help='record the run to PATH (.npz and .csv)')
+    ap.add_argument('--record', type=Path, metavar='PATH', help='record the run: the bag PATH_bag/ (rosbag2, MCAP) '
+                    'and the per-step table PATH (.npz and .csv) derived from it')
+    ap.add_argument('--markers', action='store_true', help='also start vsa_visualizer: robot_description and '
+                    'RViz markers on vsa_visualizer/markers (frame world)')
     ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for the nodes (default: inherited)')
     ap.add_argument('--output-dir', type=Path, help='where the node logs go (default: beside the recording, '
                     'else ./vsa_runs/<params>_<time>)')
     ap.add_argument('--timeout', type=float, help='give up after this many wall seconds')
     a = ap.parse_args(argv)
     try:
-        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout)
-    except ValueError as err:
-        ap.error(str(err))
+        res = run(a.params, a.mode, a.duration, a.record, a.gui, a.domain_id, a.output_dir, a.timeout, a.markers)
+    except ValueError as err:  # a bad argument value: one line, no traceback
+        print(f'vsa_launch: error: {err}', file=sys.stderr)
+        return 2
     print(f'vsa_launch: {res.message} after {res.wall_time:.1f} s wall; exit codes {res.exit_codes}')
     print(f'vsa_launch: logs in {res.log_dir}')
     if a.record:
         print(f'vsa_launch: recording {res.recording or "NOT written (see the vsa_recorder log)"}')
+        print(f'vsa_launch: bag {res.bag or "NOT written (see the vsa_recorder log)"}')
     return res.returncode if res.recording or not a.record or res.returncode else 1
 
 

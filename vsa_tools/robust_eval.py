@@ -179,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
                      f"{1e3 * r['max_e_p']:.2f} |")
         print(lines[-1], flush=True)
     if args.out:
-        args.out.write_text(f'Written by `python -m vsa_tools.robust_eval --duration {args.duration:g} --out {args.out}`; '
+        command = f'python -m vsa_tools.robust_eval --duration {args.duration:g} --out {args.out}'
+        args.out.write_text(f'Written by `{command}`; '
                             f'{args.duration:g} s per run, plant of config/robust_case1.yaml (case 1) with the '
                             'scenario\'s overrides.\n\n' + '\n'.join(lines) + '\n')
     return 0
