@@ -363,3 +363,24 @@ def test_stamp_tolerance_pairs_two_drivers_whose_stamps_differ(ros_context):
                 assert st['wrench_stale'] == stale, (tolerance, k)
         finally:
             rig.close()
+
+
+@pytest.mark.parametrize('law', ['hybrid_pi', 'robust_vsa'])
+def test_the_law_parameter_selects_a_baseline_or_the_robust_law_in_the_node(ros_context, law):
+    """law: <name> runs that law's step in the node (the same as vsa_controller.laws builds)."""
+    from vsa_controller.config import STRUCTURAL_DEFAULTS
+    from vsa_controller.controller import Measurement
+    from vsa_controller.gains import defaults
+    from vsa_controller.laws import build_law
+    rig = rig_with(ros_context, law=law)
+    try:
+        rig.wrench(0.5)
+        rig.js(0.5)
+        tau, st = rig.next_command()
+        ref = build_law(law, {**STRUCTURAL_DEFAULTS, **defaults(), 'law': law})
+        f_n = ref.force_from_wrench(Q, F, 0.5)
+        want = ref.step(ref.initial_state(), Measurement(0.5, Q, QD, f_n))
+        np.testing.assert_allclose(tau, want.tau, rtol=1e-9, atol=1e-9)
+        assert rig.node.get_parameter('law').value == law
+    finally:
+        rig.close()

@@ -146,4 +146,7 @@ def law_from_params(params: Mapping[str, Any]) -> Law:
 def parameter_names(name: str) -> set[str]:
     """The controller parameters the law ``name`` reads ('robust_vsa': as far as known here)."""
     own = {f'{name}.{g.name}' for g in LAW_GAIN_TABLES.get(name, ())}
+    if name == 'robust_vsa' and available(name):
+        from .robust_gains import ROBUST_NAMES
+        own |= set(ROBUST_NAMES)
     return set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES) | {'law'} | own

@@ -67,6 +67,9 @@ from .controller import Measurement
 from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
+from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law
+from .robust_gains import PREFIX as ROBUST_PREFIX
+from .robust_gains import ROBUST_TABLE
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
 from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
@@ -201,7 +204,11 @@ class VSAControllerNode(Node):
             raise ValueError(f'wrench_convention: {convention!r} must be one of {", ".join(WRENCH_CONVENTIONS)}')
         self._wrench_sign = 1.0 if convention == 'force_on_environment' else -1.0
         self._sign_check: list[float] = []    # f_n of the first steps that want contact
-        self._state = self._ctrl.initial_state(self._gains)
+        self.law_name: str = self._value('law')
+        if self.law_name not in LAW_NAMES:
+            raise ValueError(f'law: {self.law_name!r} must be one of {", ".join(LAW_NAMES)}')
+        self._lawobj = self._build_law()
+        self._state = self._ctrl.initial_state(self._gains) if self._lawobj is None else self._lawobj.initial_state()
         self.loop_delay = check_loop_delay(self._value('loop_delay'))
         self._comp: DelayCompensator | None = None
         self._history: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)  # (state index, tau)
@@ -233,7 +240,9 @@ class VSAControllerNode(Node):
         n, m = self.dims.n, self.dims.m
         self._names_errors = indexed('e_p', n - m, True) + indexed('e_f', m, True)
 
-        self._other_names = frozenset(GAIN_NAMES) | frozenset(STRUCTURAL_DEFAULTS) | frozenset(DELAY_PARAMS) | {
+        self._law_names = frozenset(n for n, _, _ in self._law_param_rows())
+        self._other_names = self._law_names | frozenset(GAIN_NAMES) | frozenset(STRUCTURAL_DEFAULTS) | frozenset(
+            DELAY_PARAMS) | {'law'} | {
             PREFIX + spec.name for spec in SUPERVISOR_TABLE} | {
             'mode', 'wrench_frame', 'wrench_convention', 'use_sim_time', 'start_type_description_service'}
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -313,11 +322,41 @@ class VSAControllerNode(Node):
                         "this project's plant) or 'force_on_sensor' (the force acting on the sensor, common "
                         'for F/T drivers and force_torque_sensor_broadcaster)', type=ParameterType.PARAMETER_STRING,
             read_only=True, additional_constraints='one of: ' + ', '.join(WRENCH_CONVENTIONS))))
+        decl.append(('law', DEFAULT_LAW, ParameterDescriptor(
+            description="the control law: 'vsa' (the paper's), 'robust_vsa' (beyond the paper), or a baseline "
+                        "on the same estimated model: 'vsc' (non-adaptive, case 3), 'hybrid_pi', 'impedance', "
+                        "'arc'", type=ParameterType.PARAMETER_STRING, read_only=True,
+            additional_constraints='one of: ' + ', '.join(LAW_NAMES))))
+        for name, default, meaning in self._law_param_rows():
+            decl.append((name, default, ParameterDescriptor(description=meaning, dynamic_typing=True)))
         decl.append(('mode', 'lockstep', ParameterDescriptor(
             description="the plant's loop: 'lockstep' (answer every state, in order) or 'realtime' (answer "
                         'the newest state, count the dropped ones)', type=ParameterType.PARAMETER_STRING,
             read_only=True, additional_constraints='one of: ' + ', '.join(MODES))))
         self.declare_parameters('', decl)
+
+    @staticmethod
+    def _law_param_rows() -> list[tuple[str, Any, str]]:
+        """(name, default, description) of every law's own gains (<law>.<name>; robust.<name>)."""
+        rows = [(f'{law}.{g.name}', g.default, f'{g.meaning} [{getattr(g, "unit", "")}]; used with law: {law}')
+                for law, table in LAW_GAIN_TABLES.items() for g in table]
+        rows += [(ROBUST_PREFIX + r.name, r.default, f'{r.meaning} [{r.unit}]; valid: {r.valid_range()}; '
+                  'used with law: robust_vsa') for r in ROBUST_TABLE]
+        return [(n, [float(x) for x in d] if isinstance(d, (list, tuple)) else d, m) for n, d, m in rows]
+
+    def _law_values(self) -> dict[str, Any]:
+        """Everything build_law reads: structure, gains, the law's own gains."""
+        values = {k: self._value(k) for k in STRUCTURAL_DEFAULTS}
+        values.update(self._gain_values())
+        values.update({n: self._value(n) for n, _, _ in self._law_param_rows()})
+        values['law'] = self.law_name
+        return values
+
+    def _build_law(self, overrides: dict[str, Any] | None = None) -> Any:
+        """The law object for a law other than the paper's (None for 'vsa': the fast core path)."""
+        if self.law_name == 'vsa':
+            return None
+        return build_law(self.law_name, {**self._law_values(), **(overrides or {})})
 
     def _declare_effort_limits(self, urdf_limits: np.ndarray) -> list[float]:
         """effort_limits, declared with the URDF's limits as its value (so `ros2 param dump`
@@ -353,6 +392,9 @@ class VSAControllerNode(Node):
                 make_gains({**self._gain_values(), **changed}, self.dims)
             if gates:
                 make_gate_limits({**self._gate_values(), **gates}, self._value('robot_description_file'), self.joints)
+            law_own = {k: v for k, v in updates.items() if k in self._law_names}
+            if self.law_name != 'vsa' and (law_own or changed):
+                self._build_law({**law_own, **changed})         # the law validates its own gains
             if limits:
                 make_limits({**self._supervisor_values(), **limits})
             for p in params:
@@ -368,6 +410,8 @@ class VSAControllerNode(Node):
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
         if any(p.name.startswith(PREFIX) for p in params):
             self._limits = make_limits(self._supervisor_values())   # validated just before
+        if self.law_name != 'vsa' and any(p.name in GAIN_NAMES or p.name in self._law_names for p in params):
+            self._lawobj = self._build_law()     # validated just before; the law's state carries on
         if any(p.name in GATE_SPECS for p in params):
             self._input_gate.set_limits(make_gate_limits(self._gate_values(), self._value('robot_description_file'),
                                                          self.joints))
@@ -388,7 +432,9 @@ class VSAControllerNode(Node):
         return resp
 
     def _reset_adaptation(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        self._state = self._ctrl.initial_state(self._gains)
+        law = self._lawobj
+        self._state = (self._ctrl.initial_state(self._gains) if law is None else
+                       law.reset_adaptation(self._state) if hasattr(law, 'reset_adaptation') else law.initial_state())
         resp.success, resp.message = True, f'beta_hat = beta_hat_0 = {self._state.beta_hat.tolist()}'
         self.get_logger().info(resp.message)
         return resp
@@ -570,8 +616,10 @@ class VSAControllerNode(Node):
         and e_p, e_f at the measurement."""
         meas = Measurement(p.t, p.q, p.qd, f_n)
         L = self.loop_delay
+        law = self._lawobj
         if not L:
-            res = self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale)
+            res = (self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale) if law is None
+                   else law.step(self._state, meas, freeze_adaptation=stale))
             return res, res.diagnostics.e_p, res.diagnostics.e_f
         if self._comp is None:
             self._comp = DelayCompensator(self._ctrl)
@@ -580,7 +628,11 @@ class VSAControllerNode(Node):
         if prev is not None:
             self._w_hat = self._comp.observe(meas, prev[2], self._acting(k - 1), f_prev, self._w_hat)
         sent = [self._acting(j) for j in range(k, k + L)]
-        res = self._comp.step(self._gains, self._state, meas, sent, f_prev, self._w_hat, freeze_adaptation=stale)
+        if law is None:
+            res = self._comp.step(self._gains, self._state, meas, sent, f_prev, self._w_hat, freeze_adaptation=stale)
+        else:
+            pred = self._comp.predict(self._gains, meas, sent, L, f_prev, None, self._w_hat)
+            res = law.step(self._state, pred, freeze_adaptation=stale)
         e_p, e_f = measured_errors(self._ctrl, meas)
         return res, e_p, e_f
 
