@@ -283,6 +283,9 @@ class VSAControllerNode(Node):
         self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
         self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
         self._msg_cmd = JointState(name=list(self.joints))
+        self._msg_array = Float64MultiArray()
+        self._msg_errors = JointState(name=self._names_errors)
+        self._msg_state = JointState(name=self._names_state)
         # the clock first (the stamp gate compares with it), then the wrench: a pair that arrived
         # together is matched in one turn of the loop. (rclpy's sim-time subscription is private:
         # without it the executor's turns serve /clock, tens of ms late.)
@@ -666,7 +669,8 @@ class VSAControllerNode(Node):
         cmd.header.stamp = p.stamp
         cmd.effort = tau_list
         self._pub_cmd_stamped.publish(cmd)
-        self._pub_cmd.publish(Float64MultiArray(data=tau_list))
+        self._msg_array.data = tau_list
+        self._pub_cmd.publish(self._msg_array)
         self._history.append((k, tau))
         now_ns = time.time_ns()
         self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
@@ -751,15 +755,19 @@ class VSAControllerNode(Node):
         f = f_n if f_n is not None else np.full(m, np.nan)
         flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
         flags += [stale, d is None, bool(d.fault) if d is not None else False]
-        self._pub_err.publish(JointState(header=self._header(p), name=self._names_errors,
-                                         position=np.concatenate(law[:2]).tolist()))
+        err = self._msg_errors            # built once (names set once), refilled each step
+        err.header.stamp = p.stamp
+        err.position = np.concatenate(law[:2]).tolist()
+        self._pub_err.publish(err)
         if self._steps % max(1, int(self._value('state_decimation'))) == 0:
             values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
                                      [self.counters['dropped_states'], self.delay_estimate(),
                                       float(self._sup.tripped), float(self._frozen),
                                       self.counters['rejected_joint_states'] + self.counters['rejected_wrenches']]])
-            self._pub_state.publish(JointState(header=self._header(p), name=self._names_state,
-                                               position=values.tolist()))
+            state = self._msg_state
+            state.header.stamp = p.stamp
+            state.position = values.tolist()
+            self._pub_state.publish(state)
         if d is not None and d.fault:
             self._log('error', 'fault', f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)')
         if d is not None and d.contact_lost:
@@ -767,11 +775,6 @@ class VSAControllerNode(Node):
         if d is not None and d.saturated:
             self._log('warning', 'saturated',
                       f'effort saturated at t = {p.t:.4f} s: tau_raw = {d.tau_raw.tolist()} N m')
-
-    def _header(self, p: _Pending) -> Any:
-        msg = JointState()
-        msg.header.stamp = p.stamp
-        return msg.header
 
     def _publish_status(self) -> None:
         """/diagnostics (1 Hz and at a trip), stamped with the sim time of the last answered

@@ -141,8 +141,8 @@ def _vector(label: str, v: Any, size: int) -> tuple[np.ndarray | None, str | Non
         return None, f'{label}: {v!r} is not numeric'
     if a.shape != (size,):
         return None, f'{label}: shape {a.shape} (need {size} values)'
-    bad = np.flatnonzero(~np.isfinite(a))
-    if bad.size:
+    if not np.isfinite(a).all():          # (the common case costs one call; the reason only on failure)
+        bad = np.flatnonzero(~np.isfinite(a))
         return None, f'{label}[{bad[0]}] = {a[bad[0]]!r} is not finite'
     return a, None
 

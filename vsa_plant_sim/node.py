@@ -179,6 +179,7 @@ class PlantNode(Node):
         self._published_at = 0.0
         self._last_tick = 0.0                          # realtime: the wall time of the previous tick
         self._started_at = self._now()
+        self._loop_started = 0.0                  # wall time state 0 went out
         self._msgs = self._messages()
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         # both modes start once the loop's peers are matched: a realtime clock started before
@@ -423,12 +424,16 @@ class PlantNode(Node):
         self._pub_js.publish(js)
         self._published_ns = ns
         self._published_at = self._now()
+        if not self._loop_started:
+            self._loop_started = self._published_at
         self._awaiting = self.mode == 'lockstep'
         self._warned_wait = False
 
     def _finish(self) -> None:
         self.done = True
-        self.get_logger().info(f'duration {self.duration} s reached at t = {self.world.t:.4f} s: '
+        wall = self._now() - self._loop_started if self._loop_started else math.nan
+        self.get_logger().info(f'duration {self.duration} s reached at t = {self.world.t:.4f} s '
+                               f'({wall:.3f} s wall since state 0: {self.world.t / wall:.2f}x real time): '
                                + self.summary())
 
     def summary(self) -> str:
