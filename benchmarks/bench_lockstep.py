@@ -35,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(a.runs):
         out = Path(tempfile.mkdtemp(prefix='vsa_bench_lockstep_'))
         res = run(a.params, mode='lockstep', duration=a.duration, output_dir=out, timeout=600)
-        m = re.search(r'\(([\d.]+) s wall since state 0: ([\d.]+)x real time\)', (out / 'vsa_plant_sim.log').read_text())
+        plant_log = (out / 'vsa_plant_sim.log').read_text()
+        m = re.search(r'\(([\d.]+) s wall since state 0: ([\d.]+)x real time\)', plant_log)
         ctrl = re.search(r'compute time per step: median ([\d.]+) ms.*?answer \(arrival to commands out\): median '
                          r'([\d.]+) ms, p99 ([\d.]+) ms', (out / 'vsa_controller.log').read_text())
         if res.returncode or not m:
