@@ -14,6 +14,8 @@ seconds reached, or it fails) the launch shuts the other nodes down.
 """
 from pathlib import Path
 
+import yaml
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -34,6 +36,9 @@ ARGUMENTS = (
                      "file's; 0 = until Ctrl-C)"),
     ('record', '', 'path of a recording (.npz and .csv) written by the recorder (empty: no recorder)'),
     ('gui', 'false', 'show the PyBullet GUI (needs a display)'),
+    ('markers', 'false', 'also start vsa_visualizer (robot_description and RViz markers)'),
+    ('namespace', '', 'run the whole loop under this namespace (its sim clock too: <namespace>/clock), so '
+                      'several loops share one graph'),
 )
 
 
@@ -50,6 +55,9 @@ def _nodes(context, *args, **kwargs):
                          'or params_file: a path)')
     params_file = str(Path(params_file).resolve())
     mode, duration, record, gui = arg('mode'), arg('duration'), arg('record'), arg('gui').lower()
+    markers, ns = arg('markers').lower(), arg('namespace').strip('/')
+    if markers not in ('true', 'false'):
+        raise ValueError(f"markers: {markers!r} must be true or false")
     if mode and mode not in MODES:
         raise ValueError(f"mode: {mode!r} must be one of {', '.join(MODES)} (or empty)")
     if gui not in ('true', 'false'):
@@ -63,21 +71,30 @@ def _nodes(context, *args, **kwargs):
             plant_overrides['duration'] = float(duration)
         except ValueError:
             raise ValueError(f'duration: {duration!r} must be a number of simulated seconds >= 0') from None
-    controller_overrides = {}
-    if record:
-        record = str(Path(record).expanduser().resolve().with_suffix('.npz'))
-        plant_overrides['wait_for_observers'] = 1.0         # the lockstep plant also waits for the recorder
-        controller_overrides['wait_for_state_subscribers'] = 1.0
+    controller_overrides = {'mode': mode} if mode else {}
+    observers = int(bool(record)) + int(markers == 'true')
+    if observers:      # the lockstep plant also waits for the recorder and the visualizer
+        plant_overrides['wait_for_observers'] = float(observers)
+        controller_overrides['wait_for_state_subscribers'] = float(observers)
+    # each node gets its own section as a dictionary, so a namespaced node finds it too
+    sections = {str(k).rsplit('/', 1)[-1]: (v or {}).get('ros__parameters', {})
+                for k, v in (yaml.safe_load(Path(params_file).read_text()) or {}).items()}
+    remap = [('/clock', f'/{ns}/clock')] if ns else []
 
     plant = Node(package=PACKAGE, executable='vsa_plant_sim', name='vsa_plant_sim', output='screen',
-                 parameters=[params_file, plant_overrides])
+                 parameters=[sections.get('vsa_plant_sim', {}), plant_overrides], namespace=ns, remappings=remap)
     controller = Node(package=PACKAGE, executable='vsa_controller', name='vsa_controller', output='screen',
-                      parameters=[params_file] + ([controller_overrides] if controller_overrides else []))
+                      parameters=[sections.get('vsa_controller', {}), controller_overrides], namespace=ns,
+                      remappings=remap)
     actions = [controller, plant]
     if record:
+        record = str(Path(record).expanduser().resolve().with_suffix('.npz'))
         actions.append(Node(package=PACKAGE, executable='vsa_recorder', name='vsa_recorder', output='screen',
                             parameters=[{'output': record, 'scenario': Path(params_file).stem,
-                                         'params_file': params_file}]))
+                                         'params_file': params_file}], namespace=ns, remappings=remap))
+    if markers == 'true':
+        actions.append(Node(package=PACKAGE, executable='vsa_visualizer', name='vsa_visualizer', output='screen',
+                            parameters=[{'params_file': params_file}], namespace=ns, remappings=remap))
     actions.append(RegisterEventHandler(OnProcessExit(
         target_action=plant, on_exit=[EmitEvent(event=Shutdown(reason='vsa_plant_sim ended'))])))
     return actions

@@ -16,11 +16,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 import setuptools
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / 'launch' / 'vsa.launch.py'
-ARGUMENTS = {'params', 'params_file', 'mode', 'duration', 'record', 'gui'}
+ARGUMENTS = {'params', 'params_file', 'mode', 'duration', 'record', 'gui', 'markers', 'namespace'}
 JAZZY_API = {
     'launch': {'LaunchDescription'},
     'launch.actions': {'DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction', 'RegisterEventHandler'},
@@ -70,7 +71,7 @@ def test_the_launch_file_uses_only_the_jazzy_api_and_shipped_executables(monkeyp
         executables.add(ast.literal_eval(keywords['executable']))
         assert ast.literal_eval(keywords['name']) == ast.literal_eval(keywords['executable'])
     scripts = console_scripts(monkeypatch)
-    assert executables == {'vsa_plant_sim', 'vsa_controller', 'vsa_recorder'}
+    assert executables == {'vsa_plant_sim', 'vsa_controller', 'vsa_recorder', 'vsa_visualizer'}
     assert executables <= set(scripts)
     assert scripts['vsa_recorder'] == 'vsa_tools.recorder:main'
 
@@ -133,12 +134,18 @@ def _run(launch_file: types.ModuleType, **given: str) -> tuple[dict[str, Any], l
     return nodes, actions
 
 
+def section(params_file: Path, node: str) -> dict:
+    """The node's ros__parameters of a params file (what the launch file passes as a dict)."""
+    return yaml.safe_load(Path(params_file).read_text())[node]['ros__parameters']
+
+
 def test_default_run_is_paper_case1_with_plant_and_controller(launch_file: types.ModuleType) -> None:
     nodes, actions = _run(launch_file)
     assert set(nodes) == {'vsa_plant_sim', 'vsa_controller'}
-    shipped = str(ROOT / 'config' / 'paper_case1.yaml')
-    assert nodes['vsa_plant_sim']['parameters'] == [shipped, {'gui': False}]
-    assert nodes['vsa_controller']['parameters'] == [shipped]  # no empty override file
+    shipped = ROOT / 'config' / 'paper_case1.yaml'
+    assert nodes['vsa_plant_sim']['parameters'] == [section(shipped, 'vsa_plant_sim'), {'gui': False}]
+    assert nodes['vsa_controller']['parameters'] == [section(shipped, 'vsa_controller'), {}]
+    assert nodes['vsa_plant_sim']['namespace'] == '' and nodes['vsa_plant_sim']['remappings'] == []
     handlers = [a for a in actions if type(a).__name__ == 'RegisterEventHandler']
     exit_handler = handlers[0].args[0]
     plant = next(a for a in actions if type(a).__name__ == 'Node' and a.kwargs['name'] == 'vsa_plant_sim')
@@ -148,19 +155,25 @@ def test_default_run_is_paper_case1_with_plant_and_controller(launch_file: types
 def test_arguments_override_like_vsa_launch(launch_file: types.ModuleType, tmp_path: Path) -> None:
     nodes, _ = _run(launch_file, params='realtime_case1', mode='lockstep', duration='4', gui='true',
                     record=str(tmp_path / 'run'))
-    shipped = str(ROOT / 'config' / 'realtime_case1.yaml')
+    shipped = ROOT / 'config' / 'realtime_case1.yaml'
     assert nodes['vsa_plant_sim']['parameters'] == [
-        shipped, {'gui': True, 'mode': 'lockstep', 'duration': 4.0, 'wait_for_observers': 1.0}]
-    assert nodes['vsa_controller']['parameters'] == [shipped, {'wait_for_state_subscribers': 1.0}]
+        section(shipped, 'vsa_plant_sim'), {'gui': True, 'mode': 'lockstep', 'duration': 4.0,
+                                            'wait_for_observers': 1.0}]
+    assert nodes['vsa_controller']['parameters'] == [section(shipped, 'vsa_controller'),
+                                                     {'mode': 'lockstep', 'wait_for_state_subscribers': 1.0}]
     assert nodes['vsa_recorder']['parameters'] == [
-        {'output': str(tmp_path / 'run.npz'), 'scenario': 'realtime_case1', 'params_file': shipped}]
+        {'output': str(tmp_path / 'run.npz'), 'scenario': 'realtime_case1', 'params_file': str(shipped)}]
+    nodes, _ = _run(launch_file, namespace='/arm1', markers='true')
+    assert {n['namespace'] for n in nodes.values()} == {'arm1'} and 'vsa_visualizer' in nodes
+    assert nodes['vsa_controller']['remappings'] == [('/clock', '/arm1/clock')]
+    assert nodes['vsa_plant_sim']['parameters'][1]['wait_for_observers'] == 1.0
 
 
 def test_params_file_wins_and_bad_values_are_refused(launch_file: types.ModuleType, tmp_path: Path) -> None:
     own = tmp_path / 'mine.yaml'
     own.write_text((ROOT / 'config' / 'paper_case2.yaml').read_text())
     nodes, _ = _run(launch_file, params_file=str(own))
-    assert nodes['vsa_controller']['parameters'][0] == str(own)
+    assert nodes['vsa_controller']['parameters'][0] == section(own, 'vsa_controller')
     with pytest.raises(ValueError, match='params'):
         _run(launch_file, params='no_such_case')
     with pytest.raises(ValueError, match='mode'):
