@@ -272,6 +272,28 @@ class VSAControllerNode(Node):
         self._ctrl.warm_up()
         if self.loop_delay:
             self._comp = DelayCompensator(self._ctrl)
+        # one throw-away pass through everything a step touches, on a state where the law is
+        # defined: first calls load kernels, specialise numba's dispatch and fill caches
+        n, m = self.dims.n, self.dims.m
+        limits = self._input_gate.limits
+        rng = np.random.default_rng(0)
+        lo, hi = np.maximum(limits.q_min, -np.pi), np.minimum(limits.q_max, np.pi)
+        for _ in range(50):
+            meas = Measurement(0.0, rng.uniform(lo, hi), np.zeros(n), np.full(m, -5.0))
+            res = self._ctrl.step(self._gains, self._state, meas)
+            if not res.diagnostics.fault:
+                break
+        self._ctrl.force_from_wrench(meas.q, np.zeros(3), 0.0)
+        if self._comp is not None:
+            sent = [np.zeros(n)] * self.loop_delay
+            w = self._comp.observe(meas, meas.qd, np.zeros(n), meas.f_n, None)
+            self._comp.step(self._gains, self._state, meas, sent, meas.f_n, w)
+            measured_errors(self._ctrl, meas)
+        if self._lawobj is not None:
+            self._lawobj.step(self._state, meas)
+        inp = input_from_step(0.0, res.diagnostics, meas.f_n, self._ctrl.f_nd(0.0)[0], self._gains.Delta)
+        supervise(self._limits, initial_supervisor_state(), inp)
+        safe_torque(self._ctrl, meas.q, meas.qd, 0.0, self._limits)
 
     def _listen(self) -> None:
         """Create the command publisher and the subscriptions (once ``wait_for_state_subscribers`` hear us)."""

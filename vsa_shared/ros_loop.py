@@ -18,6 +18,7 @@ where it is missing the loop falls back to the executor alone.
 """
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -28,6 +29,8 @@ except ImportError:  # pragma: no cover - an rclpy without the wait set binding
     _rclpy = None
 
 
+GC_FULL_EVERY = 50
+"""Executor turns between collections of the older generations (about 1 s)."""
 QUIET_BEFORE_TIMER = 0.0015
 """[s] The executor's turn (which can take a millisecond or more on a loaded machine) is
 only given when the next hot timer is at least this far away, so it never delays a period."""
@@ -41,10 +44,15 @@ class LeanLoop:
     joint state, so a pair that arrived together is matched at once), every queued message
     is taken.
     service_period [s]: how often the executor gets a non-blocking turn.
+    quiet_gc: Python's cyclic garbage collector runs when an allocation count says so,
+    which can be in the middle of a control step and take milliseconds; with quiet_gc the
+    automatic collector is off, what exists at start is frozen out of it, and the loop
+    collects the young generation at every executor turn and the older ones every
+    GC_FULL_EVERY turns, in the quiet part of a period.
     """
 
     def __init__(self, executor: Any, subscriptions: Sequence[Any], timers: Sequence[Any] = (),
-                 service_period: float = 0.02) -> None:
+                 service_period: float = 0.02, quiet_gc: bool = True) -> None:
         self.executor = executor
         self.subscriptions = subscriptions
         self.timers = timers
@@ -55,6 +63,12 @@ class LeanLoop:
         self._sizes = (-1, -1)
         self._just_worked = False        # the last turn handled hot messages: the next are a period away
         self._last_work = 0.0
+        self.quiet_gc = quiet_gc
+        self._turns = 0
+        if quiet_gc:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
 
     def _prepare(self) -> Any:
         """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer)."""
@@ -84,6 +98,9 @@ class LeanLoop:
         if due and room >= QUIET_BEFORE_TIMER and (self._just_worked or now - self._last_work > self.service_period):
             self._next_service = now + self.service_period
             self.executor.spin_once(timeout_sec=0.0)
+            if self.quiet_gc:
+                self._turns += 1
+                gc.collect(2 if self._turns % GC_FULL_EVERY == 0 else 0)
             due = False
         ws = self._prepare()      # (a callback may have added a hot entity)
         now = time.monotonic()
