@@ -36,8 +36,9 @@ to t_k+1 (stamped: the one whose stamp is t_k; a late answer to an older state i
 and counted, never taken for the newer one; unstamped: the first valid one after the
 state went out). The plant waits as long as it takes (after lockstep_timeout it says so,
 once per wait), so a run is deterministic even across a stalled controller.
-``realtime``: every control_period on the wall clock the plant publishes the state of that
-instant, then latches the newest command received so far and integrates one period with
+``realtime``: once the controller answered state 0 (sent again every FIRST_STATE_RESEND
+until then; the arm is held still meanwhile), every control_period on the wall clock the
+plant publishes the state of that instant, then latches the newest command received so far and integrates one period with
 it (zero-order hold on the plant's own period boundaries: a command that arrives
 mid-period acts from the next boundary). A stamped command answering the state of t_s
 that acts from t_j has delay d = (t_j - t_s) / T >= 1 periods (lockstep: d = 0); it is applied only while
@@ -91,6 +92,8 @@ from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
 
 STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+FIRST_STATE_RESEND = 0.25
+"""[s] realtime: how often state 0 goes out again while the controller has not answered it."""
 COMMAND_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 """The command readers' queue: deep, so a burst (a 1 kHz stream of garbage from a second
 publisher while the loop is busy) is counted message by message instead of being
@@ -178,6 +181,8 @@ class PlantNode(Node):
         self._published_ns = -1
         self._published_at = 0.0
         self._last_tick = 0.0                          # realtime: the wall time of the previous tick
+        self._first_answer = False                      # realtime: state 0 is out, the clock not started
+        self._resend: Any = None
         self._started_at = self._now()
         self._loop_started = 0.0                  # wall time state 0 went out
         self._msgs = self._messages()
@@ -243,7 +248,9 @@ class PlantNode(Node):
         peers = (self._pub_wrench.get_subscription_count() >= 1 + self.observers
                  and self._pub_js.get_subscription_count() >= 1 + self.observers
                  and self._pub_truth.get_subscription_count() >= self.observers
-                 and any(self.count_publishers(s.topic_name) > 0 for s in self.hot_subscriptions))
+                 # matched on our command readers' side: a graph entry alone does not mean the
+                 # controller's first commands reach us (they would come a resend later)
+                 and any(s.get_publisher_count() > 0 for s in self.hot_subscriptions))
         waited = self._now() - self._started_at
         if not peers and waited < self.start_timeout:
             return
@@ -251,12 +258,29 @@ class PlantNode(Node):
         if not peers:
             self.get_logger().warning(f'the loop peers (the controller and {self.observers:g} observers) '
                                       f'were not all matched after {self.start_timeout} s; starting {self.mode} anyway')
+        self._publish_state()
         if self.mode == 'realtime':
-            self._last_tick = 0.0
-            self.hot_timers.append(self.create_timer(self.T, self._realtime_tick, clock=self._steady))
-            self._realtime_tick()
-        else:
+            # the wall clock starts with the controller's first answer: until then the arm is
+            # held where it is (a real arm's brakes), and state 0 goes out again now and then
+            # (a best-effort reader may have matched after it)
+            self._first_answer = True
+            self._resend = self.create_timer(FIRST_STATE_RESEND, self._resend_first_state, clock=self._steady)
+            if not peers:
+                self._start_clock()         # nobody matched to wait for: run (uncommanded) at once
+
+    def _resend_first_state(self) -> None:
+        if self._first_answer:
             self._publish_state()
+
+    def _start_clock(self) -> None:
+        """Realtime: the first period [0, T) with the answer to state 0, then the period timer."""
+        self._first_answer = False
+        if self._resend is not None:
+            self._resend.cancel()
+        self._last_tick = self._now()
+        self.hot_timers.append(self.create_timer(self.T, self._realtime_tick, clock=self._steady))
+        self._latch()
+        self._advance()
 
     def _reject(self, why: str) -> None:
         self.counters['rejected_commands'] += 1
@@ -290,6 +314,8 @@ class PlantNode(Node):
                 self._advance()
         else:
             self._array = (self._now(), cmd)
+            if self._first_answer:
+                self._start_clock()
 
     def _on_stamped_command(self, msg: JointState) -> None:
         names = list(msg.name)
@@ -319,6 +345,8 @@ class PlantNode(Node):
             self._reject_future(ns)
         elif self._stamped is None or ns > self._stamped[0]:
             self._stamped = (ns, cmd)
+            if self._first_answer:
+                self._start_clock()
         else:
             self.counters['late_commands'] += 1         # older than the one held: superseded
             self._window['late_commands'] += 1

@@ -80,7 +80,7 @@ NODE_PARAMS: tuple[PlantParam, ...] = (
                read_only=False, dynamic=True),
     PlantParam('command_timeout', 0.05, 'wall seconds > 0 after which an UNSTAMPED realtime command '
                '(effort_controller/commands) is stale and replaced by zero effort', read_only=False, dynamic=True),
-    PlantParam('max_command_delay', 4.0, 'realtime: periods > 0; a stamped command answering a state more than '
+    PlantParam('max_command_delay', 8.0, 'realtime: periods > 0; a stamped command answering a state more than '
                'this many periods before the period it would act in is stale and never applied (zero effort)',
                read_only=False, dynamic=True),
     PlantParam('command_input', 'auto', "'stamped' (effort_controller/commands_stamped, sensor_msgs/JointState "
