@@ -38,10 +38,11 @@ state went out). The plant waits as long as it takes (after lockstep_timeout it 
 once per wait), so a run is deterministic even across a stalled controller.
 ``realtime``: once the controller answered state 0 (sent again every FIRST_STATE_RESEND
 until then; the arm is held still meanwhile), every control_period on the wall clock the
-plant publishes the state of that instant, then latches the newest command received so far and integrates one period with
-it (zero-order hold on the plant's own period boundaries: a command that arrives
-mid-period acts from the next boundary). A stamped command answering the state of t_s
-that acts from t_j has delay d = (t_j - t_s) / T >= 1 periods (lockstep: d = 0); it is applied only while
+plant publishes the state of that instant, then latches the newest command received so
+far and integrates one period with it (zero-order hold on the plant's own period
+boundaries: a command that arrives mid-period acts from the next boundary). A stamped
+command answering the state of t_s that acts from t_j has delay d = (t_j - t_s) / T >= 1
+periods (lockstep: d = 0); it is applied only while
 d <= max_command_delay, else zero effort (stale, counted). An unstamped command is stale
 command_timeout wall seconds after it arrived. A tick more than half a period later
 than one period after the previous is counted late; whole periods lost between two ticks
