@@ -60,7 +60,7 @@ from vsa_shared.param_check import ParamSpec
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
-from vsa_shared.throttle import Throttle
+from vsa_shared.throttle import Throttle, log_throttled
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
@@ -469,13 +469,7 @@ class VSAControllerNode(Node):
         """A warning or error at most once per ``log_throttle`` seconds per key (our own
         throttle: rclpy's per-call-site filter cannot change its period and inspects the
         caller's frame on every call, suppressed or not)."""
-        if self._throttler.ready(key, time.monotonic()):
-            n = self._throttler.suppressed(key)
-            text += f' (and {n} more since the last)' if n else ''
-            if level == 'error':     # one call site per severity: rclpy refuses a site that changes it
-                self.get_logger().error(text)
-            else:
-                self.get_logger().warning(text)
+        log_throttled(self.get_logger(), self._throttler, level, key, text, time.monotonic())
 
     def _parse_joint_state(self, msg: JointState) -> _Pending | None:
         names = list(msg.name)

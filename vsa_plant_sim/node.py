@@ -85,7 +85,7 @@ from vsa_shared.paths import resolve
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
-from vsa_shared.throttle import Throttle
+from vsa_shared.throttle import Throttle, log_throttled
 
 from .command_gate import STATE_LIMIT_TABLE, gate_command, state_within_limits, urdf_limits
 from .config import WorldConfig
@@ -226,13 +226,7 @@ class PlantNode(Node):
     def _log(self, level: str, key: str, text: str) -> None:
         """At most one message per key per THROTTLE_S (our throttle: rclpy's inspects the
         caller's frame on every call, suppressed or not, which costs more than a period's physics)."""
-        if self._throttle.ready(key, time.monotonic()):
-            n = self._throttle.suppressed(key)
-            text += f' (and {n} more since the last)' if n else ''
-            if level == 'error':     # one call site per severity: rclpy refuses a site that changes it
-                self.get_logger().error(text)
-            else:
-                self.get_logger().warning(text)
+        log_throttled(self.get_logger(), self._throttle, level, key, text, time.monotonic())
 
     def _messages(self) -> dict[str, Any]:
         """The outgoing messages, built once and refilled every period (publish copies them)."""

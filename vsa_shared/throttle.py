@@ -71,3 +71,19 @@ class Throttle:
         with self._lock:
             self._last.clear()
             self._suppressed.clear()
+
+
+def log_throttled(logger: object, throttle: Throttle, level: str, key: Hashable, text: str, now: float) -> bool:
+    """Log ``text`` at ``level`` ('error' or 'warning') through an rclpy-style ``logger`` when
+    ``throttle`` lets ``key`` through at ``now``, with the count suppressed since; True if
+    logged. One call site per severity: rclpy refuses a site whose severity changes."""
+    if not throttle.ready(key, now):
+        return False
+    n = throttle.suppressed(key)
+    text += f' (and {n} more since the last)' if n else ''
+    if level == 'error':
+        logger.error(text)
+    else:
+        logger.warning(text)
+    return True
+
