@@ -384,3 +384,49 @@ def test_the_law_parameter_selects_a_baseline_or_the_robust_law_in_the_node(ros_
         assert rig.node.get_parameter('law').value == law
     finally:
         rig.close()
+
+
+def test_a_managed_controller_holds_until_active_and_again_when_deactivated(ros_context):
+    """autostart false: unconfigured and inactive answer with the safe hold (hold_torque),
+    active runs the law; transitions through the lifecycle services, as `ros2 lifecycle set`."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    ctrl, gains = core()
+    rig = rig_with(ros_context, autostart=False)
+    try:
+        change = rig.peer.create_client(ChangeState, 'vsa_controller/change_state')
+        get = rig.peer.create_client(GetState, 'vsa_controller/get_state')
+        assert change.wait_for_service(timeout_sec=5.0) and get.wait_for_service(timeout_sec=5.0)
+
+        def state():
+            future = get.call_async(GetState.Request())
+            assert rig.spin(future.done, 5.0)
+            return future.result().current_state.label
+
+        def transition(tid):
+            future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            assert rig.spin(future.done, 5.0) and future.result().success
+
+        hold = ctrl.hold_torque(Q, QD, 2.0)
+        assert state() == 'unconfigured'
+        rig.wrench(0.5)
+        rig.js(0.5)
+        tau, st = rig.next_command()
+        np.testing.assert_allclose(tau, hold)
+        assert st['hold'] == 1.0
+        transition(Transition.TRANSITION_CONFIGURE)
+        transition(Transition.TRANSITION_ACTIVATE)
+        assert state() == 'active'
+        rig.wrench(0.5025)
+        rig.js(0.5025)
+        tau, st = rig.next_command()
+        assert st['hold'] == 0.0 and not np.allclose(tau, hold)
+        transition(Transition.TRANSITION_DEACTIVATE)
+        assert state() == 'inactive'
+        rig.wrench(0.505)
+        rig.js(0.505)
+        tau, st = rig.next_command()
+        assert st['hold'] == 1.0
+        np.testing.assert_allclose(tau, hold)
+    finally:
+        rig.close()

@@ -48,7 +48,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -77,6 +77,8 @@ from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supe
 
 NODE_NAME = 'vsa_controller'
 READY = 'vsa_controller ready'
+ACTIVE = 'vsa_controller active'
+"""Logged when the lifecycle reaches 'active' (the launcher asks the lifecycle state itself)."""
 """Logged once the node listens (the launcher waits for it)."""
 
 MODES = ('lockstep', 'realtime')
@@ -174,7 +176,7 @@ def _plain(value: Any) -> Any:
     return list(value) if hasattr(value, '__len__') and not isinstance(value, str) else value
 
 
-class VSAControllerNode(Node):
+class VSAControllerNode(LifecycleNode):
     """The controller node; see the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -242,7 +244,7 @@ class VSAControllerNode(Node):
 
         self._law_names = frozenset(n for n, _, _ in self._law_param_rows())
         self._other_names = self._law_names | frozenset(GAIN_NAMES) | frozenset(STRUCTURAL_DEFAULTS) | frozenset(
-            DELAY_PARAMS) | {'law'} | {
+            DELAY_PARAMS) | {'law', 'autostart'} | {
             PREFIX + spec.name for spec in SUPERVISOR_TABLE} | {
             'mode', 'wrench_frame', 'wrench_convention', 'use_sim_time', 'start_type_description_service'}
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -262,8 +264,37 @@ class VSAControllerNode(Node):
         self._wait_timer = self.create_timer(self._value('wrench_wait'), self._on_wait_expired, clock=steady,
                                              autostart=False)
         self._warm_up()
+        self._active = False           # lifecycle: only an active controller runs the law
         self._gate = self.create_timer(0.02, self._listen, clock=steady)
         self._listen()
+        if self._value('autostart'):
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # --- lifecycle (managed node): unconfigured and inactive hold safely, active runs the law ---
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.get_logger().info('configured: answering with the safe hold until activated')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = True
+        self.get_logger().info(f'{ACTIVE}: the law runs ({self.law_name})')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self.get_logger().info('deactivated: answering with the safe hold (hold_torque)')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._state = self._ctrl.initial_state(self._gains) if self._lawobj is None else self._lawobj.initial_state()
+        self._sup = initial_supervisor_state()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        return TransitionCallbackReturn.SUCCESS
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) the fast path and build the predictor now, so
@@ -347,6 +378,10 @@ class VSAControllerNode(Node):
                         "this project's plant) or 'force_on_sensor' (the force acting on the sensor, common "
                         'for F/T drivers and force_torque_sensor_broadcaster)', type=ParameterType.PARAMETER_STRING,
             read_only=True, additional_constraints='one of: ' + ', '.join(WRENCH_CONVENTIONS))))
+        decl.append(('autostart', True, ParameterDescriptor(
+            description='configure and activate at start (false: a managed node that waits in unconfigured, '
+                        'answering with the safe hold, for `ros2 lifecycle set` or a manager)',
+            type=ParameterType.PARAMETER_BOOL, read_only=True)))
         decl.append(('law', DEFAULT_LAW, ParameterDescriptor(
             description="the control law: 'vsa' (the paper's), 'robust_vsa' (beyond the paper), or a baseline "
                         "on the same estimated model: 'vsc' (non-adaptive, case 3), 'hybrid_pi', 'impedance', "
@@ -664,7 +699,7 @@ class VSAControllerNode(Node):
         k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
         e = None
         self._frozen = True
-        if force is None:
+        if force is None or not self._active:     # (not active: the lifecycle's safe hold)
             tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, float(self._value('hold_damping'))), None, None
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:

@@ -259,6 +259,43 @@ class Launch:
         path = self.log_dir / f'{node}.log'
         return path.read_text(errors='replace') if path.exists() else ''
 
+    def _wait_active(self, node: str) -> None:
+        """Wait until the managed node ``node`` reports the lifecycle state 'active' (asked
+        through its ``~/get_state`` service, as `ros2 lifecycle get` does); RuntimeError when
+        it exits first or ready_timeout passes."""
+        import rclpy
+        from lifecycle_msgs.srv import GetState
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        ctx = rclpy.Context()
+        domain = self.domain_id if self.domain_id is not None else None
+        rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        probe = rclpy.create_node('vsa_launch_lifecycle_probe', context=ctx)
+        client = probe.create_client(GetState, f'{self.namespace or ""}/{node}/get_state')
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(probe)
+        end = time.monotonic() + self.ready_timeout
+        try:
+            while True:
+                if self.procs[node].poll() is not None:
+                    raise RuntimeError(f'{node} exited with {self.procs[node].returncode} before it was active; '
+                                       f'see {self.log_dir / (node + ".log")}')
+                if time.monotonic() > end:
+                    raise RuntimeError(f'{node} not active within {self.ready_timeout} s; see {self.log_dir}')
+                if client.wait_for_service(timeout_sec=0.1):
+                    future = client.call_async(GetState.Request())
+                    deadline = time.monotonic() + 2.0
+                    while not future.done() and time.monotonic() < deadline:
+                        executor.spin_once(timeout_sec=0.05)
+                    if future.done() and future.result() is not None and \
+                            future.result().current_state.label == 'active':
+                        return
+                    time.sleep(0.05)
+        finally:
+            executor.shutdown()
+            probe.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
     def _wait_ready(self, nodes: list[str], marker: str | None = None) -> None:
         end = time.monotonic() + self.ready_timeout
         waiting = list(nodes)
@@ -289,7 +326,7 @@ class Launch:
                 self._spawn('vsa_visualizer')
                 self._wait_ready(['vsa_visualizer'])
             self._spawn('vsa_controller')
-            self._wait_ready(['vsa_controller'])
+            self._wait_active('vsa_controller')
             if self.plant:
                 self.start_plant()
         except BaseException:
