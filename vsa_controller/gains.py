@@ -136,6 +136,11 @@ def defaults() -> dict[str, Any]:
     return {g.name: g.default for g in GAIN_TABLE}
 
 
+GAIN_MAX = 1.0e9
+"""Largest magnitude of any gain entry: far beyond anything physical for an arm, small enough
+that products of gains and states stay far from overflow."""
+
+
 def _numbers(spec: GainSpec, value: Any) -> np.ndarray:
     if isinstance(value, (bool, str)) or value is None:
         raise ValueError(f'{spec.name}: {value!r} must be numeric')
@@ -145,6 +150,8 @@ def _numbers(spec: GainSpec, value: Any) -> np.ndarray:
         raise ValueError(f'{spec.name}: {value!r} must be numeric') from None
     if not np.all(np.isfinite(a)):
         raise ValueError(f'{spec.name}: {value!r} must be finite')
+    if np.any(np.abs(a) > GAIN_MAX):
+        raise ValueError(f'{spec.name}: {value!r} must be at most {GAIN_MAX:g} in magnitude')
     return a
 
 
