@@ -245,7 +245,10 @@ def test_fault_paths_are_the_reference_hold(q, qd, f_n):
 
 @pytest.mark.filterwarnings('ignore:overflow:RuntimeWarning', 'ignore:invalid value:RuntimeWarning')
 def test_non_finite_torque_is_the_reference_fault():
-    ctrl, gains = build({'K_s': [1e308, 1e308]})
+    import dataclasses
+    ctrl, gains = build({})
+    # beyond what make_gains accepts (|gain| <= 1e9), set directly: the step must still fault
+    gains = dataclasses.replace(gains, K_s=np.diag([1e308, 1e308]))
     meas = Measurement(0.5, paper_initial_q(), np.array([50.0, -50.0]), np.array([-5.0]))
     assert check(ctrl, gains, meas, gains.beta_hat_0.copy(), freeze=False)
 

@@ -35,9 +35,11 @@ def test_the_realtime_contract_holds(realtime_run):
     assert np.all(np.diff(t) > 0), 'answered in stamp order'
     gaps = np.round(np.diff(t) / 0.0025) - 1
     assert rec['dropped_states'][-1] >= np.sum(gaps[gaps > 0]) - 1, 'dropped states are counted'
-    d = rec['truth_cmd_delay'][np.isfinite(rec['truth_cmd_delay'])]
-    assert d.size > 0.25 * steps and d.min() >= 1 and np.all(d == np.round(d)), \
-        'every applied command answered an earlier state, a whole number of periods before'
+    d = rec['truth_cmd_delay'][1:]                  # (row 0: none yet; the answer to state 0 starts the clock,
+    d = d[np.isfinite(d)]                            # so it acts over the first period with d = 0)
+    assert rec['truth_cmd_delay'][1] == 0.0
+    assert d.size > 0.25 * steps and d[1:].min() >= 1 and np.all(d == np.round(d)), \
+        'every later applied command answered an earlier state, a whole number of periods before'
     assert np.all(np.isfinite(rec['tau'])) and np.all(np.abs(rec['tau']) <= EFFORT_LIMITS)
     assert 'ready' in logs['vsa_controller'] and 'duration 2.0 s reached' in logs['vsa_plant_sim']
 

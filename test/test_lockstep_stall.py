@@ -17,6 +17,30 @@ STALL = 1.0
 """[s] wall: twice the plant's lockstep_timeout, so the plant's wait is long enough to be reported."""
 
 
+def wait_for_sim_time(t: float, timeout: float = 60.0) -> bool:
+    """Spin a probe on /clock until the plant's sim time reaches t (the loop is running)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('stall_probe', context=ctx)
+    seen = [0.0]
+    node.create_subscription(Clock, '/clock', lambda m: seen.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
+                             10)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    end = time.monotonic() + timeout
+    try:
+        while seen[0] < t and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        return seen[0] >= t
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(tmp_path):
     from vsa_tools.fast_run import run_scenario
     from vsa_tools.launch import Launch
@@ -25,7 +49,7 @@ def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(t
                     stop_timeout=30.0)
     with launch:
         ctrl, plant = launch.procs['vsa_controller'], launch.procs['vsa_plant_sim']
-        time.sleep(0.3)
+        assert wait_for_sim_time(0.1), 'the loop did not start'
         assert plant.poll() is None, 'the run ended before the stall'
         os.kill(ctrl.pid, signal.SIGSTOP)
         time.sleep(STALL)

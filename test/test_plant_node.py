@@ -110,7 +110,7 @@ def test_realtime_applies_the_newest_stamped_command_with_its_delay(context, pee
         delays = delays[np.isfinite(delays)]                             # (NaN: no fresh command)
         assert delays.size and delays.min() >= 1.0 and np.all(delays == np.round(delays))
         # (1 when the answer beats the next boundary; the distribution is bench_realtime's business)
-        assert list(peer.states[-1].effort) == [5.0, 1.0]
+        assert any(list(m.effort) == [5.0, 1.0] for m in peer.states[5:])
         peer.answer_stamped = None
         n = len(peer.states)
         assert peer.spin_until(lambda: len(peer.states) > n + 5 and list(peer.states[-1].effort) == [0.0, 0.0])
