@@ -166,3 +166,19 @@ def test_realtime_runs_give_the_loop_sched_fifo_and_the_observers_a_lower_priori
         assert (policy, prio) == (os.SCHED_FIFO, LOOP_PRIORITY)
     _, _, nice = map(int, observer.stdout.split())
     assert nice >= min(19, os.nice(0) + OBSERVER_NICE) or os.geteuid() != 0
+
+
+def test_the_controller_alone_against_an_external_plant_with_ros_args_passed_through(tmp_path):
+    """vsa_launch --no-plant starts the controller (and nothing else) and hands it what
+    follows --ros-args; the run ends at --timeout with status 0."""
+    out = tmp_path / 'logs'
+    done = subprocess.run([sys.executable, '-m', 'vsa_tools.launch', '--no-plant', '--timeout', '8', '--output-dir',
+                           str(out), '--ros-args', '-p', 'K_s:=[70, 80]'], capture_output=True, text=True,
+                          timeout=120, env=os.environ.copy())
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert sorted(p.name for p in out.glob('*.log')) == ['vsa_controller.log']
+    assert 'vsa_controller active' in (out / 'vsa_controller.log').read_text()
+    from vsa_tools.launch import Launch
+    launch = Launch('paper_case1', plant=False, output_dir=out, ros_args=['-p', 'K_s:=[70, 80]'])
+    assert launch.command('vsa_controller')[-2:] == ['-p', 'K_s:=[70, 80]']
+    assert launch.command('vsa_plant_sim')[-2:] == ['-p', 'K_s:=[70, 80]']   # to every node

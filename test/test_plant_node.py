@@ -271,3 +271,23 @@ def test_declares_the_contract_parameters_with_descriptions(context):
         assert plant.get_parameter('joints').value == ['joint1', 'joint2']
         result = plant.set_parameters([rclpy.parameter.Parameter('lockstep_timeout', value=-1.0)])[0]
         assert not result.successful and 'lockstep_timeout' in result.reason
+
+
+def test_diagnostics_are_stamped_with_sim_time_and_levelled_over_the_last_second(context, peer):
+    """/diagnostics: the stamp is the plant's sim time; a rejected command makes that second
+    WARN, and the next second without events is OK again (not a running total)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    diags: list = []
+    peer.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    with running_plant(context, lockstep_timeout=LONG) as plant:
+        peer.answer = lambda msg: [0.0, 0.0]
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        peer.send([0.0, 0.0])
+        peer.send([1.0, 2.0, 3.0])                                      # rejected
+        assert peer.spin_until(lambda: any(d.status[0].level == DiagnosticStatus.WARN for d in diags), 3.0)
+        warn = next(d for d in diags if d.status[0].level == DiagnosticStatus.WARN)
+        assert abs(stamp(warn) - plant.world.t) < 5.0 and stamp(warn) < 1e6   # sim time, not the wall clock
+        n = len(diags)
+        assert peer.spin_until(lambda: len(diags) > n and diags[-1].status[0].level == DiagnosticStatus.OK, 4.0)
+        values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+        assert values['rejected_commands'] == '1' and values['rejected_last_s'] == '0'
