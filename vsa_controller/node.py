@@ -425,7 +425,12 @@ class VSAControllerNode(LifecycleNode):
         return [float(v) for v in self.declare_parameter('effort_limits', value, desc).value]
 
     def _value(self, name: str) -> Any:
-        return _plain(self.get_parameter_or(name, Parameter(name, value=[])).value)
+        """A parameter's value, read from rclpy once and kept until a write changes it (the
+        control step reads several every period; _apply_parameters drops what changed)."""
+        cache = self.__dict__.setdefault('_values', {})
+        if name not in cache:
+            cache[name] = _plain(self.get_parameter_or(name, Parameter(name, value=[])).value)
+        return cache[name]
 
     def _gain_values(self) -> dict[str, Any]:
         return {name: self._value(name) for name in GAIN_NAMES}
@@ -465,6 +470,8 @@ class VSAControllerNode(LifecycleNode):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
+        for p in params:
+            self.__dict__.get('_values', {}).pop(p.name, None)
         if any(p.name in GAIN_NAMES for p in params):
             self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
