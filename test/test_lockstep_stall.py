@@ -17,28 +17,36 @@ STALL = 1.0
 """[s] wall: twice the plant's lockstep_timeout, so the plant's wait is long enough to be reported."""
 
 
-def wait_for_sim_time(t: float, timeout: float = 60.0) -> bool:
-    """Spin a probe on /clock until the plant's sim time reaches t (the loop is running)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('stall_probe', context=ctx)
-    seen = [0.0]
-    node.create_subscription(Clock, '/clock', lambda m: seen.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
-                             10)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    end = time.monotonic() + timeout
-    try:
-        while seen[0] < t and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.01)
-        return seen[0] >= t
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+class ClockProbe:
+    """A /clock listener, started before the launch so it is matched before the loop runs."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('stall_probe', context=self.ctx)
+        self.seen = 0.0
+        self.node.create_subscription(Clock, '/clock', self._on_clock, 10)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def _on_clock(self, m) -> None:
+        self.seen = m.clock.sec + 1e-9 * m.clock.nanosec
+
+    def wait_for(self, t: float, timeout: float = 60.0) -> bool:
+        """Spin until the plant's sim time reaches t (the loop is running)."""
+        end = time.monotonic() + timeout
+        while self.seen < t and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+        return self.seen >= t
+
+    def close(self) -> None:
+        import rclpy
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
 
 
 def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(tmp_path):
@@ -47,9 +55,11 @@ def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(t
     from vsa_tools.recording import Recording
     launch = Launch('paper_case1', 'lockstep', DURATION, tmp_path / 'stall.npz', output_dir=tmp_path / 'logs',
                     stop_timeout=30.0)
-    with launch:
+    probe = ClockProbe()
+    try:
+        launch.start()
         ctrl, plant = launch.procs['vsa_controller'], launch.procs['vsa_plant_sim']
-        assert wait_for_sim_time(0.1), 'the loop did not start'
+        assert probe.wait_for(0.1), 'the loop did not start'
         assert plant.poll() is None, 'the run ended before the stall'
         os.kill(ctrl.pid, signal.SIGSTOP)
         time.sleep(STALL)
@@ -58,6 +68,9 @@ def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(t
         while plant.poll() is None and time.monotonic() < end:
             time.sleep(0.05)
         assert plant.returncode == 0, launch.log('vsa_plant_sim')[-2000:]
+    finally:
+        launch.stop()
+        probe.close()
     plant_log = launch.log('vsa_plant_sim')
     assert 'waiting for the controller' in plant_log, 'the stall happened inside the loop'
     assert 'late_commands 0' in plant_log and 'rejected_commands 0' in plant_log
