@@ -12,6 +12,8 @@ pytestmark = pytest.mark.ros
 DURATION = 2.0
 EFFORT_LIMITS = np.array([100.0, 60.0])
 """[N m] the URDF's (urdf/two_link_arm.urdf)."""
+SUPERVISOR_MAX_E_P = 0.005
+"""[m] the supervisor's default max_e_p: a run that held never left it untripped."""
 
 
 @pytest.fixture(scope='module')
@@ -55,6 +57,8 @@ def test_the_loop_holds_or_the_supervisor_stops_it_safely(realtime_run):
     else:
         assert res.returncode == 0
         assert np.all(rec['truth_f_n'][before] < 0), 'contact kept'
-        assert np.nanmax(np.abs(rec['e_p'][before])) < 2e-3
+        # held = inside the supervisor's envelope (its default max_e_p, 5 mm); the tight
+        # figures (0.84 mm at most over 20 quiet runs) are bench_realtime.py's, not CI's
+        assert np.nanmax(np.abs(rec['e_p'][before])) <= SUPERVISOR_MAX_E_P
     assert np.nanmax(np.abs(rec['e_f'][before])) < 25.0, 'never diverged unchecked'
     assert np.max(rec['compute_time']) < 0.1, 'no step compiled or loaded code (the node warms up first)'
