@@ -345,9 +345,13 @@ class VSAControllerNode(LifecycleNode):
         clock_sub = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
         if clock_sub is not None:
             self.hot_subscriptions.append(clock_sub)
+        self._wrench_sub = self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench,
+                                                    self._sensor_qos)
         self.hot_subscriptions += [
-            self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench, self._sensor_qos),
+            self._wrench_sub,
             self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
+        self._passive_clock = [clock_sub] if clock_sub is not None else []
+        self._passive_both = self._passive_clock + [self._wrench_sub]
         self.get_logger().info(f'{READY}: {self.mode}, joints {self.joints}, n={self.dims.n} m={self.dims.m} '
                                f'k={self.dims.k}, switching {self._gains.switching}, '
                                f'adaptation {self._gains.adaptation}')
@@ -568,6 +572,20 @@ class VSAControllerNode(LifecycleNode):
             self._answer(match[1], stale=False)
         else:
             self._arm_wait()
+
+    def passive_subscriptions(self) -> list[Any]:
+        """The sensor subscriptions that need not wake the loop now (LeanLoop's ``passive``):
+        /clock always; in lockstep also the wrench unless a joint state waits for it. The
+        plant sends a state's clock and wrench before its joint state, so the joint state's
+        wake takes them first (one wake per step instead of three), and a wrench that comes
+        after its joint state wakes the loop as before. In realtime the wrench keeps its own
+        wake: handled while the joint state is still on its way, it stays off the answer's
+        path (measured: about 0.2 ms more from receipt to commands out when passive)."""
+        if not hasattr(self, '_passive_both'):
+            return []
+        if self.mode == 'realtime' or self._pending is not None:
+            return self._passive_clock
+        return self._passive_both
 
     def _clock_now(self) -> float | None:
         """The node's clock [s] for the stamp window (sim time from /clock; None before it runs)."""
@@ -895,7 +913,7 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
         node = VSAControllerNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer])
+        loop = LeanLoop(executor, node.hot_subscriptions, [node._wait_timer], passive=node.passive_subscriptions)
         while not stop and rclpy.ok():
             loop.spin_once(0.05)   # (the sensor subscriptions exist once the node listens)
     except ExternalShutdownException:

@@ -277,6 +277,16 @@ class PlantNode(Node):
         self._latch()
         self._advance()
 
+    def passive_subscriptions(self) -> list[Any]:
+        """The command subscriptions that need not wake the loop now (LeanLoop's ``passive``):
+        all of them once the realtime clock runs, since a command acts only from the period
+        tick after it arrived and the tick takes every queued one first; none in lockstep
+        (an answer is stepped on at once) or before the first answer starts the clock. (An
+        array command's arrival time, for command_timeout, is then the tick's.)"""
+        if self.mode == 'realtime' and self.hot_timers and not self._first_answer:
+            return self.hot_subscriptions
+        return []
+
     def _reject(self, why: str) -> None:
         self.counters['rejected_commands'] += 1
         self._window['rejected'] += 1
@@ -530,7 +540,7 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
         node = PlantNode()
         executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers)
+        loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers, passive=node.passive_subscriptions)
         while rclpy.ok() and not node.done and not stop:
             loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
     except ExternalShutdownException:

@@ -13,6 +13,15 @@ and, while hot messages come, right after one was handled (the next is a period 
 The node's callbacks are the same either way: a node spun by a plain
 executor (as the tests do) behaves identically, only more slowly.
 
+Every wake costs far more than the work it does on a shared machine (the caches are cold
+after a sleep: a publish that takes 7 us in a tight loop takes 60 us after 2.5 ms of
+sleep), so a subscription whose messages can wait for the next wake is *passive*
+(``passive``, asked at every turn): it is not in the wait set, and its queued messages are
+taken, before anything else, whenever the loop wakes for another reason. The realtime
+plant's commands are passive once its clock runs (it latches them at its period ticks
+anyway), the controller's /clock always and its wrench unless a joint state waits for it
+(the plant sends the wrench before the joint state, so the joint state's wake finds it).
+
 The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);
 where it is missing the loop falls back to the executor alone.
 """
@@ -20,7 +29,7 @@ from __future__ import annotations
 
 import gc
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 try:
@@ -49,12 +58,16 @@ class LeanLoop:
     automatic collector is off, what exists at start is frozen out of it, and the loop
     collects the young generation at every executor turn and the older ones every
     GC_FULL_EVERY turns, in the quiet part of a period.
+    passive: returns the subscriptions (of ``subscriptions``) that must not wake the loop
+    now; their queued messages are taken first at every wake (None: every one wakes it).
     """
 
     def __init__(self, executor: Any, subscriptions: Sequence[Any], timers: Sequence[Any] = (),
-                 service_period: float = 0.02, quiet_gc: bool = True) -> None:
+                 service_period: float = 0.02, quiet_gc: bool = True,
+                 passive: Callable[[], Collection[Any]] | None = None) -> None:
         self.executor = executor
         self.subscriptions = subscriptions
+        self.passive = passive
         self.timers = timers
         self.service_period = float(service_period)
         self._next_service = 0.0
@@ -111,12 +124,18 @@ class LeanLoop:
         else:                                   # after the next hot message, or once idle long enough
             wait = self._last_work + self.service_period - now
         wait = max(0.0, min(timeout_sec, wait))
+        passive = self.passive() if self.passive is not None else ()
         ws.clear_entities()
         for sub in self.subscriptions:
-            ws.add_subscription(sub.handle)
+            if sub not in passive:
+                ws.add_subscription(sub.handle)
         for tmr in self.timers:
             ws.add_timer(tmr.handle)
         ws.wait(int(wait * 1e9))
+        took = 0
+        for sub in self.subscriptions:      # (in the given order, before the timers and the wakers)
+            if sub in passive:
+                took += self._take_all(sub)
         if self.timers:
             ready = ws.get_ready_entities('timer')
             for tmr in self.timers:
@@ -124,16 +143,23 @@ class LeanLoop:
                     tmr.handle.call_timer()
                     tmr.callback()
         ready = ws.get_ready_entities('subscription')
-        self._just_worked = bool(ready)
-        if ready:
+        self._just_worked = bool(ready) or took > 0
+        if self._just_worked:
             self._last_work = time.monotonic()
         for sub in self.subscriptions:
-            if sub.handle.pointer in ready:
-                while True:
-                    info = sub.handle.take_message(sub.msg_type, sub.raw)
-                    if info is None:
-                        break
-                    if sub._callback_type is sub.CallbackType.MessageOnly:
-                        sub.callback(info[0])
-                    else:   # the callback takes the message info too, as with the executor
-                        sub.callback(*info)
+            if sub.handle.pointer in ready and sub not in passive:
+                self._take_all(sub)
+
+    @staticmethod
+    def _take_all(sub: Any) -> int:
+        """Every queued message of ``sub``, each to its callback; how many."""
+        count = 0
+        while True:
+            info = sub.handle.take_message(sub.msg_type, sub.raw)
+            if info is None:
+                return count
+            count += 1
+            if sub._callback_type is sub.CallbackType.MessageOnly:
+                sub.callback(info[0])
+            else:   # the callback takes the message info too, as with the executor
+                sub.callback(*info)
