@@ -213,7 +213,9 @@ class VSAControllerNode(LifecycleNode):
         self._state = self._ctrl.initial_state(self._gains) if self._lawobj is None else self._lawobj.initial_state()
         self.loop_delay = check_loop_delay(self._value('loop_delay'))
         self._comp: DelayCompensator | None = None
-        self._history: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)  # (state index, tau)
+        # (state index k, the delay d it was computed for, tau): it acts from the period k + d on
+        self._history: deque[tuple[int, int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)
+        self._step_d = 0                 # the d of the last step (delay_estimate when measured)
         self._prev: tuple[int, np.ndarray, np.ndarray] | None = None   # last answered: index, f_n, q'
         self._w_hat: np.ndarray | None = None
         self._limits = make_limits(self._supervisor_values())
@@ -682,19 +684,40 @@ class VSAControllerNode(LifecycleNode):
 
     # --- the step --------------------------------------------------------------------
     def _acting(self, j: int) -> np.ndarray:
-        """The command that acts over [t_j, t_j+1) when every answer acts loop_delay periods
-        after its state: the newest one sent for a state index <= j - loop_delay (zeros before any)."""
-        for i, tau in reversed(self._history):
-            if i <= j - self.loop_delay:
+        """The command that acts over [t_j, t_j+1): the plant takes the newest command there
+        at each period tick, and a command for state i computed for a delay d_i is there
+        from the tick i + d_i on, so: the newest one sent with i + d_i <= j (zeros before any)."""
+        for i, d, tau in reversed(self._history):
+            if i + d <= j:
                 return tau
         return np.zeros(self.dims.n)
+
+    def _delay_for(self, p: _Pending) -> int:
+        """The delay d [periods] this step predicts over: loop_delay (0: no prediction); in
+        realtime with ``delay_measured`` the delay this answer will really have. The plant
+        published the state at its tick t_k (source timestamp t_s, wall) and applies a
+        command from the first tick after it arrived; the command arrives about
+        ``delay_margin`` after now (this step's compute, the publish, the transport, and the
+        plant's own lag from tick to publication), so d = floor((now + margin - t_s) / T) + 1
+        (at least 1: the plant latches at ticks). A fixed loop_delay is right only while the
+        loop keeps its nominal timing; the measured d keeps the prediction of (23) on the
+        state the torque will act at after a late wake or a dropped state as well. State 0
+        (resent until answered) is the exception: its answer starts the clock and acts at
+        once, d = 0."""
+        L = self.loop_delay
+        if not L or self.mode != 'realtime' or not p.sent_ns or not self._value('delay_measured'):
+            return L
+        if p.key == (0, 0):     # the answer to state 0 starts the plant's clock: it acts at once
+            return 0
+        ahead = time.time_ns() + round(float(self._value('delay_margin')) * 1e9) - p.sent_ns
+        return int(min(MAX_LOOP_DELAY, max(1, ahead // self._T_ns + 1)))
 
     def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool) -> tuple[Any, np.ndarray, np.ndarray]:
         """One step of the law for the pending state k; with loop_delay L > 0 computed for the
         measurement predicted L periods ahead (vsa_controller.delay). Returns the step result
         and e_p, e_f at the measurement."""
         meas = Measurement(p.t, p.q, p.qd, f_n)
-        L = self.loop_delay
+        L = self._step_d = self._delay_for(p)
         law = self._lawobj
         if not L:
             res = (self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale) if law is None
@@ -747,7 +770,7 @@ class VSAControllerNode(LifecycleNode):
         self._pub_cmd_stamped.publish(cmd)
         self._msg_array.data = tau_list
         self._pub_cmd.publish(self._msg_array)
-        self._history.append((k, tau))
+        self._history.append((k, self._step_d if diag is not None else self.loop_delay, tau))
         now_ns = time.time_ns()
         self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
@@ -804,11 +827,15 @@ class VSAControllerNode(LifecycleNode):
                    'dropped_states', 'delay_estimate', 'safe_mode', 'adaptation_frozen', 'rejected_inputs'])
 
     def delay_estimate(self) -> float:
-        """The loop delay d [periods] this node measures: lockstep 0; realtime the number of
-        period boundaries the answered state had already passed when the answer left (the
-        plant latches commands at its boundaries, so the answer acts from the next one)."""
+        """The loop delay d [periods] this node measures: lockstep 0; realtime with a
+        measured delay (loop_delay > 0, delay_measured) the d the last step predicted over
+        (_delay_for), otherwise the number of period boundaries the answered state had
+        already passed when the answer left (the plant latches commands at its boundaries,
+        so the answer acts from the next one)."""
         if self.mode == 'lockstep':
             return 0.0
+        if self.loop_delay and self._value('delay_measured'):
+            return float(self._step_d)
         return float(max(0, self._age_ns) // self._T_ns + 1)
 
     def _publish_diagnostics(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,

@@ -51,7 +51,7 @@ class SupervisorSpec:
 
     def valid_range(self) -> str:
         if isinstance(self.default, bool):
-            return 'true | false'
+            return 'true or false'
         return f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
 
 

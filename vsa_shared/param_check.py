@@ -88,7 +88,7 @@ class ParamSpec:
     def valid_range(self) -> str:
         """The valid range in words (descriptors, README)."""
         if self.kind == 'bool':
-            return 'true | false'
+            return 'true or false'
         if self.kind in ('string', 'string_array'):
             return ' | '.join(self.choices) if self.choices else 'any text'
         lo = '' if self.low == -math.inf else f'{self.low:g} {"<" if self.low_open else "<="} '

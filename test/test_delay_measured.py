@@ -1,0 +1,98 @@
+"""The realtime controller predicts each step over the delay its command will really have
+(``delay_measured``): d from the state's publication time (the middleware's source
+timestamp), the step's own time and ``delay_margin``; the commands already sent act from
+their own state index plus their own d. The node's callbacks are called directly with the
+message info the middleware would hand over, and the node's wall clock is held still
+(time.time_ns patched), so the figures are exact on any machine."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+T_NS = 2_500_000
+Q, QD = [0.6, 1.2], [0.0, 0.0]
+
+
+@pytest.fixture
+def node(ros_context):
+    from rclpy.parameter import Parameter
+    from vsa_controller.node import VSAControllerNode
+    params = {'mode': 'realtime', 'loop_delay': 1, 'delay_margin': 0.0006, 'supervisor.enabled': False,
+              'gate.stamp_check_clock': False, 'use_sim_time': False, 'wrench_wait': 0.02}
+    n = VSAControllerNode(context=ros_context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    import rclpy
+    end = time.monotonic() + 10.0
+    while not hasattr(n, '_pub_cmd') and time.monotonic() < end:
+        rclpy.spin_once(n, timeout_sec=0.01)
+    assert hasattr(n, '_pub_cmd')
+    yield n
+    n.destroy_node()
+
+
+NOW_NS = 1_800_000_000_000_000_000
+"""The wall clock [ns since the epoch] while a state is answered."""
+
+
+@pytest.fixture
+def still_clock(monkeypatch):
+    import vsa_controller.node as node_module
+    monkeypatch.setattr(node_module.time, 'time_ns', lambda: NOW_NS)
+
+
+def answer(node, k: int, age_s: float) -> int:
+    """Hand the node state k (and its wrench) published ``age_s`` ago; the d it predicted over."""
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    ns = k * T_NS
+    js = JointState(name=list(node.joints), position=Q, velocity=QD)
+    js.header.stamp.sec, js.header.stamp.nanosec = ns // 10**9, ns % 10**9
+    w = WrenchStamped()
+    w.header.stamp, w.header.frame_id = js.header.stamp, node.wrench_frame
+    w.wrench.force.z = -5.0
+    steps = node._steps
+    node._on_wrench(w)
+    node._on_joint_state(js, {'source_timestamp': NOW_NS - round(age_s * 1e9), 'received_timestamp': NOW_NS})
+    assert node._steps == steps + 1, 'answered'
+    assert node._history[-1][0] == k
+    return node._history[-1][1]
+
+
+def test_state_0_acts_at_once_and_later_states_over_their_measured_delay(node, still_clock):
+    from rclpy.parameter import Parameter
+    assert answer(node, 0, 0.2) == 0, "state 0's answer starts the plant's clock"
+    # d = floor((age + margin) / T) + 1, margin 0.6 ms: a fresh state makes the next tick,
+    # one that waited a period (a late wake) makes the one after, and so on
+    assert answer(node, 1, 0.0001) == 1
+    assert answer(node, 2, 0.0018) == 1, '1.8 ms + the 0.6 ms margin still makes the next tick'
+    assert answer(node, 3, 0.0026) == 2
+    assert answer(node, 6, 0.0060) == 3
+    assert answer(node, 7, 0.0021) == 2, 'the margin: 2.1 ms + 0.6 ms is past the next tick'
+    assert node.set_parameters([Parameter('delay_measured', value=False)])[0].successful
+    assert answer(node, 8, 0.0060) == 1, 'fixed: loop_delay'
+    assert node.set_parameters([Parameter('loop_delay', value=0)])[0].successful
+    assert answer(node, 9, 0.0060) == 0, 'loop_delay 0: no prediction at all'
+
+
+def test_the_commands_acting_come_from_each_ones_own_delay(node):
+    a, b, c = np.array([1.0, 1.0]), np.array([2.0, 2.0]), np.array([3.0, 3.0])
+    node._history.clear()
+    node._history.extend([(10, 1, a), (11, 3, b), (12, 1, c)])
+    # at each tick the plant holds the newest command that has arrived: b (state 11, d = 3)
+    # is there only from tick 14 on, when c (state 12, there from 13) is newer
+    assert node._acting(11) is a and node._acting(12) is a
+    assert node._acting(13) is c and node._acting(14) is c
+    assert np.all(node._acting(10) == 0.0), 'nothing had arrived yet'
+
+
+def test_delay_parameters_are_validated(node):
+    from rclpy.parameter import Parameter
+    for name, bad in (('delay_margin', -0.001), ('delay_margin', 1.0), ('delay_margin', float('nan')),
+                      ('delay_measured', 'yes')):
+        result = node.set_parameters([Parameter(name, value=bad)])[0]
+        assert not result.successful, (name, bad)
+    assert node.get_parameter('delay_margin').value == 0.0006
+    assert node.set_parameters([Parameter('delay_margin', value=0.001)])[0].successful
