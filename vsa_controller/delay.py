@@ -100,6 +100,7 @@ import pinocchio as pin
 from .controller import ControllerState, Measurement, StepResult, VSAController
 from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
+from .smallvec import all_finite
 from .surfaces import RotatingPlane, StaticPlanes
 
 #: Parameters of the controller node for the delay compensation: default, meaning, lower bound.
@@ -179,8 +180,7 @@ class DelayCompensator:
         """q, q' (n,) and f_n (m,) of the right shapes, all finite."""
         n, m = self.ctrl.dims.n, self.ctrl.dims.m
         return (np.shape(meas.q) == (n,) and np.shape(meas.qd) == (n,) and np.shape(meas.f_n) == (m,)
-                and bool(np.all(np.isfinite(meas.q)) and np.all(np.isfinite(meas.qd))
-                         and np.all(np.isfinite(meas.f_n))))
+                and all_finite(meas.q, meas.qd, meas.f_n))
 
     def _normals(self, x: np.ndarray, t: float) -> np.ndarray:
         """N (d, m), the unit normals at (x, t); closed forms for the shipped surfaces (cheap)."""
@@ -247,9 +247,9 @@ class DelayCompensator:
                 raise ValueError(f'sent: commands must be {n} values each, got shape {np.shape(tau)}')
         if not self._well_formed(meas):              # passed on: the step faults on it as usual
             return Measurement(t=float(meas.t) + d * T, q=meas.q, qd=meas.qd, f_n=meas.f_n)
-        if f_n_prev is not None and not (np.shape(f_n_prev) == np.shape(meas.f_n) and np.all(np.isfinite(f_n_prev))):
+        if f_n_prev is not None and not (np.shape(f_n_prev) == np.shape(meas.f_n) and all_finite(f_n_prev)):
             f_n_prev = None                                  # a bad previous sample: no trend from it
-        if w_hat is not None and not (np.shape(w_hat) == (n,) and np.all(np.isfinite(w_hat))):
+        if w_hat is not None and not (np.shape(w_hat) == (n,) and all_finite(w_hat)):
             w_hat = None
         f_n = np.asarray(meas.f_n, dtype=float)
         f_rate = self.force_rate(gains, meas, f_n_prev, state)
@@ -314,7 +314,7 @@ class DelayCompensator:
                                                                                  qdd_bar)
         if not self._identity:
             w = w[self._perm]
-        if not np.all(np.isfinite(w)):
+        if not all_finite(w):
             return w_hat
         return w if w_hat is None else w_hat + self.disturbance_gain * (w - w_hat)
 

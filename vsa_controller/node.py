@@ -72,6 +72,7 @@ from .robust_gains import PREFIX as ROBUST_PREFIX
 from .robust_gains import ROBUST_TABLE
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
 from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits
+from .smallvec import all_finite
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
                          make_limits, safe_torque, supervise)
 
@@ -533,7 +534,7 @@ class VSAControllerNode(LifecycleNode):
         idx = [names.index(j) for j in self.joints]
         q = np.array([msg.position[i] for i in idx], dtype=float)
         qd = np.array([msg.velocity[i] for i in idx], dtype=float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        if not all_finite(q, qd):
             self._log('error', 'js_nonfinite', f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}')
             return None
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec

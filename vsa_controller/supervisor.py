@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .controller import VSAController
+from .smallvec import max_abs
 
 PREFIX = 'supervisor.'
 """ROS parameter names are ``supervisor.<name>``."""
@@ -171,11 +172,6 @@ def initial_supervisor_state() -> SupervisorState:
     return SupervisorState()
 
 
-def _max_abs(v: Any) -> float:
-    a = np.abs(np.asarray(v, dtype=float))
-    return float(np.nanmax(a)) if a.size and not np.all(np.isnan(a)) else 0.0
-
-
 def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorInput) -> SupervisorState:
     """The supervisor state after one step's input (module docstring). Latched: a tripped
     state is returned unchanged."""
@@ -189,7 +185,7 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     def trip(reason: str) -> SupervisorState:
         return SupervisorState(True, reason, t, tuple(since), t)
 
-    e_p, f_n, e_f = _max_abs(inp.e_p), _max_abs(inp.f_n), _max_abs(inp.e_f)
+    e_p, f_n, e_f = max_abs(inp.e_p), max_abs(inp.f_n), max_abs(inp.e_f)
     if e_p > limits.max_e_p:
         return trip(f'tracking error |e_p| = {e_p:.4g} m > max_e_p = {limits.max_e_p:g} m')
     if f_n > limits.max_f_n:
@@ -197,10 +193,11 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     if e_f > limits.max_e_f:
         return trip(f'force error |e_f| = {e_f:.4g} N > max_e_f = {limits.max_e_f:g} N')
 
-    s = np.abs(np.asarray(inp.s, dtype=float))
-    bound = limits.max_s if inp.Delta is None else np.asarray(inp.Delta, dtype=float)
-    outside = bool(np.any(s > bound))
-    wants_contact = bool(np.any(np.asarray(inp.f_nd, dtype=float) < 0))
+    s = np.asarray(inp.s, dtype=float).ravel().tolist()
+    bound = [limits.max_s] * len(s) if inp.Delta is None else np.broadcast_to(
+        np.asarray(inp.Delta, dtype=float), (len(s),)).tolist()
+    outside = any(abs(si) > bi for si, bi in zip(s, bound))      # (NaN: not outside, as np.any(|s| > b))
+    wants_contact = any(f < 0 for f in np.asarray(inp.f_nd, dtype=float).ravel().tolist())
     holding = (outside, bool(inp.contact_lost), bool(inp.saturated), bool(inp.wrench_stale) and wants_contact,
                bool(inp.fault))
     times = (limits.sliding_time, limits.contact_lost_time, limits.saturation_time, limits.wrench_stale_time,

@@ -1,0 +1,31 @@
+"""Checks on the few-entry vectors of one control step, in plain Python.
+
+numpy's reductions cost 2-5 us per call on a 2-vector (the ufunc machinery and the
+``np.all`` / ``np.nanmax`` wrappers), more than the arithmetic they guard; a control step
+makes a few dozen such checks. These give the same answers from the entries as Python
+floats, about ten times faster. Any array-like of numbers is accepted (ravelled). No rclpy.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def _floats(v: Any) -> list[float]:
+    return np.asarray(v, dtype=float).ravel().tolist()
+
+
+def all_finite(*arrays: Any) -> bool:
+    """Whether every entry of every array is finite (np.all(np.isfinite(.)) of each)."""
+    return all(all(map(math.isfinite, _floats(a))) for a in arrays)
+
+
+def max_abs(v: Any) -> float:
+    """max |v_i| over the entries that are not NaN; 0.0 when there are none (np.nanmax of
+    |v| with an empty or all-NaN v taken as 0)."""
+    return max((abs(x) for x in _floats(v) if x == x), default=0.0)
+
+
+__all__ = ['all_finite', 'max_abs']
