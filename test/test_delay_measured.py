@@ -43,8 +43,9 @@ def still_clock(monkeypatch):
     monkeypatch.setattr(node_module.time, 'time_ns', lambda: NOW_NS)
 
 
-def answer(node, k: int, age_s: float) -> int:
-    """Hand the node state k (and its wrench) published ``age_s`` ago; the d it predicted over."""
+def answer(node, k: int, age_s: float, now_ns: int = NOW_NS) -> int:
+    """Hand the node state k (and its wrench) published ``age_s`` before ``now_ns``; the d it
+    predicted over."""
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
     ns = k * T_NS
@@ -55,7 +56,7 @@ def answer(node, k: int, age_s: float) -> int:
     w.wrench.force.z = -5.0
     steps = node._steps
     node._on_wrench(w)
-    node._on_joint_state(js, {'source_timestamp': NOW_NS - round(age_s * 1e9), 'received_timestamp': NOW_NS})
+    node._on_joint_state(js, {'source_timestamp': now_ns - round(age_s * 1e9), 'received_timestamp': now_ns})
     assert node._steps == steps + 1, 'answered'
     assert node._history[-1][0] == k
     return node._history[-1][1]
@@ -96,3 +97,27 @@ def test_delay_parameters_are_validated(node):
         assert not result.successful, (name, bad)
     assert node.get_parameter('delay_margin').value == 0.0006
     assert node.set_parameters([Parameter('delay_margin', value=0.001)])[0].successful
+
+
+
+def test_the_steps_own_lead_is_measured_and_a_single_stall_does_not_count(node, monkeypatch):
+    """The wall clock moves 0.5 ms at every reading: deciding d and the command going out are
+    one reading apart, so every lead is 0.5 ms, and d counts it besides the margin."""
+    import vsa_controller.node as node_module
+    clock = {'ns': NOW_NS}
+
+    def reading() -> int:
+        clock['ns'] += 500_000
+        return clock['ns']
+    monkeypatch.setattr(node_module.time, 'time_ns', reading)
+    for k in range(5):              # (state 0: d = 0, no lead measured)
+        answer(node, k, 0.0, clock['ns'])
+    assert node._lead_ns == 500_000
+    # d is decided at the next reading, 0.5 ms after now_ns: age there 1.5 ms, + lead 0.5 ms
+    # + margin 0.6 ms = 2.6 ms, past the next tick; without the lead it would make it
+    assert answer(node, 6, 0.0010, clock['ns']) == 2
+    node._leads.clear()
+    node._leads.extend([500_000] * 30 + [30_000_000])      # one stall of 30 ms among ordinary steps
+    answer(node, 7, 0.0, clock['ns'])
+    assert node._lead_ns == 500_000, 'the 90th percentile of the window ignores one stall'
+    assert answer(node, 8, 0.0, clock['ns']) == 1

@@ -94,6 +94,9 @@ EXIT_SAFE_MODE = 3
 GRACE_NS = 1_000_000
 """When wrench_wait expires, one more millisecond in which a wrench already queued (the
 process was descheduled past the deadline) is taken before the stale policy applies."""
+LEAD_WINDOW = 32
+"""Recent steps whose lead (deciding d to the commands out) the measured delay looks at: it
+takes their 90th percentile, so a single stall does not inflate the next steps' d."""
 STAMP_BUFFER = 32
 """Wrenches kept for matching by stamp (a few periods of reordering in realtime mode)."""
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -217,6 +220,9 @@ class VSAControllerNode(LifecycleNode):
         # (state index k, the delay d it was computed for, tau): it acts from the period k + d on
         self._history: deque[tuple[int, int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)
         self._step_d = 0                 # the d of the last step (delay_estimate when measured)
+        self._decided_ns = 0             # wall time the last d was decided (0: none pending)
+        self._leads: deque[int] = deque(maxlen=LEAD_WINDOW)   # decided-to-commands-out [ns]
+        self._lead_ns = 0                # their 90th percentile
         self._prev: tuple[int, np.ndarray, np.ndarray] | None = None   # last answered: index, f_n, q'
         self._w_hat: np.ndarray | None = None
         self._limits = make_limits(self._supervisor_values())
@@ -697,10 +703,12 @@ class VSAControllerNode(LifecycleNode):
         """The delay d [periods] this step predicts over: loop_delay (0: no prediction); in
         realtime with ``delay_measured`` the delay this answer will really have. The plant
         published the state at its tick t_k (source timestamp t_s, wall) and applies a
-        command from the first tick after it arrived; the command arrives about
-        ``delay_margin`` after now (this step's compute, the publish, the transport, and the
-        plant's own lag from tick to publication), so d = floor((now + margin - t_s) / T) + 1
-        (at least 1: the plant latches at ticks). A fixed loop_delay is right only while the
+        command from the first tick after it arrived. The command leaves ``lead`` after now
+        (the rest of this step and the publish: the 90th percentile over the last
+        LEAD_WINDOW steps) and arrives ``delay_margin`` later
+        (the transport, plus the plant's own lag from its tick to the publication), so
+        d = floor((now + lead + margin - t_s) / T) + 1 (at least 1: the plant latches at
+        ticks). A fixed loop_delay is right only while the
         loop keeps its nominal timing; the measured d keeps the prediction of (23) on the
         state the torque will act at after a late wake or a dropped state as well. State 0
         (resent until answered) is the exception: its answer starts the clock and acts at
@@ -710,7 +718,8 @@ class VSAControllerNode(LifecycleNode):
             return L
         if p.key == (0, 0):     # the answer to state 0 starts the plant's clock: it acts at once
             return 0
-        ahead = time.time_ns() + round(float(self._value('delay_margin')) * 1e9) - p.sent_ns
+        self._decided_ns = now = time.time_ns()
+        ahead = now + self._lead_ns + round(float(self._value('delay_margin')) * 1e9) - p.sent_ns
         return int(min(MAX_LOOP_DELAY, max(1, ahead // self._T_ns + 1)))
 
     def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool) -> tuple[Any, np.ndarray, np.ndarray]:
@@ -769,6 +778,10 @@ class VSAControllerNode(LifecycleNode):
         cmd.header.stamp = p.stamp
         cmd.effort = tau_list
         self._pub_cmd_stamped.publish(cmd)
+        if self._decided_ns:        # how long from deciding d to the command out
+            self._leads.append(time.time_ns() - self._decided_ns)
+            self._lead_ns = sorted(self._leads)[(9 * len(self._leads)) // 10]
+            self._decided_ns = 0
         self._msg_array.data = tau_list
         self._pub_cmd.publish(self._msg_array)
         self._history.append((k, self._step_d if diag is not None else self.loop_delay, tau))

@@ -35,9 +35,9 @@ NODE_TABLE: tuple[ParamSpec, ...] = (
               '(reported once)', 'wall s', low=0.0, low_open=True, timer=True),
     ParamSpec('delay_measured', 'bool', True, 'realtime, with loop_delay > 0: each step predicts over the delay its '
               'command will really have (measured from the state\'s publication), not the fixed loop_delay'),
-    ParamSpec('delay_margin', 'double', 0.0006, 'with delay_measured: the time from the start of a step to its '
-              "command's arrival at the plant, plus the plant's lag from its tick to the state's publication",
-              'wall s', low=0.0, high=0.1),
+    ParamSpec('delay_margin', 'double', 0.0004, "with delay_measured: the time from the command's publication to "
+              "its arrival at the plant, plus the plant's lag from its tick to the state's publication (the "
+              "step's own time is measured)", 'wall s', low=0.0, high=0.1),
 )
 """Rows a robotics user sets on the node itself; ``silent_plant_timeout`` is for the watchdog
 of issue 11 (the lead's node decides whether to declare it)."""
