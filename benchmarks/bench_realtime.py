@@ -2,13 +2,17 @@
 
 For each of ``--runs`` realtime runs (plant on the wall clock, controller answering the
 newest state, the recorder recording every step; optionally a ``~/errors`` subscriber
-printing every message, as a user's ``ros2 topic echo`` would) this prints: contact kept,
+printing every message, as a user's ``ros2 topic echo`` would) this prints: contact kept
+(no period off the surface after the first contact, by the plant's own count over every
+period, and true f_n < 0 in every recorded row),
 rms e_f against the lockstep run of the same case (the ROS-free runner, equal to lockstep
 step for step), max |e_p|, the state-to-applied-command delay in periods (median, p99 and
 max, from the plant's ground truth), late ticks and overruns of the plant's period,
-stale periods, states the controller dropped, supervisor trips, and the CPU share of a core
-of each node, beside a bare rclpy round trip between two processes measured in the same
-run. Then the distribution over the runs. No asserts: the machines are shared and noisy.
+stale periods, states the controller dropped, supervisor trips, the CPU share of a core
+of each node and the share of the plant's periods the recording kept (rec %: a starved
+recorder loses rows; the verdicts then rest on the rows it kept and the plant's count),
+beside a bare rclpy round trip between two processes measured in the same run. Then the
+distribution over the runs. No asserts: the machines are shared and noisy.
 
 ``--fault`` injects one fault into every run, FAULT_AT seconds into it: ``plant_stop`` (the
 plant process stopped for 0.5 s), ``wrench_gap`` (no wrench for 0.2 s), ``stiffness_jump``
@@ -186,7 +190,7 @@ def inject(fault: str, procs: dict, started: float) -> None:
 
 
 def summary_value(log: str, key: str) -> float:
-    m = re.findall(rf'{key} (\d+)', log)
+    m = re.findall(rf'(?<!\w){key} (\d+)', log)      # (not saturated_steps for steps)
     return float(m[-1]) if m else float('nan')
 
 
@@ -229,8 +233,12 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
         return row
     rec = Recording.load(rec_path)
     t = rec['t']
-    after = t >= STARTUP
-    row.update(rec=rec, steps=len(rec), contact=bool(np.all(rec['truth_f_n'][after] < 0)),
+    truth_f_n = np.ravel(rec['truth_f_n'])
+    after = (t >= STARTUP) & np.isfinite(truth_f_n)      # (rows whose ground truth the recorder kept)
+    off_surface = summary_value(logs.get('vsa_plant_sim', ''), 'off_surface_periods')  # the plant's, every period
+    row.update(rec=rec, steps=len(rec), contact=bool(np.all(truth_f_n[after] < 0)) and not off_surface > 0,
+               off_surface=off_surface, recorded=float(np.mean(np.isfinite(truth_f_n))) * len(rec) / max(
+                   1.0, summary_value(logs.get('vsa_plant_sim', ''), 'steps')),
                rms_e_f=float(np.sqrt(np.nanmean(rec['e_f'] ** 2))),
                max_e_p=float(np.nanmax(np.abs(rec['e_p']))))
     d = rec.series.get('truth_cmd_delay', np.full(len(rec), np.nan))
@@ -283,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
           f'recorder on; params {params.name}; fault: {a.fault}')
     head = (f'{"run":>3} {"contact":>7} {"rms e_f":>8} {"x lock":>6} {"max e_p":>8} {"delay med/p99/max":>17} '
             f'{"late":>5} {"ovr":>4} {"stale":>5} {"drop":>5} {"trip":>4} {"answer ms":>11} '
-            f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} exit')
+            f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} {"rec %":>5} exit')
     print(head)
     rows = []
     for i in range(a.runs):
@@ -300,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
               f'{r["plant_late_ticks"]:5.0f} {r["plant_overruns"]:4.0f} {r["plant_stale_steps"]:5.0f} '
               f'{r["dropped"]:5.0f} {r["trips"]:4d} {r["answer_ms"][0]:5.3f}/{r["answer_ms"][1]:5.3f} '
               f'{100 * cpu.get("vsa_plant_sim", np.nan):8.0f}% {100 * cpu.get("vsa_controller", np.nan):7.0f}% '
-              f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {r["codes"]}', flush=True)
+              f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {100 * r["recorded"]:5.0f} {r["codes"]}', flush=True)
     ok = [r for r in rows if 'error' not in r]
     if ok:
         held = [r for r in ok if r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3]

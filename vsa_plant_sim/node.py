@@ -169,7 +169,8 @@ class PlantNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, clamped_commands=0, late_commands=0,
-                             stale_steps=0, saturated_steps=0, late_ticks=0, overruns=0)
+                             stale_steps=0, saturated_steps=0, late_ticks=0, overruns=0, off_surface_periods=0)
+        self._touched = False       # the tool has been in contact (true f_n < 0) since the start
         self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
         self._cmd = np.zeros(self.world.n)      # the effort latched for the current period, world order
@@ -431,6 +432,10 @@ class PlantNode(Node):
 
     def _publish_state(self) -> None:
         obs = self.world.observe()
+        if obs.truth.f_n < 0.0:      # ground truth for benchmarks: periods off the surface after contact
+            self._touched = True
+        elif self._touched:
+            self.counters['off_surface_periods'] += 1
         ns = round(obs.t * 1e9)
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         m = self._msgs
