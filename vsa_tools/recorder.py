@@ -34,6 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from vsa_shared.cli import print_help_and_exit_if_asked
+from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.signals import StopFlag
 
 from .bag import LOOP_NODES, LOOP_TOPICS, BagWriter, bag_path, qos_of, recording_from_bag
@@ -103,6 +104,7 @@ class RecorderNode(Node):
         self.state_stamps: set[tuple[int, int]] = set()
         """Stamps of the controller states received so far (a live progress view)."""
         self._subs: dict[str, Any] = {}
+        self.hot_subscriptions: list[Any] = []      # (the loop's: every recorded topic)
         self._wanted = {self.resolve_topic_name(n): t for n, t in LOOP_TOPICS}
         self._wanted.update({self.resolve_topic_name(n): '' for n in extra
                              if self.resolve_topic_name(n) not in self._wanted})
@@ -169,6 +171,7 @@ class RecorderNode(Node):
             if on_state:
                 self.state_stamps.add(_stamp(data))
         self._subs[topic] = self.create_subscription(cls, topic, callback, QOS, raw=True)
+        self.hot_subscriptions.append(self._subs[topic])
 
     def _check_plant(self) -> None:
         # matched on OUR readers' side (a graph query only says the writer is known; samples
@@ -191,6 +194,7 @@ class RecorderNode(Node):
     def close_bag(self) -> Path:
         """Stop recording and close the bag (idempotent); its path."""
         if self.bag is not None:
+            self.hot_subscriptions.clear()
             for sub in self._subs.values():
                 if sub is not None:
                     self.destroy_subscription(sub)
@@ -219,13 +223,13 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-def drain(executor: SingleThreadedExecutor, node: RecorderNode, idle: float = DRAIN_IDLE,
+def drain(loop: LeanLoop | SingleThreadedExecutor, node: RecorderNode, idle: float = DRAIN_IDLE,
           limit: float = DRAIN_MAX) -> None:
     """Spin until no message came for ``idle`` seconds (at most ``limit`` seconds)."""
     end = time.monotonic() + limit
     node.last_message = time.monotonic()
     while time.monotonic() < end and time.monotonic() - node.last_message < idle:
-        executor.spin_once(timeout_sec=0.05)
+        loop.spin_once(0.05)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -240,9 +244,12 @@ def main(args: list[str] | None = None) -> int:
             parent = os.getppid()
             node = RecorderNode()
             executor.add_node(node)
+            # the recorded topics are taken straight from their own wait set (rclpy's executor
+            # rebuilds one of every entity per message: at 1 kHz it fell behind and lost rows)
+            loop = LeanLoop(executor, node.hot_subscriptions, quiet_gc=False)
             while not stop and rclpy.ok() and os.getppid() == parent:   # an orphan writes and ends
-                executor.spin_once(timeout_sec=0.1)
-            drain(executor, node)
+                loop.spin_once(0.1)
+            drain(loop, node)
         counts = node.counts
         bag = node.close_bag()
         node.get_logger().info(f'bag {bag}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
