@@ -99,13 +99,17 @@ LEAD_WINDOW = 32
 takes their 90th percentile, so a single stall does not inflate the next steps' d."""
 STAMP_BUFFER = 32
 """Wrenches kept for matching by stamp (a few periods of reordering in realtime mode)."""
+WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STAMP_BUFFER, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""Realtime wrenches: sensor data too, but kept a few deep, since each is matched by stamp
+to its joint state: with depth 1 a node that fell a period behind found the wrench of its
+state already replaced by the next one's, and answered it stale or held."""
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable with a deep history on both sides: a momentarily slow reader (a recorder on a
 loaded machine) still gets every sample we write, and a burst from a second, broken
 joint_states publisher cannot push the plant's real state out of our reader queue."""
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-"""Realtime inputs (REP 2003 sensor data): only the newest sample matters; a late one is
-worth less than the next."""
+"""Realtime joint states (REP 2003 sensor data): only the newest sample matters; a late one
+is worth less than the next."""
 _TYPES = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
           bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
 
@@ -259,6 +263,7 @@ class VSAControllerNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._sensor_qos = QOS if self.mode == 'lockstep' else SENSOR_QOS
+        self._wrench_qos = QOS if self.mode == 'lockstep' else WRENCH_QOS
         self.hot_subscriptions: list[Any] = []
         self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
         self._pub_state = self.create_publisher(JointState, '~/state', QOS)
@@ -355,7 +360,7 @@ class VSAControllerNode(LifecycleNode):
         if clock_sub is not None:
             self.hot_subscriptions.append(clock_sub)
         self._wrench_sub = self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench,
-                                                    self._sensor_qos)
+                                                    self._wrench_qos)
         self.hot_subscriptions += [
             self._wrench_sub,
             self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
