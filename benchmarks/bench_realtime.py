@@ -262,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--params', type=Path, default=ROOT / 'config' / 'realtime_case1.yaml')
     ap.add_argument('--rate', type=int, default=400, choices=(400, 1000), help='control rate [Hz]')
     ap.add_argument('--echo', action='store_true', help='a ~/errors subscriber printing every message beside each run')
+    ap.add_argument('--markdown', action='store_true', help="also print the runs as a Markdown table (the README's)")
     ap.add_argument('--keep', type=Path, help='keep the runs (logs, recordings) here')
     ap.add_argument('--fault', choices=FAULTS, default='none', help='inject this fault into every run')
     ap.add_argument('--serve-echo', type=int, help=argparse.SUPPRESS)
@@ -323,8 +324,26 @@ def main(argv: list[str] | None = None) -> int:
         for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder'):
             c = np.array([r['cpu'].get(n, np.nan) for r in ok])
             print(f'cpu {n}: median {100 * np.nanmedian(c):.0f} % of a core, max {100 * np.nanmax(c):.0f} %')
+    if a.markdown and ok:
+        print(markdown(ok, ref_rms))
     print(f'runs kept in {base}' if a.keep else '')
     return 0
+
+
+def markdown(rows: list[dict], ref_rms: float) -> str:
+    """The runs as the README's Markdown table."""
+    out = ['| run | contact kept | rms e_f [N] | x lockstep | max \\|e_p\\| [mm] | delay median / p99 / max [periods] '
+           '| late ticks | lost periods | stale periods | dropped states | trips | answer median / p99 [ms] '
+           '| CPU plant / controller / recorder [% of a core] | rows recorded [%] |',
+           '|' + '---|' * 14]
+    for i, r in enumerate(rows):
+        cpu = [100 * r['cpu'].get(n, np.nan) for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder')]
+        out.append(f'| {i} | {"yes" if r["contact"] else "NO"} | {r["rms_e_f"]:.4f} | {r["rms_e_f"] / ref_rms:.2f} '
+                   f'| {1e3 * r["max_e_p"]:.3f} | {r["delay"][0]:.1f} / {r["delay"][1]:.1f} / {r["delay"][2]:.1f} '
+                   f'| {r["plant_late_ticks"]:.0f} | {r["plant_overruns"]:.0f} | {r["plant_stale_steps"]:.0f} '
+                   f'| {r["dropped"]:.0f} | {r["trips"]} | {r["answer_ms"][0]:.3f} / {r["answer_ms"][1]:.3f} '
+                   f'| {cpu[0]:.0f} / {cpu[1]:.0f} / {cpu[2]:.0f} | {100 * r["recorded"]:.0f} |')
+    return '\n'.join(out)
 
 
 if __name__ == '__main__':
