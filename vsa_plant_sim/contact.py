@@ -69,21 +69,47 @@ def analytic_contact(plane: RotatingPlane, x: np.ndarray, xd: np.ndarray, t: flo
 
 def contact_components(plane: RotatingPlane, x, xd, t: float, *, k_e: float, mu: float, damping: float,
                        v_eps: float) -> tuple[float, float, float, float, float]:
-    """analytic_contact as plain numbers (F_x, F_y, F_z, f_n, f_t), for the physics loop.
+    """analytic_contact as plain numbers (F_x, F_y, F_z, f_n, f_t): :func:`plane_contact` at
+    phi(t), phi'(t). x, xd: any sequences of 3 numbers [m], [m/s]."""
+    return plane_contact(contact_constants(plane, k_e=k_e, mu=mu, damping=damping, v_eps=v_eps),
+                         plane.phi(t), plane.phi_dot(t), x, xd)
 
-    Written out in scalars (it runs every physics step): with d = x - c, the surface
+
+ContactConstants = tuple[float, float, float, float, float, float, float]
+"""(c_x, c_y [m], r_fe [m], k_e [N/m], mu, d [N s/m], v_eps [m/s]): what (8), (35) need of the
+plane and the surface material, as plain numbers (:func:`contact_constants`)."""
+
+_NO_CONTACT = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def contact_constants(plane: RotatingPlane, *, k_e: float, mu: float, damping: float,
+                      v_eps: float) -> ContactConstants:
+    """The constants of :func:`plane_contact`, packed once (they change only with the surface)."""
+    return (float(plane.center[0]), float(plane.center[1]), float(plane.r_fe), float(k_e), float(mu),
+            float(damping), float(v_eps))
+
+
+def plane_contact(k: ContactConstants, phi: float, phi_dot: float, x, xd) -> tuple[float, float, float,
+                                                                                    float, float]:
+    """(F_x, F_y, F_z, f_n, f_t) of (8), (35) at the plane angle phi [rad] turning at phi'
+    [rad/s], for the end effector at ``x`` moving with ``xd`` (sequences of 3 numbers [m],
+    [m/s]); constants ``k`` from :func:`contact_constants`.
+
+    Written out in scalars (it runs before every physics step): with d = x - c, the surface
     velocity phi' e_z x d, v_rel = x' - phi' e_z x d, r_f' = n_hat . v_rel and the sliding
     velocity v_t = v_rel - r_f' n_hat, which for this plane is (t_hat . v_rel) t_hat plus
-    the z component of v_rel. x, xd: any sequences of 3 numbers [m], [m/s]."""
-    phi = plane.phi(t)
+    the z component of v_rel. f_n is :func:`normal_force` and the friction
+    :func:`friction_force`, the same operations in the same order."""
+    c_x, c_y, r_fe, k_e, mu, damping, v_eps = k
     s, c = math.sin(phi), math.cos(phi)
-    w = plane.phi_dot(t)
-    dx, dy = float(x[0]) - plane.center[0], float(x[1]) - plane.center[1]
-    vx, vy, vz = float(xd[0]) + w * dy, float(xd[1]) - w * dx, float(xd[2])
+    dx, dy = float(x[0]) - c_x, float(x[1]) - c_y
+    vx, vy, vz = float(xd[0]) + phi_dot * dy, float(xd[1]) - phi_dot * dx, float(xd[2])
     r_f, r_f_dot, v_p = -s * dx + c * dy, -s * vx + c * vy, c * vx + s * vy
-    f_n = normal_force(r_f, r_f_dot, k_e, plane.r_fe, damping)
-    if f_n == 0.0:
-        return 0.0, 0.0, 0.0, 0.0, 0.0
+    if r_f >= r_fe:                                   # (8): out of contact
+        return _NO_CONTACT
+    f_n = k_e * (r_f - r_fe) + damping * r_f_dot
+    if not f_n < 0.0:                                 # (8): min(0, f_n), and f_n = 0 is no contact
+        return _NO_CONTACT
     speed = math.sqrt(v_p * v_p + vz * vz)
     g = mu * abs(f_n) * math.tanh(speed / v_eps) / speed if speed > 0.0 else 0.0
     f_t = g * v_p

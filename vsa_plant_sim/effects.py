@@ -34,12 +34,27 @@ class JointDisturbance:
         self.a = per_joint('disturbance.amplitude', cfg.disturbance.amplitude, n)
         self.f = per_joint('disturbance.frequency', cfg.disturbance.frequency, n)
         self._omega = 2.0 * np.pi * self.f          # [rad/s], the same products as 2 pi f t
+        self._b, self._c = self.b.tolist(), self.c.tolist()
         self.active = bool(np.any(self.b) or np.any(self.c) or np.any(self.a))
 
     def __call__(self, t: float, qd: np.ndarray) -> np.ndarray:
         """f~ (n,) [N m] at time t [s] and joint velocity qd (n,) [rad/s]."""
         return (self.b * qd + self.c * np.tanh(qd / self.eps)
                 + self.a * np.sin(self._omega * t))
+
+    def periodic(self, t: np.ndarray) -> np.ndarray:
+        """a sin(2 pi f t) (len(t), n) [N m] at the times t (N,) [s]: the time-only part of
+        f~, per row the same products as :meth:`__call__` makes for one t."""
+        return self.a * np.sin(np.multiply.outer(np.asarray(t, dtype=float), self._omega))
+
+    def subtract_from(self, tau: list[float], qd: list[float], periodic: list[float]) -> list[float]:
+        """tau - f~ (n numbers) [N m] for tau, q' (n numbers each) and the row of
+        :meth:`periodic` at the same t: :meth:`__call__` in plain numbers, the same
+        operations in the same order (the tanh is numpy's: on this scalar path it gives
+        what it gives an array element, and it is not always math.tanh)."""
+        tanh, eps = np.tanh, self.eps
+        return [u - ((b * v + c * tanh(v / eps)) + a)
+                for u, b, v, c, a in zip(tau, self._b, qd, self._c, periodic)]
 
 
 class SensorNoise:
@@ -51,6 +66,12 @@ class SensorNoise:
         self.qd_bias = per_joint('noise.qd_bias', cfg.qd_bias, n)
         self.force_std = per_joint('noise.force_std', cfg.force_std, 3)
         self.force_bias = per_joint('noise.force_bias', cfg.force_bias, 3)
+        # Without white noise a reading is true + bias exactly: std * N(0, 1) is then a zero,
+        # and adding a zero changes a sum only when the sum is -0, which true + bias is only
+        # for a bias of -0. The draws are then skipped (nothing else reads the generator).
+        biases = np.concatenate([self.qd_bias, self.force_bias])
+        self.draws = bool(np.any(self.qd_std) or np.any(self.force_std)
+                          or np.any((biases == 0.0) & np.signbit(biases)))
         self.reset()
 
     def reset(self) -> None:
@@ -59,8 +80,12 @@ class SensorNoise:
 
     def qd(self, qd_true: np.ndarray) -> np.ndarray:
         """Measured joint velocities (n,) [rad/s]."""
+        if not self.draws:
+            return qd_true + self.qd_bias
         return qd_true + self.qd_bias + self.qd_std * self.rng.standard_normal(qd_true.shape)
 
     def force(self, f_true: np.ndarray) -> np.ndarray:
         """Measured force (3,) [N] in the sensor frame."""
+        if not self.draws:
+            return f_true + self.force_bias
         return f_true + self.force_bias + self.force_std * self.rng.standard_normal(3)

@@ -63,8 +63,11 @@ class SurfaceBody:
 
     def move_to(self, t: float) -> None:
         """Set the surface to phi(t), turning at phi'(t)."""
-        p.resetJointState(self.body, self.link, self.plane.phi(t), self.plane.phi_dot(t),
-                          physicsClientId=self.client)
+        self.set_angle(self.plane.phi(t), self.plane.phi_dot(t))
+
+    def set_angle(self, phi: float, phi_dot: float) -> None:
+        """Set the surface to the angle phi [rad], turning at phi' [rad/s]."""
+        p.resetJointState(self.body, self.link, phi, phi_dot, physicsClientId=self.client)
 
     def contact_on_surface(self, arm: int, tool_link: int) -> tuple[np.ndarray, np.ndarray]:
         """Force F (3,) [N] the tool exerted on the surface in the last physics step, world

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import os
 from dataclasses import dataclass
 
@@ -37,11 +38,12 @@ import pybullet as p
 from vsa_shared.paths import resolve
 
 from .config import WorldConfig
-from .contact import analytic_contact, contact_components
+from .contact import analytic_contact, contact_constants, plane_contact
 from .effects import JointDisturbance, SensorNoise, per_joint
 from .ik import solve_position_ik
 from .surface import E_Z, RotatingPlane
 from .surface_body import SurfaceBody
+from .time_terms import TimeTerms
 
 _log = logging.getLogger(__name__)
 SPATIAL_AXIS_TOL = 1e-6
@@ -114,6 +116,11 @@ class World:
     (:class:`~vsa_plant_sim.surface.RotatingPlane`), ``q0`` (n,) and ``x0`` (3,) the
     initial state, ``tau`` (n,) the effort applied over the last step, ``client`` and
     ``body`` (PyBullet ids, for tests and benchmarks).
+
+    The arm's joint and tool link states are read from PyBullet once per physics state
+    (``observe`` and the first physics step of the next ``step`` share one reading): a
+    change made to the arm through ``client`` and ``body`` behind the World's back is not
+    seen before the next physics step.
     """
 
     def __init__(self, config: WorldConfig) -> None:
@@ -155,6 +162,12 @@ class World:
         R_inertial = np.array(p.getMatrixFromQuaternion(dyn[4])).reshape(3, 3)
         self._R_com_tool = R_inertial.T
         self._p_com_tool = -R_inertial.T @ np.asarray(dyn[3])
+        # R_com p_com_tool with one non-zero entry p_a is the column R_com[:, a] times p_a,
+        # whatever order a matrix product sums in (the other products are exact zeros); the
+        # tool frame is the centre-of-mass frame when R_com_tool is the identity
+        axes = np.flatnonzero(self._p_com_tool)
+        self._p_axis = (int(axes[0]), float(self._p_com_tool[axes[0]])) if axes.size == 1 else None
+        self._tool_is_com_frame = bool(np.array_equal(self._R_com_tool, np.eye(3)))
         scale = per_joint('inertia_scale', cfg.inertia_scale, len(self.link_names))
         for link, s in enumerate(scale):
             dyn = p.getDynamicsInfo(self.body, link, physicsClientId=c)
@@ -174,6 +187,17 @@ class World:
         self.disturbance = JointDisturbance(cfg, n)
         self.noise = SensorNoise(cfg.noise, n)
         self.spatial = self._is_spatial()
+        # what every physics step needs, as plain numbers
+        self._h, self._K = cfg.physics_step, cfg.physics_steps_per_control
+        self._analytic_model = cfg.contact_model == 'analytic'
+        self._terms = TimeTerms(self.plane, self._h, self.disturbance)
+        self._contact = self._contact_constants()
+        self._tau_lo = (-self.effort_limits).tolist()
+        self._tau_hi = self.effort_limits.tolist()
+        self._c3 = self.plane.c
+        self._version = 0                         # + 1 at every change of the arm's state
+        self._joints_read: tuple[int, tuple] = (-1, ())
+        self._link_read: tuple[int, tuple] = (-1, ())
 
     def _setup_tool_collision(self, collide: bool) -> float:
         """Collisions: only the tool may touch the surface. Returns the tool sphere radius R."""
@@ -209,21 +233,35 @@ class World:
     @property
     def t(self) -> float:
         """Simulated time [s], an integer number of physics steps."""
-        return self._steps * self.config.physics_step
+        return self._steps * self._h
 
     def _set_q(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         qd = np.zeros(self.n) if qd is None else qd
         for j, qj, vj in zip(self._idx, q, qd):
             p.resetJointState(self.body, j, float(qj), float(vj), physicsClientId=self.client)
+        self._version += 1
+
+    def _joint_states(self) -> tuple:
+        """PyBullet's getJointStates of the movable joints, read once per physics state."""
+        version, states = self._joints_read
+        if version != self._version:
+            states = p.getJointStates(self.body, self._idx, physicsClientId=self.client)
+            self._joints_read = (self._version, states)
+        return states
+
+    def _link_state(self) -> tuple:
+        """PyBullet's getLinkState of the tool (velocity, forward kinematics), read once per
+        physics state."""
+        version, state = self._link_read
+        if version != self._version:
+            state = p.getLinkState(self.body, self.tool, 1, 1, physicsClientId=self.client)
+            self._link_read = (self._version, state)
+        return state
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True q (n,) [rad] and q' (n,) [rad/s]."""
-        states = p.getJointStates(self.body, self._idx, physicsClientId=self.client)
+        states = self._joint_states()
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
-
-    def _joint_velocities(self) -> np.ndarray:
-        """True q' (n,) [rad/s] alone (the physics loop's friction needs nothing else)."""
-        return np.array([s[1] for s in p.getJointStates(self.body, self._idx, physicsClientId=self.client)])
 
     def _rotation(self, link: int) -> np.ndarray:
         orn = p.getLinkState(self.body, link, computeForwardKinematics=1, physicsClientId=self.client)[5]
@@ -231,19 +269,30 @@ class World:
 
     def tool_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tool origin x (3,) [m], its velocity x' (3,) [m/s], tool frame rotation R (3, 3)."""
-        x, xd, R_com = self._tool_point()
-        return x, np.array(xd), R_com @ self._R_com_tool
+        s = self._link_state()
+        x, xd = self._tool_origin(s)
+        return np.array(x), np.array(xd), self._tool_rotation(s)
 
-    def _tool_point(self) -> tuple[np.ndarray, list[float], np.ndarray]:
-        """x (3,), x' (as 3 numbers) of the tool origin and the rotation of the tool's
-        centre-of-mass frame (3, 3), from one getLinkState (the physics loop needs no more).
-        x' = v_com + w x (x - com), written out (the same products as cross3)."""
-        s = p.getLinkState(self.body, self.tool, computeLinkVelocity=1, computeForwardKinematics=1,
-                           physicsClientId=self.client)
-        com, R_com = np.asarray(s[0]), np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
-        x = com + R_com @ self._p_com_tool
-        (d0, d1, d2), (v0, v1, v2), (w0, w1, w2) = (x - com).tolist(), s[6], s[7]
-        return x, [v0 + (w1 * d2 - w2 * d1), v1 + (w2 * d0 - w0 * d2), v2 + (w0 * d1 - w1 * d0)], R_com
+    def _tool_origin(self, s: tuple) -> tuple[list[float], list[float]]:
+        """x, x' (3 numbers each) of the tool origin from the tool's link state ``s``:
+        x = com + R_com p_com_tool, x' = v_com + w x (x - com), written out (the same
+        products as cross3)."""
+        com = s[0]
+        if self._p_axis is None:
+            y = (np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3) @ self._p_com_tool).tolist()
+        else:
+            a, p_a = self._p_axis
+            R = p.getMatrixFromQuaternion(s[1])           # row-major
+            y = (R[a] * p_a, R[3 + a] * p_a, R[6 + a] * p_a)
+        x0, x1, x2 = com[0] + y[0], com[1] + y[1], com[2] + y[2]
+        d0, d1, d2 = x0 - com[0], x1 - com[1], x2 - com[2]
+        (v0, v1, v2), (w0, w1, w2) = s[6], s[7]
+        return [x0, x1, x2], [v0 + (w1 * d2 - w2 * d1), v1 + (w2 * d0 - w0 * d2), v2 + (w0 * d1 - w1 * d0)]
+
+    def _tool_rotation(self, s: tuple) -> np.ndarray:
+        """R (3, 3) of the tool frame from the tool's link state ``s``: R_com R_com_tool."""
+        R_com = np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
+        return R_com if self._tool_is_com_frame else R_com @ self._R_com_tool
 
     def tool_jacobian(self, q: np.ndarray | None = None) -> np.ndarray:
         """J (3, n) = dx/dq of the tool origin at q (default: the current q)."""
@@ -273,75 +322,96 @@ class World:
 
     # --- stepping --------------------------------------------------------------------
     def step(self, tau: np.ndarray) -> StepInfo:
-        """Advance one control period holding ``tau`` (n,) [N m] (clipped to the effort limits)."""
-        tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n,) or not np.all(np.isfinite(tau)):
-            raise ValueError(f'tau must be {self.n} finite values (joints {self.joint_names}), got {tau!r}')
-        applied = np.clip(tau, -self.effort_limits, self.effort_limits)
-        self.tau = applied
-        cfg, c, body, idx = self.config, self.client, self.body, self._idx
-        analytic = cfg.contact_model == 'analytic'
-        disturbed = self.disturbance.active
-        forces = applied.tolist()
-        for _ in range(cfg.physics_steps_per_control):
-            t = self._steps * cfg.physics_step             # self.t
+        """Advance one control period holding ``tau`` (n,) [N m] (clipped to the effort limits).
+
+        Before each of the K physics steps at t_i: the surface is set to phi(t_i) (PyBullet
+        contact), the held effort minus f~(t_i, q') goes to the joints, and (analytic contact)
+        -F of (8), (35) is applied at the tool origin. Plain numbers throughout, the time-only
+        terms from :class:`~vsa_plant_sim.time_terms.TimeTerms`."""
+        u = np.asarray(tau, dtype=float)
+        tau_l = u.tolist() if u.shape == (self.n,) else None
+        if tau_l is None or not all(map(math.isfinite, tau_l)):
+            raise ValueError(f'tau must be {self.n} finite values (joints {self.joint_names}), got {u!r}')
+        applied_l = [min(max(v, lo), hi) for v, lo, hi in zip(tau_l, self._tau_lo, self._tau_hi)]
+        applied = self.tau = np.array(applied_l)
+        saturated = np.array([abs(v) > hi for v, hi in zip(tau_l, self._tau_hi)])
+        c, body, idx, tool, contact = self.client, self.body, self._idx, self.tool, self._contact
+        analytic, disturbance = self._analytic_model, self.disturbance
+        disturbed = disturbance.active
+        K, i0 = self._K, self._steps
+        j0 = i0 - self._terms.cover(i0, K + 1)                 # physics step i0 + k is at j0 + k
+        phis, rates, periodic = self._terms.phi, self._terms.phi_dot, self._terms.periodic
+        forces = applied_l
+        for j in range(j0, j0 + K):
             if not analytic:
-                self.surface.move_to(t)
+                self.surface.set_angle(phis[j], rates[j])
             if disturbed:
-                forces = (applied - self.disturbance(t, self._joint_velocities())).tolist()
+                states = (self._joint_states() if j == j0 else     # the first may have been read
+                          p.getJointStates(body, idx, physicsClientId=c))
+                forces = disturbance.subtract_from(applied_l, [s[1] for s in states], periodic[j])
             p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=forces, physicsClientId=c)
             if analytic:
-                x, xd, _ = self._tool_point()
-                F_x, F_y, F_z, _, _ = self._contact_components(x, xd, t)
+                x, xd = self._tool_origin(self._link_state() if j == j0 else
+                                          p.getLinkState(body, tool, 1, 1, physicsClientId=c))
+                F_x, F_y, F_z, _, _ = plane_contact(contact, phis[j], rates[j], x, xd)
                 if F_x or F_y or F_z:
-                    p.applyExternalForce(body, self.tool, [-F_x, -F_y, -F_z], x.tolist(), p.WORLD_FRAME,
-                                         physicsClientId=c)
+                    p.applyExternalForce(body, tool, [-F_x, -F_y, -F_z], x, p.WORLD_FRAME, physicsClientId=c)
             p.stepSimulation(physicsClientId=c)
             self._steps += 1
-        self.surface.move_to(self.t)
-        return StepInfo(tau_applied=applied, saturated=np.abs(tau) > self.effort_limits)
+            self._version += 1
+        self.surface.set_angle(phis[j0 + K], rates[j0 + K])
+        return StepInfo(tau_applied=applied, saturated=saturated)
 
     def set_surface_stiffness(self, k_e: float) -> None:
         """Change the true surface stiffness k_e [N/m] from now on (fault injection: a
         stiffness jump the controller is not told of)."""
         surface = dataclasses.replace(self.config.surface, k_e=float(k_e))
         self.config = dataclasses.replace(self.config, surface=surface)
+        self._contact = self._contact_constants()
+
+    def _contact_constants(self) -> tuple[float, ...]:
+        s = self.config.surface
+        return contact_constants(self.plane, k_e=s.k_e, mu=s.mu, damping=s.damping, v_eps=s.friction_velocity_eps)
 
     def _analytic(self, x: np.ndarray, xd, t: float):
         s = self.config.surface
         return analytic_contact(self.plane, x, xd, t, k_e=s.k_e, mu=s.mu, damping=s.damping,
                                 v_eps=s.friction_velocity_eps)
 
-    def _contact_components(self, x: np.ndarray, xd, t: float) -> tuple[float, float, float, float, float]:
-        s = self.config.surface
-        return contact_components(self.plane, x, xd, t, k_e=s.k_e, mu=s.mu, damping=s.damping,
-                                  v_eps=s.friction_velocity_eps)
-
     def contact_force(self) -> tuple[np.ndarray, np.ndarray]:
         """True F (3,) [N] the tool exerts on the surface (world frame) and its moment (3,)
         [N m] about the tool origin, at the current state (pybullet model: the last step's)."""
-        x, xd, _ = self._tool_point()
-        return self._contact_force_at(x, xd)
+        x, xd = self._tool_origin(self._link_state())
+        return self._contact_force_at(np.array(x), xd)
 
-    def _contact_force_at(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """contact_force for the tool origin's current x (3,), x' (3,)."""
-        if self.config.contact_model == 'analytic':
+    def _contact_force_at(self, x: np.ndarray, xd) -> tuple[np.ndarray, np.ndarray]:
+        """contact_force for the tool origin's current x (3,), x' (3 numbers)."""
+        if self._analytic_model:
             return self._analytic(x, xd, self.t).force, np.zeros(3)
         F, point = self.surface.contact_on_surface(self.body, self.tool)
         return F, (np.cross(point - x, F) if F.any() else np.zeros(3))
 
     def observe(self) -> Observation:
         """Sensor readings and ground truth at the current time (see the module docstring)."""
-        t = self.t
-        q, qd = self.joint_state()
-        x, xd, R_com = self._tool_point()
-        R = R_com @ self._R_com_tool
-        F, moment = self._contact_force_at(x, xd)
-        phi = self.plane.phi(t)
-        r_f, r_p = self.plane.task_coordinates(x, t)
-        truth = Truth(r_f=r_f, r_p=r_p, f_n=float(self.plane.normal(phi) @ F),
-                      f_t=float(self.plane.tangent(phi) @ F), phi=float(phi), position=x,
-                      spatial=self.spatial)
+        i = self._steps
+        t = i * self._h                                         # self.t
+        j = i - self._terms.cover(i, 1)
+        phi = self._terms.phi[j]
+        states = self._joint_states()
+        q, qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        s = self._link_state()
+        x_l, xd_l = self._tool_origin(s)
+        x, R = np.array(x_l), self._tool_rotation(s)
+        if self._analytic_model:
+            F_x, F_y, F_z, _, _ = plane_contact(self._contact, phi, self._terms.phi_dot[j], x_l, xd_l)
+            F, moment = np.array([F_x, F_y, F_z]), np.zeros(3)
+        else:
+            F, moment = self._contact_force_at(x, xd_l)
+        sin_phi, cos_phi = np.sin(phi), np.cos(phi)
+        n_hat, t_hat = np.array([-sin_phi, cos_phi, 0.0]), np.array([cos_phi, sin_phi, 0.0])
+        d = x - self._c3
+        truth = Truth(r_f=float(n_hat @ d), r_p=float(t_hat @ d), f_n=float(n_hat @ F),
+                      f_t=float(t_hat @ F), phi=float(phi), position=x, spatial=self.spatial)
         return Observation(t=t, q=q, qd=self.noise.qd(qd), force=self.noise.force(R.T @ F),
                            torque=R.T @ moment, truth=truth)
 
