@@ -104,6 +104,8 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     steps = int(round(duration / cfg.control_period))
     arrival = _arrival_delays(command_delay, steps)
     stale_after = int(arrival.max(initial=0))
+    delayed = bool(arrival.any())
+    arrival_k = arrival.tolist()
     loop_delay = check_loop_delay(params[CONTROLLER].get('loop_delay', 0))
     compensator = DelayCompensator(ctrl) if loop_delay else None
     limits = make_limits({k: v for k, v in params[CONTROLLER].items() if k.startswith('supervisor.')})
@@ -118,14 +120,16 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     world = World(cfg)
     try:
         idx = joint_order(world.joint_names, ctrl_joints)
+        same_order = bool(np.array_equal(idx, np.arange(world.n)))   # then obs.q is q (a fresh array)
         state = law.initial_state()
-        tau_world = np.zeros(world.n)
+        tau_world, zero_world = np.zeros(world.n), np.zeros(world.n)
         commands: list[np.ndarray] = []                 # tau_k of every step so far
         f_n_prev = qd_prev = w_hat = None
         zero = np.zeros(ctrl.dims.n)
         for k in range(steps):
             obs = world.observe()
-            t, q, qd = stamp_time(obs.t), obs.q[idx], obs.qd[idx]
+            t = stamp_time(obs.t)
+            q, qd = (obs.q, obs.qd) if same_order else (obs.q[idx], obs.qd[idx])
             f_n = law.force_from_wrench(q, obs.force, t)
             meas = Measurement(t, q, qd, f_n)
             if compensator is None:
@@ -147,8 +151,8 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                 if sup.tripped:
                     tau = safe_torque(ctrl, q, qd, t, limits)
             extra = {'tripped': sup.tripped} if supervise else {}
-            applied = _applied_command(k, arrival, stale_after)
-            if arrival.any():
+            applied = _applied_command(k, arrival_k, stale_after) if delayed else k
+            if delayed:
                 extra['cmd_delay'] = -1 if applied is None else k - applied
             rec.append(t=t, q=q, qd=qd, f_n=f_n, tau=tau, e_p=e_p, e_f=e_f, s=d.s,
                        delta_r=d.delta_r, beta_hat=state.beta_hat, saturated=d.saturated,
@@ -156,8 +160,11 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                        truth_f_t=tr.f_t, truth_phi=tr.phi, **extra)
             state, f_n_prev, qd_prev = res.state, f_n, qd
             commands.append(tau)
-            tau_world[idx] = 0.0 if applied is None else commands[applied]
-            world.step(tau_world)
+            if same_order:
+                world.step(zero_world if applied is None else commands[applied])
+            else:
+                tau_world[idx] = 0.0 if applied is None else commands[applied]
+                world.step(tau_world)
             if progress is not None:
                 progress(k + 1, steps)
     finally:
@@ -203,7 +210,7 @@ def _arrival_delays(command_delay: int | Sequence[int], steps: int) -> np.ndarra
     return a[:steps].astype(int)
 
 
-def _applied_command(j: int, arrival: np.ndarray, stale_after: int) -> int | None:
+def _applied_command(j: int, arrival: Sequence[int], stale_after: int) -> int | None:
     """The command k held over period j: the newest with k + a_k <= j and j - k <= stale_after."""
     for k in range(j, max(j - stale_after, 0) - 1, -1):
         if k + arrival[k] <= j:
