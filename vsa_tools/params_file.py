@@ -15,6 +15,10 @@ import yaml
 from vsa_shared.paths import resolve
 
 PLANT, CONTROLLER = 'vsa_plant_sim', 'vsa_controller'
+#: yaml.safe_load's loader on libyaml's parser where PyYAML has it: the same constructor and
+#: resolver (the same values and types), about ten times faster than the pure-Python
+#: parser, which took ~10 ms of each fast run's set-up.
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 def _flatten(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
@@ -55,7 +59,7 @@ def load_params(source: str | Path | Mapping[str, Any],
         doc = copy.deepcopy(dict(source))
     else:
         with open(resolve(source)) as fh:
-            doc = yaml.safe_load(fh) or {}
+            doc = yaml.load(fh, Loader=_SAFE_LOADER) or {}
     params = _sections(doc)
     for node, values in (overrides or {}).items():
         if node not in params:
