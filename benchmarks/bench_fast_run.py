@@ -1,14 +1,18 @@
-"""Where the ROS-free fast runner's time goes: x real time and the cost per control step of
-each part (World.step and its physics, World.observe, the controller's force_from_wrench
-and step, RecordingBuilder.append, the rest of run_scenario's loop). Prints, no asserts.
+"""Where the ROS-free fast runner's time goes, beside the physics alone: x real time of the
+runner on a params file, x real time of PyBullet stepping the same physics steps with no
+Python around it, and the cost per control period of each part. Prints, no asserts.
 
-    python benchmarks/bench_fast_run.py [--params config/paper_case1.yaml] [--duration 4] [--repeat 3]
+    python benchmarks/bench_fast_run.py [--params config/paper_case1.yaml] [--duration 4] [--repeat 5]
                                         [--reference]
 
-The total is the best of ``repeat`` plain runs (the machines are shared: the best run is
-the one least disturbed); the parts come from the best of ``repeat`` runs with each part
-wrapped in a timer (the wrappers add about a microsecond per call). --reference runs the
-controller's reference path (step_reference etc.) instead of the fast path, for comparison.
+Runner: the best of ``repeat`` plain runs of run_scenario (the machines are shared: the
+best run is the one least disturbed). Physics alone: the World of the same params, then
+K stepSimulation calls per control period for as many periods, timed the same way (no
+effort, no contact force, no reads: what PyBullet's integrator costs). Parts: the best of
+``repeat`` runs with each part wrapped in a timer; the wrappers add about 0.1-0.3 us per
+call, so the wrapped run is slower than the plain one and the PyBullet calls (about 25 per
+period) are inflated most. --reference runs the controller's reference path
+(step_reference etc.) instead of the fast path, for comparison.
 """
 from __future__ import annotations
 
@@ -21,10 +25,13 @@ import pybullet
 from vsa_controller.controller import VSAController
 from vsa_plant_sim.world import World
 from vsa_tools import fast_run
+from vsa_tools.params_file import PLANT, load_params
 from vsa_tools.recording import RecordingBuilder
 
 PARTS = ((World, 'step'), (World, 'observe'), (VSAController, 'force_from_wrench'), (VSAController, 'step'),
          (RecordingBuilder, 'append'), (RecordingBuilder, 'build'))
+#: PyBullet calls the World makes per physics step, timed inside World.step and World.observe
+BULLET = ('stepSimulation', 'getJointStates', 'getLinkState', 'setJointMotorControlArray', 'applyExternalForce')
 
 
 def timed(fn, label: str, acc: dict[str, float]):
@@ -37,54 +44,90 @@ def timed(fn, label: str, acc: dict[str, float]):
     return wrapper
 
 
+def best_run(params: str, duration: float, repeat: int) -> tuple[float, int]:
+    """(best wall time [s], control periods) of ``repeat`` runs of run_scenario."""
+    best, steps = float('inf'), 0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        steps = len(fast_run.run_scenario(params, duration))
+        best = min(best, time.perf_counter() - t0)
+    return best, steps
+
+
+def physics_alone(params: str, steps: int, repeat: int) -> float:
+    """Best wall time [s] of K * steps stepSimulation calls on the World of ``params``."""
+    cfg, _ = fast_run.world_config(load_params(params)[PLANT])
+    best = float('inf')
+    with World(cfg) as world:
+        step, client = pybullet.stepSimulation, world.client
+        for _ in range(repeat):
+            world.reset()
+            t0 = time.perf_counter()
+            for _ in range(steps * cfg.physics_steps_per_control):
+                step(physicsClientId=client)
+            best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def parts(params: str, duration: float, repeat: int) -> tuple[dict[str, float], float]:
+    """The best of ``repeat`` wrapped runs: seconds per part, and the wall time of that run."""
+    originals = {(cls, name): getattr(cls, name) for cls, name in PARTS}
+    bullet = {name: getattr(pybullet, name) for name in BULLET}
+    out: dict[str, float] = {}
+    wall = float('inf')
+    try:
+        for _ in range(repeat):
+            acc: dict[str, float] = defaultdict(float)
+            for (cls, name), fn in originals.items():
+                setattr(cls, name, timed(fn, f'{cls.__name__}.{name}', acc))
+            for name, fn in bullet.items():
+                setattr(pybullet, name, timed(fn, f'pybullet.{name}', acc))
+            t0 = time.perf_counter()
+            fast_run.run_scenario(params, duration)
+            wall = min(wall, time.perf_counter() - t0)
+            for k, v in acc.items():
+                out[k] = min(out.get(k, float('inf')), v)
+    finally:
+        for (cls, name), fn in originals.items():
+            setattr(cls, name, fn)
+        for name, fn in bullet.items():
+            setattr(pybullet, name, fn)
+    return out, wall
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--params', default='config/paper_case1.yaml')
     ap.add_argument('--duration', type=float, default=4.0)
-    ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--repeat', type=int, default=5)
     ap.add_argument('--reference', action='store_true', help="the controller's reference path")
     args = ap.parse_args()
     if args.reference:
         for name in ('step', 'force_from_wrench', 'hold_torque'):
             setattr(VSAController, name, getattr(VSAController, f'{name}_reference'))
     fast_run.run_scenario(args.params, 0.05)          # warm-up: numba cache, PyBullet, imports
-    best, steps = float('inf'), 0
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        steps = len(fast_run.run_scenario(args.params, args.duration))
-        best = min(best, time.perf_counter() - t0)
+    wall, steps = best_run(args.params, args.duration, args.repeat)
+    alone = physics_alone(args.params, steps, args.repeat)
+    sim = steps * (args.duration / steps)
     path = 'reference' if args.reference else 'fast'
-    print(f'{args.params} ({path} controller path): {args.duration:g} s simulated in {best:.3f} s wall '
-          f'(best of {args.repeat}): '
-          f'{args.duration / best:.1f}x real time, {best / steps * 1e6:.0f} us per control step')
+    print(f'{args.params}, {sim:g} s simulated = {steps} control periods, best of {args.repeat}:')
+    print(f'{"":26s}{"wall [s]":>10s}{"us/period":>11s}{"x real time":>13s}')
+    print(f'{"runner (" + path + " path)":26s}{wall:10.3f}{wall / steps * 1e6:11.1f}{sim / wall:13.1f}')
+    print(f'{"physics alone":26s}{alone:10.3f}{alone / steps * 1e6:11.1f}{sim / alone:13.1f}')
 
-    originals = {(cls, name): getattr(cls, name) for cls, name in PARTS}
-    step_simulation = pybullet.stepSimulation
-    parts: dict[str, float] = {}
-    wall = float('inf')
-    try:
-        for _ in range(args.repeat):
-            acc: dict[str, float] = defaultdict(float)
-            for (cls, name), fn in originals.items():
-                setattr(cls, name, timed(fn, f'{cls.__name__}.{name}', acc))
-            pybullet.stepSimulation = timed(step_simulation, '  of which pybullet.stepSimulation', acc)
-            t0 = time.perf_counter()
-            fast_run.run_scenario(args.params, args.duration)
-            w = time.perf_counter() - t0
-            wall = min(wall, w)
-            for k, v in acc.items():
-                parts[k] = min(parts.get(k, float('inf')), v)
-    finally:
-        for (cls, name), fn in originals.items():
-            setattr(cls, name, fn)
-        pybullet.stepSimulation = step_simulation
-    print(f'{"part (best of " + str(args.repeat) + ", wrapped)":40s} {"us/step":>8s} {"share":>6s}')
-    order = ['World.step', '  of which pybullet.stepSimulation', 'World.observe', 'VSAController.force_from_wrench',
-             'VSAController.step', 'RecordingBuilder.append', 'RecordingBuilder.build']
-    for k in order:
-        print(f'{k:40s} {parts[k] / steps * 1e6:8.1f} {parts[k] / wall:6.1%}')
-    rest = wall - sum(v for k, v in parts.items() if not k.startswith(' '))
-    print(f'{"rest of run_scenario (loop, setup)":40s} {rest / steps * 1e6:8.1f} {rest / wall:6.1%}')
+    acc, wrapped = parts(args.params, args.duration, args.repeat)
+    print(f'\n{"part (best of " + str(args.repeat) + ", wrapped)":44s}{"us/period":>10s}{"share":>7s}')
+    for k in ('World.step', 'World.observe'):
+        print(f'{k:44s}{acc[k] / steps * 1e6:10.1f}{acc[k] / wrapped:7.1%}')
+    for name in BULLET:
+        v = acc.get(f'pybullet.{name}', 0.0)
+        print(f'{"  of which pybullet." + name:44s}{v / steps * 1e6:10.1f}{v / wrapped:7.1%}')
+    for k in ('VSAController.force_from_wrench', 'VSAController.step', 'RecordingBuilder.append',
+              'RecordingBuilder.build'):
+        print(f'{k:44s}{acc[k] / steps * 1e6:10.1f}{acc[k] / wrapped:7.1%}')
+    rest = wrapped - sum(v for k, v in acc.items() if not k.startswith('pybullet.'))
+    print(f'{"rest of run_scenario (loop, setup)":44s}{rest / steps * 1e6:10.1f}{rest / wrapped:7.1%}')
+    print(f'{"total (wrapped run)":44s}{wrapped / steps * 1e6:10.1f}')
 
 
 if __name__ == '__main__':
