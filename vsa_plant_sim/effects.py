@@ -53,7 +53,7 @@ class JointDisturbance:
         operations in the same order (the tanh is numpy's: on this scalar path it gives
         what it gives an array element, and it is not always math.tanh)."""
         tanh, eps = np.tanh, self.eps
-        return [u - ((b * v + c * tanh(v / eps)) + a)
+        return [u - ((b * v + c * float(tanh(v / eps))) + a)
                 for u, b, v, c, a in zip(tau, self._b, qd, self._c, periodic)]
 
 
