@@ -17,16 +17,20 @@ period) are inflated most. --reference runs the controller's reference path
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import pybullet
 
-from vsa_controller.controller import VSAController
-from vsa_plant_sim.world import World
-from vsa_tools import fast_run
-from vsa_tools.params_file import PLANT, load_params
-from vsa_tools.recording import RecordingBuilder
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))    # this checkout's code, not an installed copy
+
+from vsa_controller.controller import VSAController  # noqa: E402
+from vsa_plant_sim.world import World  # noqa: E402
+from vsa_tools import fast_run  # noqa: E402
+from vsa_tools.params_file import PLANT, load_params  # noqa: E402
+from vsa_tools.recording import RecordingBuilder  # noqa: E402
 
 PARTS = ((World, 'step'), (World, 'observe'), (VSAController, 'force_from_wrench'), (VSAController, 'step'),
          (RecordingBuilder, 'append'), (RecordingBuilder, 'build'))
