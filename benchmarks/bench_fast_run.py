@@ -125,7 +125,7 @@ def main() -> None:
         print(f'{k:44s}{acc[k] / steps * 1e6:10.1f}{acc[k] / wrapped:7.1%}')
     for name in BULLET:
         v = acc.get(f'pybullet.{name}', 0.0)
-        print(f'{"  of which pybullet." + name:44s}{v / steps * 1e6:10.1f}{v / wrapped:7.1%}')
+        print(f'{"  in step + observe: pybullet." + name:44s}{v / steps * 1e6:10.1f}{v / wrapped:7.1%}')
     for k in ('VSAController.force_from_wrench', 'VSAController.step', 'RecordingBuilder.append',
               'RecordingBuilder.build'):
         print(f'{k:44s}{acc[k] / steps * 1e6:10.1f}{acc[k] / wrapped:7.1%}')
