@@ -21,6 +21,7 @@ from vsa_plant_sim.effects import JointDisturbance, SensorNoise
 from vsa_plant_sim.surface import RotatingPlane
 from vsa_plant_sim.time_terms import TimeTerms
 from vsa_plant_sim.world import World
+from vsa_shared.paths import resolve
 
 EFFECTS = {'joint_viscous_friction': [0.05, 0.08], 'joint_coulomb_friction': [0.1, 0.12],
            'disturbance': {'amplitude': [0.2, 0.3], 'frequency': [1.5, 2.5]},
@@ -169,12 +170,27 @@ def press_and_slide(arm: PinocchioArm, obs, k: int) -> np.ndarray:
     return J.T @ F - 2.0 * obs.qd
 
 
-@pytest.mark.parametrize('extra', [{}, NOISE], ids=['noiseless', 'noisy'])
-def test_world_equals_the_plain_formulation_bit_for_bit(extra) -> None:
-    cfg = WorldConfig.from_dict({**EFFECTS, **extra})
+def tilted_tool_urdf(tmp_path) -> str:
+    """The paper's arm with the tool's centre of mass off its axis and its inertial frame
+    turned: the World's general path for the tool origin and frame (R_com p_com_tool with
+    three non-zero entries, R_com_tool not the identity)."""
+    text = resolve(TWO_LINK).read_text()
+    old = '<origin xyz="-0.02 0 0" rpy="0 0 0"/>'
+    assert text.count(old) == 1
+    path = tmp_path / 'tilted_tool.urdf'
+    path.write_text(text.replace(old, '<origin xyz="-0.02 0.004 0.003" rpy="0.1 -0.2 0.3"/>'))
+    return str(path)
+
+
+@pytest.mark.parametrize('extra, tilted', [({}, False), (NOISE, False), ({}, True)],
+                         ids=['noiseless', 'noisy', 'tilted_tool'])
+def test_world_equals_the_plain_formulation_bit_for_bit(extra, tilted, tmp_path) -> None:
+    urdf = tilted_tool_urdf(tmp_path) if tilted else TWO_LINK
+    cfg = WorldConfig.from_dict({**EFFECTS, **extra, 'robot_description_file': urdf})
     arm = PinocchioArm(TWO_LINK)
     touching = 0
     with World(cfg) as fast, World(cfg) as ref:
+        assert (fast._p_axis is None and not fast._tool_is_com_frame) == tilted   # the path under test
         plain = Plain(ref)
         for k in range(PERIODS):
             a = fast.observe()
