@@ -341,22 +341,24 @@ class World:
         K, i0 = self._K, self._steps
         j0 = i0 - self._terms.cover(i0, K + 1)                 # physics step i0 + k is at j0 + k
         phis, rates, periodic = self._terms.phi, self._terms.phi_dot, self._terms.periodic
-        forces = applied_l
-        # (the PyBullet calls below take physicsClientId positionally: ~0.1 us less per call)
+        forces, subtract, origin = applied_l, disturbance.subtract_from, self._tool_origin
+        # PyBullet's functions looked up once per period, physicsClientId passed positionally
+        get_joints, get_link, set_effort = p.getJointStates, p.getLinkState, p.setJointMotorControlArray
+        push, integrate, torque_control, world_frame = p.applyExternalForce, p.stepSimulation, p.TORQUE_CONTROL, \
+            p.WORLD_FRAME
         for j in range(j0, j0 + K):
             if not analytic:
                 self.surface.set_angle(phis[j], rates[j])
             if disturbed:
-                states = (self._joint_states() if j == j0 else     # the first may have been read
-                          p.getJointStates(body, idx, c))
-                forces = disturbance.subtract_from(applied_l, [s[1] for s in states], periodic[j])
-            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=forces, physicsClientId=c)
+                states = self._joint_states() if j == j0 else get_joints(body, idx, c)  # the first may be read
+                forces = subtract(applied_l, [s[1] for s in states], periodic[j])
+            set_effort(body, idx, torque_control, forces=forces, physicsClientId=c)
             if analytic:
-                x, xd = self._tool_origin(self._link_state() if j == j0 else p.getLinkState(body, tool, 1, 1, c))
+                x, xd = origin(self._link_state() if j == j0 else get_link(body, tool, 1, 1, c))
                 F_x, F_y, F_z, _, _ = plane_contact(contact, phis[j], rates[j], x, xd)
                 if F_x or F_y or F_z:
-                    p.applyExternalForce(body, tool, [-F_x, -F_y, -F_z], x, p.WORLD_FRAME, c)
-            p.stepSimulation(c)
+                    push(body, tool, [-F_x, -F_y, -F_z], x, world_frame, c)
+            integrate(c)
             self._steps += 1
             self._version += 1
         self.surface.set_angle(phis[j0 + K], rates[j0 + K])
