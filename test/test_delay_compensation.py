@@ -314,3 +314,41 @@ def test_spatial_arm_in_any_joint_order_against_the_robot_model():
     np.testing.assert_allclose(pred.qd, x[3:], rtol=0, atol=0.02 * change)     # first order in T/2
     np.testing.assert_allclose(pred.q, x[:3], rtol=0, atol=0.02 * np.abs(x[:3] - q0).max())
     np.testing.assert_allclose(pred.f_n, f_n + 2 * ctrl.T * rate, rtol=0, atol=1e-12)
+
+
+# --- the delay each command will really have (the realtime node's delay_measured) ----------
+
+def test_a_known_constant_delay_is_the_fixed_loop_delay():
+    steps = round(0.5 / 0.0025)
+    for d in (1, 2):
+        fixed = run_scenario(CASE1, 0.5, {'vsa_controller': {'loop_delay': d}}, command_delay=d)
+        known = run_scenario(CASE1, 0.5, {'vsa_controller': {'loop_delay': d}}, command_delay=[d] * steps,
+                             delay_known=True)
+        np.testing.assert_array_equal(known['tau'], fixed['tau'])
+
+
+@pytest.mark.parametrize('choices', [(1, 2, 3), (2, 3)])
+def test_the_papers_delta_holds_under_jitter_when_each_delay_is_known(delay_runs, choices):
+    """Delays jittering over 1-3 periods (a loop that sometimes wakes late): predicting each
+    step over its own command's delay keeps the delay-free loop; a fixed loop_delay of 1 is
+    wrong whenever the delay is not 1, and with 2 or 3 it loses contact."""
+    ref = delay_runs[0]
+    delays = jittered_delays(len(ref), choices, seed=7)
+    known = run_scenario(CASE1, DURATION, {'vsa_controller': {'loop_delay': 1}}, command_delay=delays,
+                         delay_known=True)
+    assert np.all(known['truth_f_n'] < 0) and not known['saturated'].any()
+    assert rms_truth_e_f(known) <= 1.5 * rms_truth_e_f(ref), (rms_truth_e_f(known), rms_truth_e_f(ref))
+    assert set(np.unique(known['cmd_delay'][known['t'] > 0.01])) == set(choices)
+    if choices == (2, 3):
+        fixed = run_scenario(CASE1, DURATION, {'vsa_controller': {'loop_delay': 1}}, command_delay=delays)
+        assert np.any(fixed['truth_f_n'] >= 0) and rms_truth_e_f(fixed) > 10 * rms_truth_e_f(known)
+
+
+def test_with_sensor_noise_a_known_jittering_delay_keeps_contact():
+    noisy = {'vsa_plant_sim': {'noise': {'qd_std': 0.002, 'force_std': 0.1}}, 'vsa_controller': {'loop_delay': 1}}
+    delays = jittered_delays(round(DURATION / 0.0025), (1, 2), seed=7)
+    known = run_scenario(CASE1, DURATION, noisy, command_delay=delays, delay_known=True)
+    fixed = run_scenario(CASE1, DURATION, noisy, command_delay=delays)
+    late = known['t'] > SETTLE
+    assert np.all(known['truth_f_n'][late] < 0)
+    assert rms_truth_e_f(known) < 0.25 * rms_truth_e_f(fixed), (rms_truth_e_f(known), rms_truth_e_f(fixed))

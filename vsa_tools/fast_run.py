@@ -66,7 +66,8 @@ def joint_order(world_joints: list[str], ctrl_joints: list[str]) -> np.ndarray:
 def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: float,
                  overrides: Mapping[str, Mapping[str, Any]] | None = None,
                  progress: Progress | None = None, name: str | None = None,
-                 command_delay: int | Sequence[int] = 0, supervise: bool = False) -> Recording:
+                 command_delay: int | Sequence[int] = 0, supervise: bool = False,
+                 delay_known: bool = False) -> Recording:
     """Run one scenario for ``duration`` [s] and return its Recording (one row per step).
 
     Rows k = 0 .. N-1, N = round(duration / T), T the plant's control period: the
@@ -85,6 +86,10 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     step's own are at t_k + L T) and the delay each period applied as ``cmd_delay``
     (-1: zero effort). supervise: run the safety supervisor (limits from the controller's
     ``supervisor.*`` parameters) and, once it trips, command its safe hold (``tripped``).
+    delay_known (with loop_delay > 0): each step predicts over the delay a_k its own command
+    will have, from the commands that act over [t_k, t_k+a_k) given each one's own delay, as
+    the realtime node does when it measures the delay (``delay_measured``); a_k = 0 steps
+    are computed unpredicted.
     The controller parameter ``law`` picks the law (vsa_controller.laws; default 'vsa', the
     paper's); prediction, supervisor and safe hold use the VSA configuration's model.
     """
@@ -136,11 +141,16 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                 res = law.step(state, meas)
                 e_p, e_f = res.diagnostics.e_p, res.diagnostics.e_f
             else:
-                # what the controller knows: its own commands, the last L acting over [t_k, t_k+L),
-                # the one before over [t_k-1, t_k) (zero before the first)
-                sent = [commands[j] if j >= 0 else zero for j in range(k - loop_delay - 1, k)]
+                if delay_known:      # each command acts from its own state + its own delay on
+                    L = arrival_k[k]
+                    sent = [_acting(j, k, arrival_k, stale_after, commands, zero) for j in range(k - 1, k + L)]
+                else:
+                    # what the controller knows: its own commands, the last L acting over
+                    # [t_k, t_k+L), the one before over [t_k-1, t_k) (zero before the first)
+                    L = loop_delay
+                    sent = [commands[j] if j >= 0 else zero for j in range(k - loop_delay - 1, k)]
                 w_hat = compensator.observe(meas, qd_prev, sent[0] if k else None, f_n_prev, w_hat)
-                pred = compensator.predict(gains, meas, sent[1:], loop_delay, f_n_prev, None, w_hat)
+                pred = compensator.predict(gains, meas, sent[1:], L, f_n_prev, None, w_hat)
                 res = law.step(state, pred)
                 e_p, e_f = measured_errors(ctrl, meas)
             d, tr = res.diagnostics, obs.truth
@@ -218,6 +228,16 @@ def _applied_command(j: int, arrival: Sequence[int], stale_after: int) -> int | 
     return None
 
 
+def _acting(j: int, k: int, arrival: Sequence[int], stale_after: int, commands: Sequence[np.ndarray],
+            zero: np.ndarray) -> np.ndarray:
+    """The command held over period j as known at step k (commands 0 .. k-1 sent, command i
+    there from period i + a_i on; zero effort when none, or when older than stale_after)."""
+    for i in range(min(j, k - 1), max(j - stale_after, 0) - 1, -1):
+        if i + arrival[i] <= j:
+            return commands[i]
+    return zero
+
+
 def console_progress(label: str, every: float = 0.25) -> Progress:
     """A progress callback printing ``label  40 % (640/1600 steps)`` every ``every`` of the run."""
     state = {'next': 0.0}
@@ -232,11 +252,11 @@ def console_progress(label: str, every: float = 0.25) -> Progress:
 def timed_run(params: str | Path | Mapping[str, Any], duration: float,
               overrides: Mapping[str, Mapping[str, Any]] | None = None, label: str = 'run',
               quiet: bool = False, command_delay: int | Sequence[int] = 0,
-              supervise: bool = False) -> tuple[Recording, float]:
+              supervise: bool = False, delay_known: bool = False) -> tuple[Recording, float]:
     """run_scenario with console progress; returns the Recording and the wall time [s]."""
     t0 = time.perf_counter()
     rec = run_scenario(params, duration, overrides, None if quiet else console_progress(label), name=label,
-                       command_delay=command_delay, supervise=supervise)
+                       command_delay=command_delay, supervise=supervise, delay_known=delay_known)
     wall = time.perf_counter() - t0
     rec.meta['wall_time'] = wall
     return rec, wall
@@ -281,6 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--seed', type=int, default=0, help='seed of --jitter (default 0)')
     ap.add_argument('--loop-delay', type=int, metavar='L',
                     help='the controller parameter loop_delay: compensate L periods of delay by prediction')
+    ap.add_argument('--delay-known', action='store_true',
+                    help='with --loop-delay > 0: predict each step over the delay its command will have (the '
+                         'realtime node measures it: delay_measured), not the fixed loop_delay')
     ap.add_argument('--supervise', action='store_true',
                     help='run the safety supervisor (supervisor.* parameters) and hold safe once it trips')
     args = ap.parse_args(argv)
@@ -308,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f'--set {item!r}: expected NODE.NAME=VALUE')
         overrides.setdefault(node, {})[pname] = yaml.safe_load(value)
     rec, wall = timed_run(args.params, args.duration, overrides, label=Path(args.params).stem,
-                          command_delay=args.delay, supervise=args.supervise)
+                          command_delay=args.delay, supervise=args.supervise, delay_known=args.delay_known)
     sim = len(rec) * rec.meta['sample_time']
     print(f'{len(rec)} steps, {sim:.3f} s simulated in {wall:.2f} s wall: {sim / wall:.1f}x real time')
     print(summary(rec))
