@@ -72,3 +72,63 @@ def test_inconsistent_sets_are_refused():
         make_gains({'beta_hat_0': [0.5]}, DIMS)
     with pytest.raises(ValueError, match='not a gain'):
         make_gains({'K_p': [1.0]}, DIMS)
+
+
+# --- the compliance bounds per parameterisation of K_f = K_e^-1 (15) ---------------------
+@pytest.mark.parametrize('name', ['beta_min', 'beta_max', 'beta_hat_0'])
+@pytest.mark.parametrize('value', [-1.0, 0.0])
+@pytest.mark.parametrize('projection', [True, False])
+def test_scalar_compliance_bounds_and_estimate_must_be_positive(name, value, projection):
+    # m = 1: beta = k_f itself; the campaign's case: one field set to -1 (or 0), the others as they are
+    values = {name: [value], 'projection': projection}
+    with pytest.raises(ValueError) as err:
+        make_gains(values, DIMS)
+    assert str(err.value).startswith(name + ':') and '> 0' in str(err.value), err.value
+
+
+def _dims(kind: str) -> tuple[Dims, object]:
+    from vsa_controller.adaptation import ComplianceParameterization
+    P = ComplianceParameterization.named(kind, 2)
+    return Dims(n=3, m=2, k=P.k), P
+
+
+def test_compliance_entries_are_the_diagonal_of_K_f():
+    from vsa_controller.adaptation import ComplianceParameterization
+    np.testing.assert_array_equal(ComplianceParameterization.diagonal(3).compliance_entries(), [True] * 3)
+    # full, m = 3: beta = K_f[0,0], K_f[0,1], K_f[0,2], K_f[1,1], K_f[1,2], K_f[2,2]
+    np.testing.assert_array_equal(ComplianceParameterization.full_symmetric(3).compliance_entries(),
+                                  [True, False, False, True, False, True])
+    assert ComplianceParameterization.for_size(2, 2).k == 2 and ComplianceParameterization.for_size(2, 3).k == 3
+    with pytest.raises(ValueError, match='K_f_parameterization'):
+        ComplianceParameterization.for_size(2, 4)
+
+
+def test_diagonal_parameterisation_refuses_a_negative_entry():
+    dims, P = _dims('diagonal')
+    base = {'Delta': [0.01] * 3, 'epsilon': [1.0] * 3, 'K_s': [100.0] * 3, 'D_f': [0.02] * 2, 'K_e_hat': [500.0] * 2,
+            'delta_Ke': [5000.0] * 2, 'mu_max': [0.2] * 2, 'joint_viscous_bound': [0.1] * 3,
+            'joint_coulomb_bound': [0.2] * 3, 'disturbance_bound': [0.3] * 3, 'Gamma': [0.01] * 2,
+            'beta_hat_0': [0.002, 0.002], 'beta_min': [1e-5, 1e-5], 'beta_max': [0.01, 0.01]}
+    make_gains(base, dims, P)
+    for name, value in (('beta_min', [1e-5, -0.005]), ('beta_hat_0', [0.002, -0.001])):
+        with pytest.raises(ValueError, match=f'^{name}: .*entry 1'):
+            make_gains({**base, name: value, 'projection': False}, dims, P)
+
+
+def test_full_parameterisation_lets_the_coupling_be_negative_not_the_diagonal():
+    dims, P = _dims('full')        # beta = K_f[0,0], K_f[0,1], K_f[1,1]
+    base = {'Delta': [0.01] * 3, 'epsilon': [1.0] * 3, 'K_s': [100.0] * 3, 'D_f': [0.02] * 2, 'K_e_hat': [500.0] * 2,
+            'delta_Ke': [5000.0] * 2, 'mu_max': [0.2] * 2, 'joint_viscous_bound': [0.1] * 3,
+            'joint_coulomb_bound': [0.2] * 3, 'disturbance_bound': [0.3] * 3, 'Gamma': [0.01] * 3,
+            'beta_hat_0': [0.002, -0.0005, 0.002], 'beta_min': [1e-5, -0.005, 1e-5], 'beta_max': [0.01, 0.005, 0.01]}
+    g = make_gains(base, dims, P)                   # a negative coupling, bound and estimate: accepted
+    assert g.beta_min[1] == -0.005 and g.beta_hat_0[1] == -0.0005
+    assert make_gains(base, dims).beta_min[1] == -0.005     # the parameterisation from k = 3 (m = 2)
+    for name, value in (('beta_min', [-1.0, -0.005, 1e-5]), ('beta_max', [0.01, 0.005, -1.0]),
+                        ('beta_hat_0', [0.002, 0.0, -0.002])):
+        bad = {**base, name: value, 'projection': False}
+        with pytest.raises(ValueError, match=f'^{name}: .*> 0 in entry'):
+            make_gains(bad, dims, P)
+    # positive diagonal but K_f(beta_hat_0) = [[0.002, 0.003], [0.003, 0.002]] indefinite
+    with pytest.raises(ValueError, match='^beta_hat_0: .*positive definite'):
+        make_gains({**base, 'beta_hat_0': [0.002, 0.003, 0.002], 'projection': False}, dims, P)

@@ -61,6 +61,35 @@ class ComplianceParameterization:
             return cls.full_symmetric(m)
         raise ValueError(f"K_f_parameterization: {kind!r} must be 'diagonal' or 'full'")
 
+    @classmethod
+    def for_size(cls, m: int, k: int) -> 'ComplianceParameterization':
+        """The named parameterisation with k parameters for m normals: 'diagonal' (k = m) or
+        'full' (k = m(m+1)/2; for m = 1 both are the paper's beta = k_f). ValueError otherwise."""
+        if k == m:
+            return cls.diagonal(m)
+        if k == m * (m + 1) // 2:
+            return cls.full_symmetric(m)
+        raise ValueError(f'K_f_parameterization: k = {k} parameters fit neither diagonal (k = {m}) nor full '
+                         f'(k = {m * (m + 1) // 2}) for m = {m}')
+
+    def compliance_entries(self) -> np.ndarray:
+        """Which entries of beta are compliances, bool (k,): beta_l is the diagonal entry
+        K_f[i, i] itself (E_l = e_i e_i^T, no other basis matrix and no K_f0 on (i, i)).
+
+        K_f = K_e^-1 is s.p.d. (8), so such an entry [m/N] must be > 0; an off-diagonal
+        entry of the full parameterisation is a coupling and may have either sign (only
+        K_f(beta) as a whole must be s.p.d.)."""
+        out = np.zeros(self.k, dtype=bool)
+        for l_ in range(self.k):
+            E = self.basis[l_]
+            nz = np.argwhere(E != 0)
+            if len(nz) != 1 or nz[0][0] != nz[0][1] or E[tuple(nz[0])] != 1.0:
+                continue
+            i = int(nz[0][0])
+            alone = np.count_nonzero(self.basis[:, i, i]) == 1 and self.K_f0[i, i] == 0
+            out[l_] = alone
+        return out
+
     def K_f(self, beta: np.ndarray) -> np.ndarray:
         """K_f(beta) (m, m)."""
         return self.K_f0 + (np.asarray(beta) @ self.basis.reshape(self.k, -1)).reshape(self.m, self.m)

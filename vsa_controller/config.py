@@ -111,5 +111,5 @@ def build(params: Mapping[str, Any]) -> tuple[VSAController, Gains]:
     if unknown:
         raise ValueError(f'{unknown[0]}: not a parameter of the VSA controller')
     ctrl = build_controller({k: v for k, v in params.items() if k in STRUCTURAL_DEFAULTS})
-    gains = make_gains({k: v for k, v in params.items() if k in GAIN_NAMES}, ctrl.dims)
+    gains = make_gains({k: v for k, v in params.items() if k in GAIN_NAMES}, ctrl.dims, ctrl.parameterization)
     return ctrl, gains

@@ -16,6 +16,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .adaptation import ComplianceParameterization
+
 
 @dataclass(frozen=True)
 class Dims:
@@ -204,17 +206,33 @@ def validate_one(name: str, value: Any, dims: Dims) -> Any:
     return a
 
 
-def make_gains(values: Mapping[str, Any], dims: Dims) -> Gains:
+def make_gains(values: Mapping[str, Any], dims: Dims,
+               parameterization: ComplianceParameterization | None = None) -> Gains:
     """Validate a complete set of gains (missing ones take the paper's defaults).
 
-    Raises ValueError naming the first bad field and its value, or the inconsistency
-    between fields (beta_min < beta_max; beta_hat_0 inside them when projecting).
+    parameterization: K_f(beta) of (15) the gains are for (None: the named one that has
+    dims.k parameters, ComplianceParameterization.for_size). The compliance bounds and the
+    initial estimate are checked per parameterisation: K_f = K_e^-1 is s.p.d., so an entry
+    of beta that is a compliance (every entry of 'diagonal', the diagonal entries K_f[i, i]
+    of 'full'; ComplianceParameterization.compliance_entries) must be > 0 in beta_min,
+    beta_max and beta_hat_0 [m/N], while an off-diagonal entry of 'full' (a coupling) may
+    be negative; K_f(beta_hat_0) must be s.p.d. as a whole; beta_min < beta_max entrywise;
+    and beta_min <= beta_hat_0 <= beta_max when projecting.
+
+    Raises ValueError naming the first bad field and its value, or the inconsistency.
     """
     unknown = [k for k in values if k not in _SPEC]
     if unknown:
         raise ValueError(f'{unknown[0]}: not a gain of the VSA controller (known: {", ".join(GAIN_NAMES)})')
     merged = {**defaults(), **values}
     checked = {name: validate_one(name, merged[name], dims) for name in GAIN_NAMES}
+    P = parameterization if parameterization is not None else ComplianceParameterization.for_size(dims.m, dims.k)
+    compliance = P.compliance_entries()
+    for name in ('beta_min', 'beta_max', 'beta_hat_0'):
+        bad = np.flatnonzero(compliance & ~(checked[name] > 0))
+        if bad.size:
+            raise ValueError(f'{name}: {checked[name].tolist()!r} must be > 0 in entry {int(bad[0])} '
+                             '(a compliance, a diagonal entry of K_f = K_e^-1)')
     if np.any(checked['beta_min'] >= checked['beta_max']):
         raise ValueError(f"beta_min: {checked['beta_min'].tolist()!r} must be below beta_max "
                          f"{checked['beta_max'].tolist()!r}")
@@ -222,5 +240,8 @@ def make_gains(values: Mapping[str, Any], dims: Dims) -> Gains:
                                         | (checked['beta_hat_0'] > checked['beta_max'])):
         raise ValueError(f"beta_hat_0: {checked['beta_hat_0'].tolist()!r} must lie in [beta_min, beta_max] "
                          'when projection is on')
+    K_f0 = P.K_f(checked['beta_hat_0'])
+    if np.linalg.eigvalsh(0.5 * (K_f0 + K_f0.T)).min() <= 0:
+        raise ValueError(f"beta_hat_0: {checked['beta_hat_0'].tolist()!r} gives K_f = {K_f0.tolist()!r}, "
+                         'which must be positive definite (a compliance)')
     return Gains(**checked)
-
