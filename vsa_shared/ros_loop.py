@@ -41,8 +41,9 @@ class LeanLoop:
 
     subscriptions, timers: sequences the loop reads at every turn (a node may append to
     them later); subscriptions are served in the order given (e.g. the wrench before the
-    joint state, so a pair that arrived together is matched at once), every queued message
-    is taken.
+    joint state, so a pair that arrived together is matched at once), one message of each
+    per pass, until every queued message is taken (a backlog comes out interleaved, as
+    it was written).
     service_period [s]: how often the executor gets a non-blocking turn.
     quiet_gc: Python's cyclic garbage collector runs when an allocation count says so,
     which can be in the middle of a control step and take milliseconds; with quiet_gc the
@@ -127,13 +128,20 @@ class LeanLoop:
         self._just_worked = bool(ready)
         if ready:
             self._last_work = time.monotonic()
-        for sub in self.subscriptions:
-            if sub.handle.pointer in ready:
-                while True:
-                    info = sub.handle.take_message(sub.msg_type, sub.raw)
-                    if info is None:
-                        break
-                    if sub._callback_type is sub.CallbackType.MessageOnly:
-                        sub.callback(info[0])
-                    else:   # the callback takes the message info too, as with the executor
-                        sub.callback(*info)
+        # round robin, one message per subscription per pass, until every queue is empty: a
+        # backlog is served in the order it was written (clock, wrench, joint state, clock, ...),
+        # not one topic drained while the others wait (the controller's stamp gate would judge a
+        # whole backlog of joint states against the clock read before it)
+        subs = [sub for sub in self.subscriptions if sub.handle.pointer in ready]
+        while subs:
+            busy = []
+            for sub in subs:
+                info = sub.handle.take_message(sub.msg_type, sub.raw)
+                if info is None:
+                    continue
+                busy.append(sub)
+                if sub._callback_type is sub.CallbackType.MessageOnly:
+                    sub.callback(info[0])
+                else:   # the callback takes the message info too, as with the executor
+                    sub.callback(*info)
+            subs = busy

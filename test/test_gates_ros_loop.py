@@ -1,0 +1,46 @@
+"""The lean spin loop (vsa_shared.ros_loop.LeanLoop) serves a backlog in the order it was
+written: one message of each hot subscription per pass, not one topic drained first (the
+controller's stamp gate would otherwise judge a whole backlog of joint states against the
+clock read before it, and refuse plausible ones as 'ahead of the clock')."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def test_a_backlog_comes_out_interleaved_and_complete(ros_context):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Int32
+
+    from vsa_shared.ros_loop import LeanLoop
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node('lean_loop_test', context=ros_context)
+    seen: list[tuple[str, int]] = []
+    subs = [node.create_subscription(Int32, f'/loop_test_{name}', (lambda n: lambda m: seen.append((n, m.data)))(name),
+                                     qos) for name in ('a', 'b', 'c')]
+    pubs = [node.create_publisher(Int32, f'/loop_test_{name}', qos) for name in ('a', 'b', 'c')]
+    ex = SingleThreadedExecutor(context=ros_context)   # (empty: its turns take nothing of ours)
+    try:
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not all(p.get_subscription_count() for p in pubs):
+            time.sleep(0.01)
+        counts = {'a': 5, 'b': 5, 'c': 3}                    # c runs dry first
+        for i in range(5):
+            for name, pub in zip('abc', pubs):
+                if i < counts[name]:
+                    pub.publish(Int32(data=i))
+        time.sleep(0.3)                                      # all 13 queued before the loop looks
+        loop = LeanLoop(ex, subs, quiet_gc=False)
+        end = time.monotonic() + 5.0
+        while len(seen) < 13 and time.monotonic() < end:
+            loop.spin_once(0.05)
+        expected = [(n, i) for i in range(5) for n in 'abc' if i < counts[n]]
+        assert seen == expected, seen
+    finally:
+        ex.shutdown()
+        node.destroy_node()
