@@ -350,17 +350,21 @@ def test_a_flipped_wrench_sign_is_reported_once(ros_context, capfd):
 
 def test_stamp_tolerance_pairs_two_drivers_whose_stamps_differ(ros_context):
     """Joint state and wrench from two separate drivers never share a stamp: within
-    stamp_tolerance the nearest wrench is this state's (fresh, adaptation on); without it
-    every step takes the stale path."""
-    for tolerance, stale in ((0.001, 0.0), (0.0, 1.0)):
-        rig = rig_with(ros_context, stamp_tolerance=tolerance)
+    stamp_tolerance the nearest wrench is this state's (not stale), but the adaptation
+    runs on it only when it is fresh by gate.wrench_max_age (0.3 ms older here; the
+    state is in contact, f_n about -1.6 N); without a tolerance every step takes the stale
+    path (adaptation frozen)."""
+    for tolerance, max_age, stale, frozen in ((0.001, 0.001, 0.0, 0.0), (0.001, 0.0, 0.0, 1.0),
+                                              (0.0, 0.001, 1.0, 1.0)):
+        rig = rig_with(ros_context, stamp_tolerance=tolerance, **{'gate.wrench_max_age': max_age})
         try:
             for k in range(3):
                 t = 0.5 + 0.0025 * k
                 rig.wrench(t - 0.0003)           # the F/T driver samples 0.3 ms earlier
                 rig.js(t)
                 _, st = rig.next_command()
-                assert st['wrench_stale'] == stale, (tolerance, k)
+                assert st['f_n0'] < -0.2, st['f_n0']
+                assert (st['wrench_stale'], st['adaptation_frozen']) == (stale, frozen), (tolerance, max_age, k)
         finally:
             rig.close()
 

@@ -196,3 +196,70 @@ def test_reset_adaptation_service_returns_beta_hat_0(ros_context, spin_until):
         ex.shutdown()
         client_node.destroy_node()
         node.destroy_node()
+
+
+def _set_through_service(ex, client, spin_until, name, value):
+    """One write through the node's ~/set_parameters service (what `ros2 param set` calls)."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    fut = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    assert spin_until(ex, fut.done, 10.0)
+    return fut.result().results[0]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('name', ['beta_min', 'beta_max', 'beta_hat_0'])
+def test_a_negative_compliance_bound_or_estimate_is_refused_at_start(ros_context, name):
+    from rclpy.parameter import Parameter
+
+    from vsa_controller.node import VSAControllerNode
+    with pytest.raises(ValueError, match=f'^{name}: .*> 0'):
+        VSAControllerNode(context=ros_context, parameter_overrides=[Parameter(name, value=[-1.0])])
+
+
+@pytest.mark.ros
+def test_live_compliance_and_inactive_law_gains_are_validated_through_the_parameter_service(ros_context,
+                                                                                            spin_until):
+    """Through ~/set_parameters: a negative compliance bound or estimate is refused and the
+    old value stays (parameter and gains); an accepted box moves beta_hat into it at once;
+    the own gains of a law that is not the active one are validated by that law's table."""
+    import rclpy
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    from vsa_controller.controller import ControllerState
+    from vsa_controller.node import VSAControllerNode
+    node = VSAControllerNode(context=ros_context)
+    client_node = rclpy.create_node('param_client', context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    ex.add_node(client_node)
+    try:
+        client = client_node.create_client(SetParameters, '/vsa_controller/set_parameters')
+        assert spin_until(ex, client.service_is_ready, 10.0)
+        assert node.law_name == 'vsa'
+        for name in ('beta_min', 'beta_max', 'beta_hat_0'):
+            before = list(node.get_parameter(name).value)
+            res = _set_through_service(ex, client, spin_until, name, [-1.0])
+            assert not res.successful and res.reason.startswith(f'{name}:') and '> 0' in res.reason, res.reason
+            assert list(node.get_parameter(name).value) == before
+            np.testing.assert_array_equal(getattr(node._gains, name), before)
+        # an accepted box below the estimate: beta_hat is projected when the write is applied
+        node._state = ControllerState(beta_hat=np.array([0.009]))
+        assert _set_through_service(ex, client, spin_until, 'beta_max', [0.005]).successful
+        np.testing.assert_array_equal(node._state.beta_hat, [0.005])
+        assert _set_through_service(ex, client, spin_until, 'beta_hat_0', [0.003]).successful
+        assert _set_through_service(ex, client, spin_until, 'adaptation', 'fixed').successful
+        np.testing.assert_array_equal(node._state.beta_hat, [0.003])
+        # laws that are not the active one (vsa): their own tables at write time
+        for name, bad, good in (('hybrid_pi.K_P_f', [-1.0], [3.0]), ('impedance.M_a', [0.0], [2.0]),
+                                ('robust.k_e_min', 1.0e6, 200.0), ('robust.k_e_rel_error', 1.0, 0.2)):
+            before = node.get_parameter(name).value
+            res = _set_through_service(ex, client, spin_until, name, bad)
+            assert not res.successful and res.reason.startswith(name), (name, res.reason)
+            assert node.get_parameter(name).value == before
+            assert _set_through_service(ex, client, spin_until, name, good).successful, name
+    finally:
+        ex.shutdown()
+        client_node.destroy_node()
+        node.destroy_node()

@@ -119,3 +119,17 @@ def test_the_runner_runs_each_baseline_on_the_paper_scenario(name):
     rec = run_scenario('config/paper_case1.yaml', DURATION, {'vsa_controller': {'law': name}})
     assert rec.meta['law'] == name and len(rec) == round(DURATION / 0.0025)
     assert np.all(rec['truth_f_n'] < 0) and not rec['saturated'].any()
+
+
+def test_own_gains_of_any_law_are_checked_without_building_it():
+    from vsa_controller.gains import Dims
+    from vsa_controller.laws import check_own_gains, law_of_parameter
+    dims = Dims(2, 1, 1)
+    for law, key, bad in (('hybrid_pi', 'hybrid_pi.K_P_f', [-1.0]), ('impedance', 'impedance.K_a', [-5.0]),
+                          ('robust_vsa', 'robust.k_e_min', 1.0e6)):
+        assert law_of_parameter(key) == law
+        check_own_gains(law, {}, dims)                       # the defaults are valid
+        with pytest.raises(ValueError, match=f'^{key}'):
+            check_own_gains(law, {key: bad}, dims)
+    check_own_gains('vsa', {'hybrid_pi.K_P_f': [-1.0]}, dims)    # not vsa's: nothing of its own to check
+    assert law_of_parameter('K_s') is None and law_of_parameter('gate.force_range') is None

@@ -168,6 +168,17 @@ class VSAController:
         """beta_hat = beta_hat_0 (also what reset_adaptation returns to)."""
         return ControllerState(beta_hat=gains.beta_hat_0.copy())
 
+    def conform_state(self, gains: Gains, state: ControllerState) -> ControllerState:
+        """The state under new gains: beta_hat = beta_hat_0 when the adaptation is 'fixed',
+        beta_hat projected onto [beta_min, beta_max] when adaptive with projection, else as
+        it is. What any step would do to beta_hat first, done once when the gains change, so
+        that a step with the adaptation frozen keeps beta_hat exactly."""
+        if gains.adaptation == 'fixed':
+            return ControllerState(beta_hat=gains.beta_hat_0.copy())
+        if gains.projection:
+            return ControllerState(beta_hat=np.clip(state.beta_hat, gains.beta_min, gains.beta_max))
+        return state
+
     def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray:
         """f_n (m,) [N]: force_from_wrench_reference, on the fast path when it is on."""
         fast = self.fast_path()

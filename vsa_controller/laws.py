@@ -143,6 +143,30 @@ def law_from_params(params: Mapping[str, Any]) -> Law:
     return build_law(str(params.get('law', DEFAULT_LAW)), params)
 
 
+def check_own_gains(name: str, params: Mapping[str, Any], dims: Dims) -> None:
+    """Validate the own gains of the law ``name`` (its ``<law>.*`` keys of ``params``, the
+    flat controller parameters; missing ones take their defaults) without building the law:
+    what a live write to a law that is not the active one must pass. Laws without a table
+    of their own ('vsa', 'vsc') have nothing to check. ValueError naming the field."""
+    if name not in LAWS:
+        raise ValueError(f'law: {name!r} is not a law (known: {", ".join(LAW_NAMES)})')
+    module = {'hybrid_pi': hybrid_pi, 'impedance': impedance, 'arc': arc}.get(name)
+    if module is not None:
+        module.make_gains(params, dims)
+    elif name == 'robust_vsa' and available(name):
+        from .robust_gains import PREFIX, make_robust_gains
+        make_robust_gains({k: v for k, v in params.items() if k.startswith(PREFIX)})
+
+
+def law_of_parameter(key: str) -> str | None:
+    """The law whose own gain ``key`` is ('hybrid_pi.K_P_f' -> 'hybrid_pi', 'robust.k_e_min'
+    -> 'robust_vsa'), None for any other parameter."""
+    head = key.split('.', 1)[0] if '.' in key else ''
+    if head in LAW_GAIN_TABLES:
+        return head
+    return 'robust_vsa' if head == 'robust' else None
+
+
 def parameter_names(name: str) -> set[str]:
     """The controller parameters the law ``name`` reads ('robust_vsa': as far as known here)."""
     own = {f'{name}.{g.name}' for g in LAW_GAIN_TABLES.get(name, ())}

@@ -21,7 +21,11 @@ adaptation frozen.
 Parameters: every gain of ``gains.GAIN_TABLE`` under its paper symbol (live; validated
 with ``make_gains`` on the merged values, refused with the ValueError text), every
 structural key of ``config.STRUCTURAL_DEFAULTS`` (read-only) and the node's own
-``NODE_PARAMS``. The environment's unknowns (k_e, mu, r_fe) are never read from the plant.
+``NODE_PARAMS``. The own gains of every law (``<law>.*``, ``robust.*``) are validated by
+that law's table at write time, whether it is the active law or not. A write of
+``adaptation``, ``beta_hat_0``, ``beta_min``, ``beta_max`` or ``projection`` moves beta_hat
+when it is applied (into the new box; to beta_hat_0 when fixed), never in a later step.
+The environment's unknowns (k_e, mu, r_fe) are never read from the plant.
 
 Input policy: a JointState must name every joint of ``joints`` exactly once, with as many
 positions and velocities as names and finite values for our joints; extra joints (e.g. a
@@ -67,7 +71,7 @@ from .controller import Measurement
 from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
-from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law
+from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law, check_own_gains, law_of_parameter
 from .robust_gains import PREFIX as ROBUST_PREFIX
 from .robust_gains import ROBUST_TABLE
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
@@ -161,6 +165,10 @@ def structural_descriptor(name: str, default: Any) -> tuple[Any, ParameterDescri
 
 
 GAIN_KINDS = {spec.name: spec.kind for spec in GAIN_TABLE}
+ESTIMATE_GAINS = frozenset({'adaptation', 'beta_hat_0', 'beta_min', 'beta_max', 'projection'})
+"""Gains whose change moves the estimate beta_hat by itself (into the new projection box, or
+to beta_hat_0 when fixed): applied when the write is, so a step never moves it on their
+account (a frozen step keeps beta_hat as it is)."""
 
 
 def _check_number_type(name: str, value: Any, kind: str) -> None:
@@ -404,6 +412,10 @@ class VSAControllerNode(LifecycleNode):
                   'used with law: robust_vsa') for r in ROBUST_TABLE]
         return [(n, [float(x) for x in d] if isinstance(d, (list, tuple)) else d, m) for n, d, m in rows]
 
+    def _law_own_values(self, law: str) -> dict[str, Any]:
+        """The current values of the own gains of ``law`` (<law>.<name>; robust.<name>)."""
+        return {n: self._value(n) for n, _, _ in self._law_param_rows() if law_of_parameter(n) == law}
+
     def _law_values(self) -> dict[str, Any]:
         """Everything build_law reads: structure, gains, the law's own gains."""
         values = {k: self._value(k) for k in STRUCTURAL_DEFAULTS}
@@ -454,12 +466,15 @@ class VSAControllerNode(LifecycleNode):
             for name, value in changed.items():
                 _check_number_type(name, value, GAIN_KINDS[name])
             if changed:
-                make_gains({**self._gain_values(), **changed}, self.dims)
+                make_gains({**self._gain_values(), **changed}, self.dims, self._ctrl.parameterization)
             if gates:
                 make_gate_limits({**self._gate_values(), **gates}, self._value('robot_description_file'), self.joints)
             law_own = {k: v for k, v in updates.items() if k in self._law_names}
             if self.law_name != 'vsa' and (law_own or changed):
                 self._build_law({**law_own, **changed})         # the law validates its own gains
+            for law in {law_of_parameter(k) for k in law_own} - {self.law_name, None}:
+                # a law that is not the active one: its own table (the active one was built above)
+                check_own_gains(law, {**self._law_own_values(law), **law_own}, self.dims)
             if limits:
                 make_limits({**self._supervisor_values(), **limits})
             for p in params:
@@ -473,7 +488,9 @@ class VSAControllerNode(LifecycleNode):
         for p in params:
             self.__dict__.get('_values', {}).pop(p.name, None)
         if any(p.name in GAIN_NAMES for p in params):
-            self._gains = make_gains(self._gain_values(), self.dims)  # validated just before
+            self._gains = make_gains(self._gain_values(), self.dims, self._ctrl.parameterization)  # validated before
+            if self._lawobj is None and any(p.name in ESTIMATE_GAINS for p in params):
+                self._state = self._ctrl.conform_state(self._gains, self._state)
             self.get_logger().info('gains changed: ' + ', '.join(f'{p.name}={_plain(p.value)}' for p in params))
         if any(p.name.startswith(PREFIX) for p in params):
             self._limits = make_limits(self._supervisor_values())   # validated just before
@@ -565,7 +582,7 @@ class VSAControllerNode(LifecycleNode):
         self._pending = new
         match = self._wrenches.get(new.key) or self._nearest_wrench(new.t)
         if match is not None:
-            self._answer(match[1], stale=False)
+            self._answer(match[1], stale=False, t_wrench=match[0])
         else:
             self._arm_wait()
 
@@ -634,7 +651,7 @@ class VSAControllerNode(LifecycleNode):
             self._wrenches.popitem(last=False)
         if self._pending is not None and (self._pending.key == key or
                                           abs(self._pending.t - self._last_wrench[0]) <= self._tolerance):
-            self._answer(force, stale=False)
+            self._answer(force, stale=False, t_wrench=self._last_wrench[0])
 
     def _on_wait_expired(self) -> None:
         if self._pending is not None and not self._grace and self.mode == 'lockstep':
@@ -697,8 +714,9 @@ class VSAControllerNode(LifecycleNode):
         e_p, e_f = measured_errors(self._ctrl, meas)
         return res, e_p, e_f
 
-    def _answer(self, force: np.ndarray | None, stale: bool) -> None:
-        """One control step for the pending joint state; ``force`` None = hold."""
+    def _answer(self, force: np.ndarray | None, stale: bool, t_wrench: float | None = None) -> None:
+        """One control step for the pending joint state; ``force`` None = hold; ``t_wrench``
+        [s] the stamp of the wrench ``force`` came from (None: the joint state's own)."""
         p, self._pending = self._pending, None
         self._wait_timer.cancel()
         c0 = time.perf_counter()
@@ -714,7 +732,9 @@ class VSAControllerNode(LifecycleNode):
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
             self._check_sign(p.t, f_n)
             # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
-            frozen = stale or not adaptation_allowed(self._input_gate.limits, None, p.t, p.t, f_n,
+            # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
+            frozen = stale or not adaptation_allowed(self._input_gate.limits, None,
+                                                     p.t if t_wrench is None else t_wrench, p.t, f_n,
                                                      self._gains.contact_threshold)
             self._frozen = frozen
             res, e_p, e_f = self._law(p, k, f_n, frozen)
