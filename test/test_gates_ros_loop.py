@@ -44,3 +44,42 @@ def test_a_backlog_comes_out_interleaved_and_complete(ros_context):
     finally:
         ex.shutdown()
         node.destroy_node()
+
+
+def test_a_topic_that_was_empty_at_the_wait_is_served_as_soon_as_it_has_a_message(ros_context):
+    """While a backlog of 'a' is served (each callback slow, 20 ms), a message on 'c' that
+    comes meanwhile is taken before the next 'a' (as /clock between joint states)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Int32
+
+    from vsa_shared.ros_loop import LeanLoop
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node('lean_loop_test_late', context=ros_context)
+    seen: list[tuple[str, int]] = []
+    pub_c = node.create_publisher(Int32, '/loop_late_c', qos)
+
+    def on_a(m) -> None:
+        seen.append(('a', m.data))
+        pub_c.publish(Int32(data=m.data))      # arrives while this callback still runs
+        time.sleep(0.02)
+    subs = [node.create_subscription(Int32, '/loop_late_a', on_a, qos),
+            node.create_subscription(Int32, '/loop_late_c', lambda m: seen.append(('c', m.data)), qos)]
+    pub_a = node.create_publisher(Int32, '/loop_late_a', qos)
+    ex = SingleThreadedExecutor(context=ros_context)
+    try:
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not (pub_a.get_subscription_count() and pub_c.get_subscription_count()):
+            time.sleep(0.01)
+        for i in range(4):
+            pub_a.publish(Int32(data=i))
+        time.sleep(0.3)
+        loop = LeanLoop(ex, subs, quiet_gc=False)
+        end = time.monotonic() + 5.0
+        while len(seen) < 8 and time.monotonic() < end:
+            loop.spin_once(0.05)
+        assert seen == [(n, i) for i in range(4) for n in 'ac'], seen
+    finally:
+        ex.shutdown()
+        node.destroy_node()

@@ -128,11 +128,13 @@ class LeanLoop:
         self._just_worked = bool(ready)
         if ready:
             self._last_work = time.monotonic()
-        # round robin, one message per subscription per pass, until every queue is empty: a
-        # backlog is served in the order it was written (clock, wrench, joint state, clock, ...),
-        # not one topic drained while the others wait (the controller's stamp gate would judge a
-        # whole backlog of joint states against the clock read before it)
-        subs = [sub for sub in self.subscriptions if sub.handle.pointer in ready]
+        # round robin over every hot subscription (not only those ready at the wait: a message
+        # may arrive while others are served), one message each per pass, until a pass finds
+        # every queue empty: a backlog is served in the order it was written (clock, wrench,
+        # joint state, clock, ...), not one topic drained while the others wait (the
+        # controller's stamp gate judged a whole backlog of joint states against the clock
+        # read before it, and refused plausible ones as ahead of the clock)
+        subs = list(self.subscriptions) if ready else []
         while subs:
             busy = []
             for sub in subs:
