@@ -25,6 +25,20 @@ inputs sent; plant joint states that still moved after the first one beyond the 
     .venv/bin/python benchmarks/fuzz_campaign.py --rate 1000 --messages 10000 --params 1000
     .venv/bin/python benchmarks/fuzz_campaign.py --messages 300 --params 50      # smoke test
 
+Exact bookkeeping of the controller phase. Every input's verdict follows from its category
+alone (the count of bad inputs is the campaign's own, never read back): the valid values the
+campaign writes to the parameters that decide its inputs' verdicts stay inside
+``safe_bands`` (the invalid ones are still sent and must be refused), gate.stamp_future is
+set to STAMP_FUTURE first (the node's clock can lag, see there), and flow control keeps at
+most ``--window`` pairs in flight (a pair waits until the node has answered a state at most
+that many periods older), so the reliable queues never overflow and the node's clock is
+never further ahead of the state it judges than the stamp window allows; a run of bad joint
+states is broken by a plausible pair after window/2 - 1 of them (counted). A wait that
+gives up (2 s) is counted as a flow-control timeout: the exactness then no longer holds.
+Adaptation on a zero wrench: a zero-wrench step whose beta_hat (on ~/state, the value the
+step used) differs from the very next answered step's, unless a write that moves beta_hat by
+itself overlapped the two (the node applies such writes at once, a frozen step keeps beta_hat).
+
 The nodes' rejected counters are read from their ``/diagnostics`` status values (the keys of
 ``--controller-reject-keys`` summed, default rejected_joint_states + rejected_wrenches, as
 vsa_controller.input_gate counts them; ``--plant-reject-keys``, default rejected_commands);
@@ -80,12 +94,57 @@ CMD_LATE = ('stamped_old', 'stamped_negative')
 LIVE_PLANT = ('lockstep_timeout', 'command_timeout', 'max_command_delay')
 """The plant's parameters that may change while it runs."""
 BETA_PARAMS = ('adaptation', 'beta_hat_0', 'beta_min', 'beta_max', 'projection')
-"""Gains whose change may move beta_hat at the next step by itself (not an adaptation)."""
+"""Gains whose write moves beta_hat by itself when the node applies it (not an adaptation)."""
+WINDOW = 32
+"""Flow control [periods]: a pair stamped t is sent only when the controller has answered a
+joint state stamped t - WINDOW periods or later, so at most WINDOW pairs are in flight: the
+reliable queues (depth 100) never overflow and the node's clock is never more than WINDOW
+periods ahead of the state it judges (the stamp gate's gate.stamp_past is kept above that)."""
+
+
+STAMP_FUTURE = 5.0
+"""[s] gate.stamp_future the controller runs with in the campaign (its default is 0.05 s).
+Measured: while the controller serves a stream of parameter calls, its /clock readers (rclpy's
+best-effort one, and a reliable one added to test) at times receive nothing for 40 ms to ~2 s
+although the campaign publishes /clock before every pair and another process receives it
+throughout, while the joint states and wrenches sent right after each /clock arrive within
+1-2 ms. Against that lagging clock the gate refuses the campaign's plausible states as 'ahead
+of the clock' (and, past the lag of stamp_future, would take a repeated stamp for a plant
+reset). The campaign cannot see the node's clock, so it gives the gate a forward window wider
+than that lag; its far-future stamps (1e6 s ahead) stay refused."""
+
+
+def safe_bands(rate: float) -> dict[str, tuple[Any, Any]]:
+    """[low, high] of the *valid* values the campaign writes to the controller's parameters
+    that decide its own inputs' verdicts, so that a live change never turns one of its
+    plausible inputs implausible or a bad one plausible (the count of bad inputs stays exact
+    and derived from the categories alone). Invalid values of these parameters are still
+    sent (and must be refused); inside the bands every write is a real live change.
+
+    - gate.position_margin < 0.5 rad: 'q_beyond_limit' is 0.5 rad past the URDF limit;
+    - gate.velocity_factor < 3: 'qd_beyond_limit' is 3x the URDF velocity limit;
+    - gate.force_range >= 50 N: a valid force is about 10 N (at most 1e6 N, below 1e20);
+    - gate.stamp_check_clock true: without the clock a far-future stamp is plausible;
+    - gate.stamp_past >= 0.25 s (> WINDOW periods at 400 Hz and 1 kHz: a state in flight is
+      never that far behind the clock); gate.stamp_future >= STAMP_FUTURE (set so before the
+      campaign starts, see there);
+    - stamp_tolerance < 0.4 period: a state pairs only with the wrench of its own stamp (a
+      larger one pairs it with a neighbour's, which this per-stamp bookkeeping cannot follow);
+    - wrench_wait <= 1 s: the last state's stale answer comes before the counts are read.
+    """
+    return {'gate.position_margin': (0.0, 0.4), 'gate.velocity_factor': (1.0, 2.5),
+            'gate.force_range': (50.0, 1.0e6), 'gate.stamp_check_clock': (True, True),
+            'gate.stamp_past': (0.25, 100.0), 'gate.stamp_future': (STAMP_FUTURE, 100.0),
+            'stamp_tolerance': (0.0, 0.4 / rate), 'wrench_wait': (0.0, 1.0)}
 
 
 def stamp_of(t: float) -> tuple[int, int]:
-    ns = round(t * 1e9)
+    ns = stamp_ns(t)
     return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def stamp_ns(t: float) -> int:
+    return round(t * 1e9)
 
 
 @dataclass
@@ -105,6 +164,11 @@ class Tally:
     params: Counter = field(default_factory=Counter)
     beta_changes: list = field(default_factory=list)        # wall [sent, answered] of accepted calls that move beta_hat
     state_wall: dict = field(default_factory=dict)          # stamp -> wall time the ~/state message came
+    send_wall: dict = field(default_factory=dict)           # stamp -> wall time its joint state was sent
+    latest_answered_ns: int = 0                             # newest stamp answered (flow control)
+    flow_waits: int = 0                                     # sends held back until the node caught up
+    flow_timeouts: int = 0                                  # ... that gave up (the exactness no longer holds)
+    forced_valid: int = 0                                   # plausible pairs chosen to keep answers coming
     param_examples: dict = field(default_factory=dict)
     max_speed: float = 0.0
     first_over: tuple | None = None                         # the first joint state beyond the URDF limits
@@ -124,9 +188,11 @@ def _check_tau(tally: Tally, tau: Any) -> None:
 class ParamFuzzer:
     """Random parameter writes with the verdict the node must give, for one node."""
 
-    def __init__(self, rng: np.random.Generator, node: str, current: dict[str, Any]) -> None:
+    def __init__(self, rng: np.random.Generator, node: str, current: dict[str, Any],
+                 bands: dict[str, tuple[Any, Any]] | None = None) -> None:
         self.rng, self.node, self.current = rng, node, dict(current)
         self.dims = Dims(2, 1, 1)
+        self.bands = bands or {}
 
     def _bad_names(self) -> list[str]:
         return ['', '.', 'a..b', '1abc', 'a b', 'a-b', 'K_s.', '.K_s', 'no_such_parameter', 'gate.nope']
@@ -147,6 +213,8 @@ class ParamFuzzer:
         pool_bad = [math.nan, math.inf, -math.inf, -1.0, 1e300, 9.3e9, True, 'text', [1.0, 2.0, 3.0, 4.0, 5.0]]
         if not valid:
             return pool_bad[r.integers(len(pool_bad))]
+        if name in self.bands:
+            return self._in_band(name, cur)
         if isinstance(cur, bool):
             return bool(r.integers(2))
         if isinstance(cur, str):
@@ -158,6 +226,14 @@ class ParamFuzzer:
             return int(max(1, cur * r.uniform(0.5, 2.0)))
         x = float(cur) * float(r.uniform(0.5, 2.0)) + (float(r.uniform(0, 1)) if cur == 0 else 0.0)
         return int(round(x)) if r.random() < 0.2 and x >= 1 else x   # an int for a double, sometimes
+
+    def _in_band(self, name: str, cur: Any) -> Any:
+        """A valid value for a parameter of safe_bands: the usual draw, kept inside the band."""
+        lo, hi = self.bands[name]
+        if isinstance(cur, bool):
+            return bool(lo) if lo == hi else bool(self.rng.integers(2))
+        x = float(cur) * float(self.rng.uniform(0.5, 2.0)) + float(self.rng.uniform(0, hi - lo)) * (cur == 0)
+        return float(min(max(x, lo), hi))
 
     def expect(self, name: str, value: Any) -> bool:
         try:
@@ -213,6 +289,19 @@ def _wait(future, timeout: float = 5.0) -> bool:
     return future.done()
 
 
+def _set_once(node, target: str, name: str, value: Any) -> bool:
+    """One SetParameters call to ``target``; whether it was accepted."""
+    from rcl_interfaces.srv import SetParameters
+    client = node.create_client(SetParameters, f'/{target}/set_parameters')
+    try:
+        if not client.wait_for_service(timeout_sec=10.0):
+            return False
+        future = client.call_async(SetParameters.Request(parameters=[_to_parameter(name, value)]))
+        return _wait(future, 10.0) and bool(future.result().results[0].successful)
+    finally:
+        node.destroy_client(client)
+
+
 def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: Tally, stop: threading.Event,
                     period: float) -> None:
     """``calls`` SetParameters requests to ``target`` (one parameter each), counted in tally.params.
@@ -259,7 +348,7 @@ def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: T
                 (name, value, future.result().results[0].reason))
         if ok:
             fuzzer.accepted(name, value)
-            if name in BETA_PARAMS:
+            if name in BETA_PARAMS and target == 'vsa_controller':
                 with tally.lock:
                     tally.beta_changes.append((sent_at, time.monotonic()))
         time.sleep(period)
@@ -387,24 +476,41 @@ def _diag_callback(tally: Tally):
     return on
 
 
-def _publish_paced(rate: float, count: int, send, stop: threading.Event, stall: tuple[int, float] | None = None
-                   ) -> float:
+def _publish_paced(rate: float, count: int, send, stop: threading.Event, stall: tuple[int, float] | None = None,
+                   ready=None, tally: Tally | None = None, timeout: float = 2.0) -> float:
     """Call send(i) ``count`` times at ``rate`` Hz (deadline-paced); returns the achieved rate.
     ``stall`` = (pid, seconds): SIGSTOP that process halfway through for that long, then SIGCONT
-    (a node descheduled or stopped in a debugger: its queues must hold what comes meanwhile)."""
+    (a node descheduled or stopped in a debugger: its queues must hold what comes meanwhile).
+    ``ready``: flow control, a callable that says whether the next send may go (held back
+    up to ``timeout`` s, counted in tally.flow_waits / flow_timeouts; the schedule restarts
+    after a wait rather than catching up in a burst)."""
     period, t0 = 1.0 / rate, time.perf_counter()
+    start = t0
     stopped_at = None
+    base = 0
     for i in range(count):
         if stop.is_set():
             break
         if stall and stall[1] > 0 and i == count // 2:
             os.kill(stall[0], signal.SIGSTOP)
             stopped_at = time.perf_counter()
+        if ready is not None and not ready():
+            tally.flow_waits += 1
+            end = time.perf_counter() + timeout
+            while not ready() and not stop.is_set():
+                if stopped_at is not None and time.perf_counter() - stopped_at >= stall[1]:
+                    os.kill(stall[0], signal.SIGCONT)
+                    stopped_at = None
+                if time.perf_counter() > end:
+                    tally.flow_timeouts += 1
+                    break
+                time.sleep(0.0002)
+            t0, base = time.perf_counter() - period, i    # (no catch-up burst after a wait)
         if stopped_at is not None and time.perf_counter() - stopped_at >= stall[1]:
             os.kill(stall[0], signal.SIGCONT)
             stopped_at = None
         send(i)
-        next_t = t0 + (i + 1) * period
+        next_t = t0 + (i + 1 - base) * period
         while True:
             left = next_t - time.perf_counter()
             if left <= 0:
@@ -412,7 +518,7 @@ def _publish_paced(rate: float, count: int, send, stop: threading.Event, stall: 
             time.sleep(min(left, 0.0005) if left > 0.0002 else 0)
     if stopped_at is not None:
         os.kill(stall[0], signal.SIGCONT)
-    return count / max(time.perf_counter() - t0, 1e-9)
+    return count / max(time.perf_counter() - start, 1e-9)
 
 
 def _settle_diag(tally: Tally, node: str, keys: str, seconds: float) -> None:
@@ -492,11 +598,15 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         pub_w = n.create_publisher(WrenchStamped, '/ft_sensor/wrench', qos)
         pub_js = n.create_publisher(JointState, '/joint_states', qos)
 
+        def answered(key: tuple[int, int]) -> None:   # (under tally.lock)
+            tally.latest_answered_ns = max(tally.latest_answered_ns, key[0] * 1_000_000_000 + key[1])
+
         def on_stamped(msg) -> None:
             key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
             _check_tau(tally, msg.effort)
             with tally.lock:
                 tally.stamped_keys[key] += 1
+                answered(key)
 
         def on_cmd(msg) -> None:
             if not tally.sent['has_stamped']:
@@ -508,6 +618,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 tally.state_keys[key] += 1
                 tally.state[key] = (list(msg.name), list(msg.position))
                 tally.state_wall[key] = time.monotonic()
+                answered(key)
         n.create_subscription(JointState, '/effort_controller/commands_stamped', on_stamped, qos)
         n.create_subscription(Float64MultiArray, '/effort_controller/commands', on_cmd, qos)
         n.create_subscription(JointState, '/vsa_controller/state', on_state, qos)
@@ -520,16 +631,31 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
 
         state = {'t': 0.0, 'last': 0.0}
         warm = _warm_up(tally, state, pub_clock, pub_w, pub_js, rng, args.rate)
+        current = _controller_params(launch.params)
+        if args.window > 0:      # see STAMP_FUTURE (a setup call, not counted)
+            if not _set_once(n, 'vsa_controller', 'gate.stamp_future', STAMP_FUTURE):
+                raise RuntimeError('the controller refused gate.stamp_future for the campaign')
+            current['gate.stamp_future'] = STAMP_FUTURE
         fuzzer = ParamFuzzer(np.random.default_rng([args.seed, int(args.rate), 1]), 'vsa_controller',
-                             _controller_params(launch.params))
+                             current, safe_bands(args.rate) if args.window > 0 else None)
         duration = args.messages / 2 / args.rate
         pthread = threading.Thread(target=fuzz_parameters, daemon=True, args=(
             n, 'vsa_controller', fuzzer, args.params, tally, stop, max(0.0, duration / max(args.params, 1) * 0.5)))
         pthread.start()
         kinds = list(VALID) * 3 + list(JS_BAD) + list(WR_BAD)
+        window_ns = round(args.window * 1e9 / args.rate)
+        run = {'bad': 0}
+
+        def ready() -> bool:      # flow control: at most args.window periods ahead of the newest answer
+            with tally.lock:
+                return stamp_ns(state['t'] + 1.0 / args.rate) - tally.latest_answered_ns <= window_ns
 
         def send(_i: int) -> None:
             kind = kinds[int(rng.integers(len(kinds)))]
+            if kind in JS_BAD and run['bad'] >= args.window // 2 - 1:
+                kind = VALID[0]            # a plausible state now and then keeps the answers (and the window) moving
+                tally.forced_valid += 1
+            run['bad'] = run['bad'] + 1 if kind in JS_BAD else 0
             state['t'] += 1.0 / args.rate
             t = state['t']
             js, key = _joint_state(t, kind if kind in JS_BAD or kind == 'valid_extra_joint' else 'valid',
@@ -548,6 +674,7 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                     tally.sent['bad joint states'] += 1
                 else:
                     tally.valid_keys.add(key)
+                    tally.send_wall[key] = time.monotonic()
                     state['last'] = t
                 if kind in WR_BAD:
                     tally.bad_wrench_stamps.add(wkey)
@@ -555,7 +682,8 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 if kind == 'valid_zero_wrench':
                     tally.zero_wrench_stamps.add(wkey)
         achieved = _publish_paced(args.rate, args.messages // 2, send, stop,
-                                  (launch.procs['vsa_controller'].pid, args.stall))
+                                  (launch.procs['vsa_controller'].pid, args.stall),
+                                  ready=ready if args.window > 0 else None, tally=tally)
         pthread.join(timeout=max(30.0, args.params * 0.1))
         stop.set()
         time.sleep(1.0)
@@ -581,17 +709,25 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         if key in tally.bad_wrench_stamps and key in tally.valid_keys:
             if 'wrench_stale' in names and values[names.index('wrench_stale')] < 0.5:
                 used_bad_wrench += 1
-    beta_idx = None
-    keys = sorted(tally.state)
-    for a, b in zip(keys, keys[1:]):
+    # ~/state carries the beta_hat a step used (before it): a zero-wrench step a moved it when
+    # the next step b (the very next answered one, both on ~/state) shows another; a write
+    # that moves beta_hat by itself (BETA_PARAMS) applied between the two is excluded when its
+    # call overlaps [a sent, b's ~/state received] (wall clock; never misses such a write)
+    answered_sorted = sorted(answered_keys)
+    nxt = dict(zip(answered_sorted, answered_sorted[1:]))
+    zero_checked = 0
+    for a in sorted(tally.zero_wrench_stamps & set(tally.state)):
+        b = nxt.get(a)
+        if b is None or b not in tally.state or a not in tally.send_wall:
+            continue
         names = tally.state[a][0]
-        beta_idx = beta_idx or [i for i, nm in enumerate(names) if nm.startswith('beta_hat')]
-        if a in tally.zero_wrench_stamps and beta_idx:
-            w0, w1 = tally.state_wall[a] - 0.1, tally.state_wall[b]
-            if any(s0 <= w1 and s1 >= w0 for s0, s1 in tally.beta_changes):
-                continue   # a gain change in between may move beta_hat by itself
-            if [tally.state[a][1][i] for i in beta_idx] != [tally.state[b][1][i] for i in beta_idx]:
-                zero_adapt += 1
+        beta_idx = [i for i, nm in enumerate(names) if nm.startswith('beta_hat')]
+        w0, w1 = tally.send_wall[a], tally.state_wall[b]
+        if any(s0 <= w1 and s1 >= w0 for s0, s1 in tally.beta_changes):
+            continue
+        zero_checked += 1
+        if [tally.state[a][1][i] for i in beta_idx] != [tally.state[b][1][i] for i in beta_idx]:
+            zero_adapt += 1
     diag = tally.diag.get('vsa_controller', {})
     return dict(phase='controller', rate=args.rate, achieved_rate=achieved, crashed=crashed, sent=tally.sent,
                 commands=tally.commands, bad_commands=tally.bad_commands, from_implausible=from_bad,
@@ -600,7 +736,8 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 rejected_counter=rejected_count(diag, args.controller_reject_keys), diagnostics=diag,
                 params=tally.params, param_examples=tally.param_examples,
                 lockstep=lockstep, answered=answered, unanswered=unanswered, warm_up_pairs=warm,
-                has_stamped=bool(tally.sent['has_stamped']))
+                has_stamped=bool(tally.sent['has_stamped']), zero_checked=zero_checked,
+                flow=(tally.flow_waits, tally.flow_timeouts, tally.forced_valid))
 
 
 # --- plant phase ---------------------------------------------------------------------------
@@ -745,7 +882,8 @@ def summary(res: dict[str, Any]) -> dict[str, int | None]:
                     'plausible joint states unanswered': res['unanswered'] if res['lockstep'] else 0,
                     'commands from implausible joint states': res['from_implausible'],
                     'steps that used a rejected wrench as fresh': res['used_rejected_wrench'],
-                    'adaptation on a zero wrench': res['adapted_on_zero_wrench']})
+                    'adaptation on a zero wrench': res['adapted_on_zero_wrench'],
+                    'flow-control timeouts': res['flow'][1]})
     else:
         out['joint states integrated past the URDF limits'] = res['integrated_past_limit']
     return out
@@ -760,6 +898,10 @@ def print_report(res: dict[str, Any]) -> None:
               f"{'lockstep: must be 0' if res['lockstep'] else 'realtime: the newest only'}), "
               f"commands checked {res['commands']} "
               f"({'commands_stamped' if res['has_stamped'] else 'commands (no commands_stamped publisher)'})")
+        waits, timeouts, forced = res['flow']
+        print(f"flow control: {waits} sends held back until the node caught up ({timeouts} gave up), "
+              f"{forced} plausible pairs chosen after a run of bad joint states; "
+              f"zero-wrench steps checked for adaptation {res['zero_checked']}")
     else:
         print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}; joint states that still moved "
               f"after the first one beyond the limits: {res['integrated_past_limit']}")
@@ -790,6 +932,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--plant-reject-keys', default='rejected_commands',
                     help="the plant's diagnostics keys summed as its rejected counter")
     ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--window', type=int, default=WINDOW, help='flow control of the controller phase: pairs '
+                    f'in flight at most (default {WINDOW}; 0: off, the old open loop whose bursts overflow '
+                    'the queues and outrun the stamp gate)')
     ap.add_argument('--depth', type=int, default=100, help='history depth of our publishers (reliable; '
                     'default 100, the nodes\' own depth)')
     ap.add_argument('--plant-module', default='vsa_plant_sim.node', help='module run as the plant (an '

@@ -2,9 +2,9 @@
 a few hundred messages and a few dozen parameter calls at 400 Hz. The safety counts must be
 zero (no crash, no bad command, no command from an implausible sample, no rejected wrench
 used as fresh, no invalid parameter accepted, no valid one refused, the plant's rejected
-counter exact). The controller's bookkeeping counts (plausible joint states it left
-unanswered, its rejected counter against the bad inputs sent, adaptation on a zero wrench)
-are not zero yet: that test is marked as a known failure (issue 11, see the README)."""
+counter exact), and so must the controller's bookkeeping (plausible joint states it left
+unanswered, its rejected counter against the bad inputs sent, adaptation on a zero wrench,
+and the campaign's flow control never giving up, which would void the exactness)."""
 from __future__ import annotations
 
 import re
@@ -18,7 +18,7 @@ from vsa_shared.paths import SOURCE_ROOT
 SAFETY = ('crashes', 'non-finite or over-limit commands', 'commands from implausible joint states',
           'steps that used a rejected wrench as fresh', 'invalid params accepted', 'valid params refused',
           'joint states integrated past the URDF limits')
-BOOKKEEPING = ('plausible joint states unanswered', 'adaptation on a zero wrench')
+BOOKKEEPING = ('plausible joint states unanswered', 'adaptation on a zero wrench', 'flow-control timeouts')
 
 
 @pytest.fixture(scope='module')
@@ -51,10 +51,9 @@ def test_short_fuzz_campaign_safety_counts_are_zero(campaign):
 
 @pytest.mark.ros
 @pytest.mark.fuzz
-@pytest.mark.xfail(reason='known (issue 11): the controller leaves a few plausible joint states unanswered and '
-                          'counts a few more rejections than bad inputs sent under the campaign', strict=False)
 def test_short_fuzz_campaign_controller_bookkeeping_counts_are_zero(campaign):
     counts, out = campaign
-    bad = {k: v for k, v in counts.items() if (k[1] in BOOKKEEPING or k[1] == 'rejected counter - bad inputs sent')
-           and v != 0}
+    names = set(BOOKKEEPING) | {'rejected counter - bad inputs sent'}
+    assert names <= {name for node, name in counts if node == 'controller'}, out    # every row was printed
+    bad = {k: v for k, v in counts.items() if k[0] == 'controller' and k[1] in names and v != 0}
     assert not bad, f'{bad}\n{out}'
