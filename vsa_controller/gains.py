@@ -36,7 +36,9 @@ class GainSpec:
     """One row of the gain table.
 
     kind: 'spd' (s.p.d. matrix), 'nonneg_matrix' (elementwise >= 0), 'positive' /
-    'nonneg' (vector, elementwise > 0 / >= 0), 'vector' (finite), 'scalar_positive',
+    'nonneg' (vector, elementwise > 0 / >= 0), 'vector' (finite), 'compliance' (the k
+    entries of beta, finite; which must be > 0 depends on the parameterisation of K_f and is
+    checked by make_gains), 'scalar_positive',
     'scalar_nonneg', 'choice', 'bool'. size: the dimension key of Dims ('n', 'm', 'n-m',
     'k', or '1' for scalars).
     """
@@ -59,6 +61,8 @@ class GainSpec:
             'positive': f'{self.size} values, each > 0',
             'nonneg': f'{self.size} values, each >= 0',
             'vector': f'{self.size} finite values',
+            'compliance': f'{self.size} finite values; a compliance entry > 0 (diagonal K_f: every one; full: '
+                          'K_f[i, i]; a full coupling K_f[i, j] may be < 0)',
             'scalar_positive': '> 0',
             'scalar_nonneg': '>= 0',
             'choice': ' | '.join(self.choices),
@@ -79,12 +83,12 @@ GAIN_TABLE: tuple[GainSpec, ...] = (
     GainSpec('adaptation', '(17)', "'adaptive': beta_hat by (17); 'fixed': beta_hat held at beta_hat_0 (case 3)",
              '-', 'choice', '1', 'adaptive', ('adaptive', 'fixed')),
     GainSpec('beta_hat_0', 'beta_hat(0)', 'initial compliance estimate (15); reset_adaptation returns here',
-             'm/N', 'vector', 'k', [0.002]),
+             'm/N', 'compliance', 'k', [0.002]),
     GainSpec('sigma', 'sigma', 'sigma-modification of (17) toward beta_hat_0 (Remark 2); 0 = off', '1/s',
              'scalar_nonneg', '1', 0.0),
     GainSpec('projection', 'Proj', 'project beta_hat onto [beta_min, beta_max]', '-', 'bool', '1', True),
-    GainSpec('beta_min', 'beta_min', 'lower projection bound of beta_hat', 'm/N', 'vector', 'k', [1.0e-5]),
-    GainSpec('beta_max', 'beta_max', 'upper projection bound of beta_hat', 'm/N', 'vector', 'k', [0.01]),
+    GainSpec('beta_min', 'beta_min', 'lower projection bound of beta_hat', 'm/N', 'compliance', 'k', [1.0e-5]),
+    GainSpec('beta_max', 'beta_max', 'upper projection bound of beta_hat', 'm/N', 'compliance', 'k', [0.01]),
     GainSpec('K_e_hat_mode', '^K_e', "'constant': ^K_e = K_e_hat; 'from_K_f': ^K_e = ^K_f^-1 from the adaptation (21)",
              '-', 'choice', '1', 'constant', ('constant', 'from_K_f')),
     GainSpec('K_e_hat', '^K_e', 'constant stiffness estimate used in z_1\' (21)', 'N/m', 'spd', 'm', [500.0]),
