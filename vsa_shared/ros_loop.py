@@ -134,16 +134,15 @@ class LeanLoop:
         # joint state, clock, ...), not one topic drained while the others wait (the
         # controller's stamp gate judged a whole backlog of joint states against the clock
         # read before it, and refused plausible ones as ahead of the clock)
-        subs = list(self.subscriptions) if ready else []
-        while subs:
-            busy = []
-            for sub in subs:
+        took = bool(ready)
+        while took:                 # (no allocation per pass: the hot path runs at 400 Hz - 1 kHz)
+            took = False
+            for sub in self.subscriptions:
                 info = sub.handle.take_message(sub.msg_type, sub.raw)
                 if info is None:
                     continue
-                busy.append(sub)
+                took = True
                 if sub._callback_type is sub.CallbackType.MessageOnly:
                     sub.callback(info[0])
                 else:   # the callback takes the message info too, as with the executor
                     sub.callback(*info)
-            subs = busy
