@@ -11,7 +11,8 @@ sim-time clock) with a non-blocking ``spin_once`` of the ordinary executor every
 ``service_period``, in the quiet part of a period: never just before a hot timer is due,
 and, while hot messages come, right after one was handled (the next is a period away).
 The node's callbacks are the same either way: a node spun by a plain
-executor (as the tests do) behaves identically, only more slowly.
+executor (as the tests do) behaves identically, only more slowly. Once the loop serves a
+subscription, the executor no longer waits on it (``LoopOnly``).
 
 The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);
 where it is missing the loop falls back to the executor alone.
@@ -27,6 +28,30 @@ try:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 except ImportError:  # pragma: no cover - an rclpy without the wait set binding
     _rclpy = None
+try:
+    from rclpy.callback_groups import CallbackGroup
+except ImportError:  # pragma: no cover
+    CallbackGroup = object
+
+
+class LoopOnly(CallbackGroup):
+    """The callback group of the subscriptions a LeanLoop serves: the ordinary executor never
+    waits on them or takes from them (its filter asks ``can_execute``). Measured: while the
+    executor also waited on the controller's hot subscriptions, its ``/clock`` readers at
+    times received nothing for 40 ms to seconds during parameter calls (the joint states kept
+    coming), and the stamp gate refused fresh states as ahead of that stale clock."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+LOOP_ONLY = LoopOnly() if CallbackGroup is not object else None
 
 
 GC_FULL_EVERY = 50
@@ -72,10 +97,14 @@ class LeanLoop:
             gc.disable()
 
     def _prepare(self) -> Any:
-        """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer)."""
+        """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer);
+        the hot subscriptions are this loop's alone from then on (LoopOnly)."""
         sizes = (len(self.subscriptions), len(self.timers))
         if _rclpy is not None and sizes != self._sizes:
             self._sizes = sizes
+            if LOOP_ONLY is not None:
+                for sub in self.subscriptions:
+                    sub.callback_group = LOOP_ONLY
             self._wait_set = _rclpy.WaitSet(sizes[0], 0, sizes[1], 0, 0, 0, self._context.handle) if any(sizes) \
                 else None
         return self._wait_set
