@@ -28,8 +28,7 @@ inputs sent; plant joint states that still moved after the first one beyond the 
 Exact bookkeeping of the controller phase. Every input's verdict follows from its category
 alone (the count of bad inputs is the campaign's own, never read back): the valid values the
 campaign writes to the parameters that decide its inputs' verdicts stay inside
-``safe_bands`` (the invalid ones are still sent and must be refused), gate.stamp_future is
-set to STAMP_FUTURE first (the node's clock can lag, see there), and flow control keeps at
+``safe_bands`` (the invalid ones are still sent and must be refused), and flow control keeps at
 most ``--window`` pairs in flight (a pair waits until the node has answered a state at most
 that many periods older), so the reliable queues never overflow and the node's clock is
 never further ahead of the state it judges than the stamp window allows; a run of bad joint
@@ -102,18 +101,6 @@ reliable queues (depth 100) never overflow and the node's clock is never more th
 periods ahead of the state it judges (the stamp gate's gate.stamp_past is kept above that)."""
 
 
-STAMP_FUTURE = 5.0
-"""[s] gate.stamp_future the controller runs with in the campaign (its default is 0.05 s).
-Measured: while the controller serves a stream of parameter calls, its /clock readers (rclpy's
-best-effort one, and a reliable one added to test) at times receive nothing for 40 ms to ~2 s
-although the campaign publishes /clock before every pair and another process receives it
-throughout, while the joint states and wrenches sent right after each /clock arrive within
-1-2 ms. Against that lagging clock the gate refuses the campaign's plausible states as 'ahead
-of the clock' (and, past the lag of stamp_future, would take a repeated stamp for a plant
-reset). The campaign cannot see the node's clock, so it gives the gate a forward window wider
-than that lag; its far-future stamps (1e6 s ahead) stay refused."""
-
-
 def safe_bands(rate: float) -> dict[str, tuple[Any, Any]]:
     """[low, high] of the *valid* values the campaign writes to the controller's parameters
     that decide its own inputs' verdicts, so that a live change never turns one of its
@@ -126,15 +113,15 @@ def safe_bands(rate: float) -> dict[str, tuple[Any, Any]]:
     - gate.force_range >= 50 N: a valid force is about 10 N (at most 1e6 N, below 1e20);
     - gate.stamp_check_clock true: without the clock a far-future stamp is plausible;
     - gate.stamp_past >= 0.25 s (> WINDOW periods at 400 Hz and 1 kHz: a state in flight is
-      never that far behind the clock); gate.stamp_future >= STAMP_FUTURE (set so before the
-      campaign starts, see there);
+      never that far behind the clock); gate.stamp_future >= 20 ms (a state judged before its
+      own /clock message, or after a missed one, a few periods ahead);
     - stamp_tolerance < 0.4 period: a state pairs only with the wrench of its own stamp (a
       larger one pairs it with a neighbour's, which this per-stamp bookkeeping cannot follow);
     - wrench_wait <= 1 s: the last state's stale answer comes before the counts are read.
     """
     return {'gate.position_margin': (0.0, 0.4), 'gate.velocity_factor': (1.0, 2.5),
             'gate.force_range': (50.0, 1.0e6), 'gate.stamp_check_clock': (True, True),
-            'gate.stamp_past': (0.25, 100.0), 'gate.stamp_future': (STAMP_FUTURE, 100.0),
+            'gate.stamp_past': (0.25, 100.0), 'gate.stamp_future': (0.02, 100.0),
             'stamp_tolerance': (0.0, 0.4 / rate), 'wrench_wait': (0.0, 1.0)}
 
 
@@ -287,19 +274,6 @@ def _wait(future, timeout: float = 5.0) -> bool:
     while not future.done() and time.monotonic() < end:
         time.sleep(0.001)
     return future.done()
-
-
-def _set_once(node, target: str, name: str, value: Any) -> bool:
-    """One SetParameters call to ``target``; whether it was accepted."""
-    from rcl_interfaces.srv import SetParameters
-    client = node.create_client(SetParameters, f'/{target}/set_parameters')
-    try:
-        if not client.wait_for_service(timeout_sec=10.0):
-            return False
-        future = client.call_async(SetParameters.Request(parameters=[_to_parameter(name, value)]))
-        return _wait(future, 10.0) and bool(future.result().results[0].successful)
-    finally:
-        node.destroy_client(client)
 
 
 def fuzz_parameters(node, target: str, fuzzer: ParamFuzzer, calls: int, tally: Tally, stop: threading.Event,
@@ -632,10 +606,6 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
         state = {'t': 0.0, 'last': 0.0}
         warm = _warm_up(tally, state, pub_clock, pub_w, pub_js, rng, args.rate)
         current = _controller_params(launch.params)
-        if args.window > 0:      # see STAMP_FUTURE (a setup call, not counted)
-            if not _set_once(n, 'vsa_controller', 'gate.stamp_future', STAMP_FUTURE):
-                raise RuntimeError('the controller refused gate.stamp_future for the campaign')
-            current['gate.stamp_future'] = STAMP_FUTURE
         fuzzer = ParamFuzzer(np.random.default_rng([args.seed, int(args.rate), 1]), 'vsa_controller',
                              current, safe_bands(args.rate) if args.window > 0 else None)
         duration = args.messages / 2 / args.rate
