@@ -83,3 +83,41 @@ def test_a_topic_that_was_empty_at_the_wait_is_served_as_soon_as_it_has_a_messag
     finally:
         ex.shutdown()
         node.destroy_node()
+
+
+def test_the_executor_leaves_the_loops_subscriptions_alone(ros_context):
+    """Once a LeanLoop serves a subscription, the node's ordinary executor neither waits on
+    it nor takes from it (LoopOnly): while it did, the controller's /clock readers went
+    without messages for tens of ms during parameter calls."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Int32
+
+    from vsa_shared.ros_loop import LOOP_ONLY, LeanLoop
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node('lean_loop_test_own', context=ros_context)
+    seen: list[int] = []
+    sub = node.create_subscription(Int32, '/loop_own', lambda m: seen.append(m.data), qos)
+    pub = node.create_publisher(Int32, '/loop_own', qos)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    try:
+        loop = LeanLoop(ex, [sub], quiet_gc=False)
+        loop.spin_once(0.01)                       # adopts the subscription
+        assert sub.callback_group is LOOP_ONLY
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not pub.get_subscription_count():
+            time.sleep(0.01)
+        pub.publish(Int32(data=7))
+        time.sleep(0.2)
+        for _ in range(5):
+            ex.spin_once(timeout_sec=0.02)
+        assert seen == []                          # the executor did not take it
+        end = time.monotonic() + 5.0
+        while not seen and time.monotonic() < end:
+            loop.spin_once(0.05)
+        assert seen == [7]
+    finally:
+        ex.shutdown()
+        node.destroy_node()
