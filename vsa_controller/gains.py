@@ -16,6 +16,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .adaptation import ComplianceParameterization
+
 
 @dataclass(frozen=True)
 class Dims:
@@ -34,7 +36,9 @@ class GainSpec:
     """One row of the gain table.
 
     kind: 'spd' (s.p.d. matrix), 'nonneg_matrix' (elementwise >= 0), 'positive' /
-    'nonneg' (vector, elementwise > 0 / >= 0), 'vector' (finite), 'scalar_positive',
+    'nonneg' (vector, elementwise > 0 / >= 0), 'vector' (finite), 'compliance' (the k
+    entries of beta, finite; which must be > 0 depends on the parameterisation of K_f and is
+    checked by make_gains), 'scalar_positive',
     'scalar_nonneg', 'choice', 'bool'. size: the dimension key of Dims ('n', 'm', 'n-m',
     'k', or '1' for scalars).
     """
@@ -57,6 +61,8 @@ class GainSpec:
             'positive': f'{self.size} values, each > 0',
             'nonneg': f'{self.size} values, each >= 0',
             'vector': f'{self.size} finite values',
+            'compliance': f'{self.size} finite values; a compliance entry > 0 (diagonal K_f: every one; full: '
+                          'K_f[i, i]; a full coupling K_f[i, j] may be < 0)',
             'scalar_positive': '> 0',
             'scalar_nonneg': '>= 0',
             'choice': ' | '.join(self.choices),
@@ -77,12 +83,12 @@ GAIN_TABLE: tuple[GainSpec, ...] = (
     GainSpec('adaptation', '(17)', "'adaptive': beta_hat by (17); 'fixed': beta_hat held at beta_hat_0 (case 3)",
              '-', 'choice', '1', 'adaptive', ('adaptive', 'fixed')),
     GainSpec('beta_hat_0', 'beta_hat(0)', 'initial compliance estimate (15); reset_adaptation returns here',
-             'm/N', 'vector', 'k', [0.002]),
+             'm/N', 'compliance', 'k', [0.002]),
     GainSpec('sigma', 'sigma', 'sigma-modification of (17) toward beta_hat_0 (Remark 2); 0 = off', '1/s',
              'scalar_nonneg', '1', 0.0),
     GainSpec('projection', 'Proj', 'project beta_hat onto [beta_min, beta_max]', '-', 'bool', '1', True),
-    GainSpec('beta_min', 'beta_min', 'lower projection bound of beta_hat', 'm/N', 'vector', 'k', [1.0e-5]),
-    GainSpec('beta_max', 'beta_max', 'upper projection bound of beta_hat', 'm/N', 'vector', 'k', [0.01]),
+    GainSpec('beta_min', 'beta_min', 'lower projection bound of beta_hat', 'm/N', 'compliance', 'k', [1.0e-5]),
+    GainSpec('beta_max', 'beta_max', 'upper projection bound of beta_hat', 'm/N', 'compliance', 'k', [0.01]),
     GainSpec('K_e_hat_mode', '^K_e', "'constant': ^K_e = K_e_hat; 'from_K_f': ^K_e = ^K_f^-1 from the adaptation (21)",
              '-', 'choice', '1', 'constant', ('constant', 'from_K_f')),
     GainSpec('K_e_hat', '^K_e', 'constant stiffness estimate used in z_1\' (21)', 'N/m', 'spd', 'm', [500.0]),
@@ -204,17 +210,33 @@ def validate_one(name: str, value: Any, dims: Dims) -> Any:
     return a
 
 
-def make_gains(values: Mapping[str, Any], dims: Dims) -> Gains:
+def make_gains(values: Mapping[str, Any], dims: Dims,
+               parameterization: ComplianceParameterization | None = None) -> Gains:
     """Validate a complete set of gains (missing ones take the paper's defaults).
 
-    Raises ValueError naming the first bad field and its value, or the inconsistency
-    between fields (beta_min < beta_max; beta_hat_0 inside them when projecting).
+    parameterization: K_f(beta) of (15) the gains are for (None: the named one that has
+    dims.k parameters, ComplianceParameterization.for_size). The compliance bounds and the
+    initial estimate are checked per parameterisation: K_f = K_e^-1 is s.p.d., so an entry
+    of beta that is a compliance (every entry of 'diagonal', the diagonal entries K_f[i, i]
+    of 'full'; ComplianceParameterization.compliance_entries) must be > 0 in beta_min,
+    beta_max and beta_hat_0 [m/N], while an off-diagonal entry of 'full' (a coupling) may
+    be negative; K_f(beta_hat_0) must be s.p.d. as a whole; beta_min < beta_max entrywise;
+    and beta_min <= beta_hat_0 <= beta_max when projecting.
+
+    Raises ValueError naming the first bad field and its value, or the inconsistency.
     """
     unknown = [k for k in values if k not in _SPEC]
     if unknown:
         raise ValueError(f'{unknown[0]}: not a gain of the VSA controller (known: {", ".join(GAIN_NAMES)})')
     merged = {**defaults(), **values}
     checked = {name: validate_one(name, merged[name], dims) for name in GAIN_NAMES}
+    P = parameterization if parameterization is not None else ComplianceParameterization.for_size(dims.m, dims.k)
+    compliance = P.compliance_entries()
+    for name in ('beta_min', 'beta_max', 'beta_hat_0'):
+        bad = np.flatnonzero(compliance & ~(checked[name] > 0))
+        if bad.size:
+            raise ValueError(f'{name}: {checked[name].tolist()!r} must be > 0 in entry {int(bad[0])} '
+                             '(a compliance, a diagonal entry of K_f = K_e^-1)')
     if np.any(checked['beta_min'] >= checked['beta_max']):
         raise ValueError(f"beta_min: {checked['beta_min'].tolist()!r} must be below beta_max "
                          f"{checked['beta_max'].tolist()!r}")
@@ -222,5 +244,8 @@ def make_gains(values: Mapping[str, Any], dims: Dims) -> Gains:
                                         | (checked['beta_hat_0'] > checked['beta_max'])):
         raise ValueError(f"beta_hat_0: {checked['beta_hat_0'].tolist()!r} must lie in [beta_min, beta_max] "
                          'when projection is on')
+    K_f0 = P.K_f(checked['beta_hat_0'])
+    if np.linalg.eigvalsh(0.5 * (K_f0 + K_f0.T)).min() <= 0:
+        raise ValueError(f"beta_hat_0: {checked['beta_hat_0'].tolist()!r} gives K_f = {K_f0.tolist()!r}, "
+                         'which must be positive definite (a compliance)')
     return Gains(**checked)
-

@@ -11,7 +11,8 @@ sim-time clock) with a non-blocking ``spin_once`` of the ordinary executor every
 ``service_period``, in the quiet part of a period: never just before a hot timer is due,
 and, while hot messages come, right after one was handled (the next is a period away).
 The node's callbacks are the same either way: a node spun by a plain
-executor (as the tests do) behaves identically, only more slowly.
+executor (as the tests do) behaves identically, only more slowly. Once the loop serves a
+subscription, the executor no longer waits on it (``LoopOnly``).
 
 Every wake costs far more than the work it does on a shared machine (the caches are cold
 after a sleep: a publish that takes 7 us in a tight loop takes 60 us after 2.5 ms of
@@ -19,8 +20,9 @@ sleep), so a subscription whose messages can wait for the next wake is *passive*
 (``passive``, asked at every turn): it is not in the wait set, and its queued messages are
 taken, before anything else, whenever the loop wakes for another reason. The realtime
 plant's commands are passive once its clock runs (it latches them at its period ticks
-anyway), the controller's /clock always and its wrench unless a joint state waits for it
-(the plant sends the wrench before the joint state, so the joint state's wake finds it).
+anyway), the controller's /clock always and, in lockstep, its wrench unless a joint state
+waits for it (the plant sends the wrench before the joint state, so the joint state's
+wake finds it).
 
 The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);
 where it is missing the loop falls back to the executor alone.
@@ -36,6 +38,30 @@ try:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 except ImportError:  # pragma: no cover - an rclpy without the wait set binding
     _rclpy = None
+try:
+    from rclpy.callback_groups import CallbackGroup
+except ImportError:  # pragma: no cover
+    CallbackGroup = object
+
+
+class LoopOnly(CallbackGroup):
+    """The callback group of the subscriptions a LeanLoop serves: the ordinary executor never
+    waits on them or takes from them (its filter asks ``can_execute``). Measured: while the
+    executor also waited on the controller's hot subscriptions, its ``/clock`` readers at
+    times received nothing for 40 ms to seconds during parameter calls (the joint states kept
+    coming), and the stamp gate refused fresh states as ahead of that stale clock."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+LOOP_ONLY = LoopOnly() if CallbackGroup is not object else None
 
 
 GC_FULL_EVERY = 50
@@ -50,8 +76,9 @@ class LeanLoop:
 
     subscriptions, timers: sequences the loop reads at every turn (a node may append to
     them later); subscriptions are served in the order given (e.g. the wrench before the
-    joint state, so a pair that arrived together is matched at once), every queued message
-    is taken.
+    joint state, so a pair that arrived together is matched at once), one message of each
+    per pass, until every queued message is taken (a backlog comes out interleaved, as
+    it was written).
     service_period [s]: how often the executor gets a non-blocking turn.
     quiet_gc: Python's cyclic garbage collector runs when an allocation count says so,
     which can be in the middle of a control step and take milliseconds; with quiet_gc the
@@ -84,10 +111,14 @@ class LeanLoop:
             gc.disable()
 
     def _prepare(self) -> Any:
-        """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer)."""
+        """The wait set, rebuilt when the node added hot entities (e.g. the plant's period timer);
+        the hot subscriptions are this loop's alone from then on (LoopOnly)."""
         sizes = (len(self.subscriptions), len(self.timers))
         if _rclpy is not None and sizes != self._sizes:
             self._sizes = sizes
+            if LOOP_ONLY is not None:
+                for sub in self.subscriptions:
+                    sub.callback_group = LOOP_ONLY
             self._wait_set = _rclpy.WaitSet(sizes[0], 0, sizes[1], 0, 0, 0, self._context.handle) if any(sizes) \
                 else None
         return self._wait_set
@@ -132,10 +163,10 @@ class LeanLoop:
         for tmr in self.timers:
             ws.add_timer(tmr.handle)
         ws.wait(int(wait * 1e9))
-        took = 0
-        for sub in self.subscriptions:      # (in the given order, before the timers and the wakers)
-            if sub in passive:
-                took += self._take_all(sub)
+        took_passive = False        # (in the given order, before the timers and the wakers)
+        for sub in passive:
+            while self._take(sub):
+                took_passive = True
         if self.timers:
             ready = ws.get_ready_entities('timer')
             for tmr in self.timers:
@@ -143,23 +174,31 @@ class LeanLoop:
                     tmr.handle.call_timer()
                     tmr.callback()
         ready = ws.get_ready_entities('subscription')
-        self._just_worked = bool(ready) or took > 0
+        self._just_worked = bool(ready) or took_passive
         if self._just_worked:
             self._last_work = time.monotonic()
-        for sub in self.subscriptions:
-            if sub.handle.pointer in ready and sub not in passive:
-                self._take_all(sub)
+        # round robin over every hot subscription (not only those ready at the wait: a message
+        # may arrive while others are served), one message each per pass, until a pass finds
+        # every queue empty: a backlog is served in the order it was written (clock, wrench,
+        # joint state, clock, ...), not one topic drained while the others wait (the
+        # controller's stamp gate judged a whole backlog of joint states against the clock
+        # read before it, and refused plausible ones as ahead of the clock)
+        # (passive ones too: what came meanwhile is taken in its turn)
+        took = bool(ready)
+        while took:                 # (no allocation per pass: the hot path runs at 400 Hz - 1 kHz)
+            took = False
+            for sub in self.subscriptions:
+                if self._take(sub):
+                    took = True
 
     @staticmethod
-    def _take_all(sub: Any) -> int:
-        """Every queued message of ``sub``, each to its callback; how many."""
-        count = 0
-        while True:
-            info = sub.handle.take_message(sub.msg_type, sub.raw)
-            if info is None:
-                return count
-            count += 1
-            if sub._callback_type is sub.CallbackType.MessageOnly:
-                sub.callback(info[0])
-            else:   # the callback takes the message info too, as with the executor
-                sub.callback(*info)
+    def _take(sub: Any) -> bool:
+        """One queued message of ``sub`` to its callback; whether there was one."""
+        info = sub.handle.take_message(sub.msg_type, sub.raw)
+        if info is None:
+            return False
+        if sub._callback_type is sub.CallbackType.MessageOnly:
+            sub.callback(info[0])
+        else:   # the callback takes the message info too, as with the executor
+            sub.callback(*info)
+        return True
