@@ -12,7 +12,9 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-DURATION = 1.0
+DURATION = 2.0
+"""[s] sim: the stall starts at 0.1 s; at 2-3x real time the rest of the run takes most of
+a second of wall time."""
 STALL = 1.0
 """[s] wall: twice the plant's lockstep_timeout, so the plant's wait is long enough to be reported."""
 
@@ -49,10 +51,16 @@ class ClockProbe:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(tmp_path):
-    from vsa_tools.fast_run import run_scenario
+ATTEMPTS = 3
+"""Launches tried until the stop lands inside the loop: on a loaded machine the /clock probe
+can hear 0.1 s so late that the plant has already reached the end (then the run is done
+again; the verdict is only ever drawn from a run whose stall was inside the loop)."""
+
+
+def _stalled_run(tmp_path):
+    """One lockstep run with the controller stopped STALL s once the loop runs; the Launch,
+    and whether the plant was still before its end when the controller was stopped."""
     from vsa_tools.launch import Launch
-    from vsa_tools.recording import Recording
     launch = Launch('paper_case1', 'lockstep', DURATION, tmp_path / 'stall.npz', output_dir=tmp_path / 'logs',
                     stop_timeout=30.0)
     probe = ClockProbe()
@@ -60,8 +68,8 @@ def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(t
         launch.start()
         ctrl, plant = launch.procs['vsa_controller'], launch.procs['vsa_plant_sim']
         assert probe.wait_for(0.1), 'the loop did not start'
-        assert plant.poll() is None, 'the run ended before the stall'
         os.kill(ctrl.pid, signal.SIGSTOP)
+        inside = plant.poll() is None and 'reached' not in launch.log('vsa_plant_sim')
         time.sleep(STALL)
         os.kill(ctrl.pid, signal.SIGCONT)
         end = time.monotonic() + 120.0
@@ -71,10 +79,22 @@ def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(t
     finally:
         launch.stop()
         probe.close()
+    return launch, inside
+
+
+def test_a_stalled_controller_loses_nothing_and_the_run_equals_the_fast_runner(tmp_path):
+    from vsa_tools.fast_run import run_scenario
+    from vsa_tools.recording import Recording
+    for attempt in range(ATTEMPTS):
+        out = tmp_path / f'attempt{attempt}'
+        launch, inside = _stalled_run(out)
+        if inside:
+            break
+    assert inside, f'in {ATTEMPTS} runs the stop never came before the run ended'
     plant_log = launch.log('vsa_plant_sim')
     assert 'waiting for the controller' in plant_log, 'the stall happened inside the loop'
     assert 'late_commands 0' in plant_log and 'rejected_commands 0' in plant_log
-    rec = Recording.load(tmp_path / 'stall.npz')
+    rec = Recording.load(out / 'stall.npz')
     fast = run_scenario('package://vsa_control/config/paper_case1.yaml', DURATION)
     assert len(rec) == len(fast) == round(DURATION / 0.0025)
     np.testing.assert_array_equal(rec['t'], fast['t'])
