@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from vsa_tools import monte_carlo as mc
+from vsa_tools import supervised
 from vsa_tools.fast_run import load_params, world_config
 from vsa_tools.recording import Recording
 
@@ -38,14 +39,17 @@ def test_a_scenario_sets_the_plant_and_leaves_the_controllers_knowledge():
     assert params['vsa_controller'] == {**base, 'law': 'arc'}
 
 
-def synthetic(n=400, T=0.0025, f_n=None, saturated=None, tau=None):
+def synthetic(n=400, T=0.0025, f_n=None, saturated=None, tau=None, noise=0.0):
+    """A recording of the paper's law ('vsa', default supervisor limits): measured f_n = -10 N
+    (+ noise), e_f = 0.3 N measured, so f_nd = -10.3 N and the true error truth_f_n + 10.3."""
     t = np.arange(n) * T
-    return Recording({'t': t, 'e_f': np.full((n, 1), 0.3), 'e_p': np.full((n, 1), 0.002),
-                      'f_n': np.full((n, 1), -10.0), 's': np.zeros((n, 2)),
+    f_meas = np.full((n, 1), -10.0) + noise * np.random.default_rng(0).standard_normal((n, 1))
+    return Recording({'t': t, 'e_f': f_meas + 10.3, 'e_p': np.full((n, 1), 0.002),
+                      'f_n': f_meas, 's': np.zeros((n, 2)), 'q': np.tile([1.0, -2.0], (n, 1)), 'qd': np.zeros((n, 2)),
                       'tau': np.zeros((n, 2)) if tau is None else tau,
                       'truth_f_n': np.full(n, -10.0) if f_n is None else f_n,
                       'saturated': np.zeros(n) if saturated is None else saturated,
-                      'contact_lost': np.zeros(n)}, {'sample_time': T})
+                      'contact_lost': np.zeros(n)}, {'sample_time': T, 'params': load_params(mc.BASE_PARAMS)})
 
 
 def test_metrics_and_verdict_against_closed_forms():
@@ -57,6 +61,12 @@ def test_metrics_and_verdict_against_closed_forms():
     m = mc.evaluate(synthetic(n, tau=tau), startup=0.5)
     assert m['success'] and m['contact_kept'] and not m['saturation_runaway'] and m['faults'] == 0
     assert m['rms_e_f'] == pytest.approx(0.3) and m['max_abs_e_p'] == pytest.approx(0.002)
+    assert m['rms_e_f_measured'] == pytest.approx(0.3) and not m['supervisor_tripped'] and m['trip_reason'] == ''
+    # sensor noise is not force error: the true error stays 0.3 N, the measured one grows to
+    # sqrt(0.3^2 + 0.2^2) (the noise's own rms, 0.2 N)
+    noisy = mc.evaluate(synthetic(n, tau=tau, noise=0.2), startup=0.5)
+    assert noisy['rms_e_f'] == pytest.approx(0.3, abs=1e-12)
+    assert noisy['rms_e_f_measured'] == pytest.approx(np.hypot(0.3, 0.2), rel=0.03)
     assert m['tv_tau'] == pytest.approx(4 * A * f, rel=0.006)      # +- one switch in 9.5 s
     n = 400                                  # 1 s; start-up 0.5 s -> steps 200..399
     # contact lost once after the start-up window fails the run; before it does not
@@ -72,6 +82,14 @@ def test_metrics_and_verdict_against_closed_forms():
     sat[290] = 1
     assert mc.evaluate(synthetic(saturated=sat), startup=0.5)['saturation_runaway']
     assert mc.longest_streak(np.array([1, 1, 0, 1, 1, 1, 0])) == 3
+    # the supervisor's verdict, as the node gives it (default limits): a saturation of 0.05 s
+    # (saturation_time) trips it, with the limit, time and reason in the row
+    sat = np.zeros(n)
+    sat[100:130] = 1                          # from t = 0.25 s: trips 0.05 s later (+- one step)
+    m = mc.evaluate(synthetic(saturated=sat), startup=0.5)
+    assert m['supervisor_tripped'] and not m['success'] and not m['saturation_runaway']
+    assert m['trip_limit'] == 'saturation_time' and 0.3 - 1e-9 <= m['trip_time'] <= 0.3025 + 1e-9
+    assert 'torque saturated' in m['trip_reason'] and not m['trip_at_start']
 
 
 def test_claims_are_checked_from_the_numbers():
@@ -84,7 +102,7 @@ def test_claims_are_checked_from_the_numbers():
     assert [c.verdict for c in mc.check_claims({'arc': {'median_rms_e_f': 0.1}}, [])] == ['not checked'] * 3
 
 
-LAWS = ['vsa', 'arc']
+LAWS = ['vsa', 'arc', 'robust_vsa']
 SEEDS = 2
 DURATION = 0.75
 
@@ -117,7 +135,13 @@ def test_the_study_writes_one_row_per_scenario_and_law_and_every_artefact(study)
     for p in res['figures']:
         assert p.is_file() and p.stat().st_size > 5000 and p.parent == out / 'figures'
     md = (out / 'monte_carlo.md').read_text()
-    assert '| vsa | 2 |' in md and '| arc | 2 |' in md and 'not checked' in md
+    assert all(f'| {law} | 2 |' in md for law in LAWS)
+    assert md.count('| robust_vsa ') >= 5 and 'robust_vsa keeps contact' in md   # tables and the claims
+    for r in rows:                              # the supervisor's verdict in every row
+        assert r['supervisor_tripped'] in ('True', 'False')
+        tripped = r['supervisor_tripped'] == 'True'
+        assert (r['trip_limit'] in supervised.LIMITS) == tripped and (r['trip_reason'] != '') == tripped
+        assert (float(r['trip_time']) >= 0) == tripped
     assert all(f'figures/{p.name}' in md for p in res['figures'])
 
 

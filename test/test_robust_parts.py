@@ -140,43 +140,50 @@ def settings(**kw):
 
 def test_phase_detects_ramps_identifies_tracks_and_falls_back_on_loss():
     cfg, k_e, r_fe = settings(), 12345.0, 0.0007
-    ps, t, f_task = PhaseState.initial(1), 0.0, np.array([-5.0])
+    ps, t = PhaseState.initial(1), 0.0
     def force(r):
         return np.array([min(0.0, k_e * (r - r_fe))])
     for r in (0.002, 0.001):                       # free: stays in APPROACH
-        ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
+        ps = advance(ps, t, force(r), np.array([r]), cfg)
         t += T
         assert ps.phase == APPROACH
     r = r_fe - 0.6 / k_e                           # 0.6 N: above detect_force
-    ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
+    ps = advance(ps, t, force(r), np.array([r]), cfg)
     assert ps.phase == APPROACH                    # not yet for detect_time
     for _ in range(2):
         t += T
-        ps = advance(ps, t, force(r), np.array([r]), cfg, f_task)
+        ps = advance(ps, t, force(r), np.array([r]), cfg)
     assert ps.phase == RAMP and np.isnan(ps.k_e_id[0])
     assert ps.f_start[0] == -1.0                   # a light touch ramps from the touch force
     t_c = ps.t_c
     for j in range(6):                              # pressing in: a line through (r, f), r_fe unknown
         r = r_fe - (1.0 + 0.5 * j) / k_e
-        ps = advance(ps, t_c + (j + 1) * T, force(r), np.array([r]), cfg, f_task)
+        ps = advance(ps, t_c + (j + 1) * T, force(r), np.array([r]), cfg)
         assert np.isnan(ps.k_e_id[0]) == (j < 4)   # N >= 5 samples and |df| >= id_force
     assert np.isclose(ps.k_e_id[0], k_e, rtol=1e-9)
-    ps = advance(ps, t_c + 0.25, force(r), np.array([r]), cfg, f_task)
+    ps = advance(ps, t_c + 0.25, force(r), np.array([r]), cfg)
     assert ps.phase == TRACK
     k_held = ps.k_e_id[0]
-    ps = advance(ps, t_c + 0.3, np.array([-5.0]), np.array([r_fe]), cfg, f_task)
+    ps = advance(ps, t_c + 0.3, np.array([-5.0]), np.array([r_fe]), cfg)
     assert ps.k_e_id[0] == k_held                   # no identification in TRACK
     for j in range(25):                             # contact lost for lost_time: back to APPROACH
-        ps = advance(ps, t_c + 0.4 + j * T, np.zeros(1), np.array([0.01]), cfg, f_task)
+        ps = advance(ps, t_c + 0.4 + j * T, np.zeros(1), np.array([0.01]), cfg)
     assert ps.phase == APPROACH and ps.k_e_id[0] == k_held
 
 
-def test_a_start_pressing_harder_than_the_task_ramps_from_the_task_force():
+def test_every_start_ramps_from_the_force_it_reads():
     cfg, ps = settings(detect_time=0.0), PhaseState.initial(1)
-    ps = advance(ps, 0.0, np.array([-50.0]), np.array([-1e-3]), cfg, np.array([-5.0]))
-    assert ps.phase == RAMP and ps.f_start[0] == -5.0
-    ps = advance(PhaseState.initial(1), 0.0, np.array([-3.0]), np.array([-1e-3]), cfg, np.array([-5.0]))
-    assert ps.f_start[0] == -3.0                    # between touch and task: from where it is
+    f_nd = (np.array([-5.0]), np.array([2.0]), np.array([0.0]))
+    for f_read, f_s in ((-50.0, -50.0), (-3.0, -3.0), (-0.6, -1.0)):   # overloaded, between, light touch
+        ps = advance(PhaseState.initial(1), 0.0, np.array([f_read]), np.array([-1e-3]), cfg)
+        assert ps.phase == RAMP and ps.f_start[0] == f_s
+        f_d, f_d_dot, _ = desired_force(ps, 0.0, f_nd, cfg.touch_force, cfg.ramp_time)
+        assert f_d[0] == f_s and f_d_dot[0] == 0.0          # no step and no kink at t_c
+        # the release of an overload: f_d within the two ends, at f_nd after t_ramp
+        ts = np.linspace(0.0, cfg.ramp_time, 41)
+        f = np.array([desired_force(ps, t, f_nd, cfg.touch_force, cfg.ramp_time)[0][0] for t in ts])
+        assert np.all(f >= min(f_s, -5.0) - 1e-12) and np.all(f <= max(f_s, -5.0) + 1e-12)
+        assert f[-1] == pytest.approx(-5.0)
 
 
 def test_noisy_identification_waits_for_a_sure_fit():
@@ -185,8 +192,7 @@ def test_noisy_identification_waits_for_a_sure_fit():
     ks = []
     for j in range(200):
         dr = -4e-6 * j
-        ps = advance(ps, j * T, np.array([-1.0 + k_e * dr + rng.normal(0, 0.5)]), np.array([dr]), cfg,
-                     np.array([-5.0]))
+        ps = advance(ps, j * T, np.array([-1.0 + k_e * dr + rng.normal(0, 0.5)]), np.array([dr]), cfg)
         ks.append(ps.k_e_id[0])
     ks = np.array(ks)
     ok = ~np.isnan(ks)
@@ -198,7 +204,7 @@ def test_identified_stiffness_is_clipped_to_the_prior():
     cfg = settings(k_hi=np.array([1000.0]))
     ps = phase_state(RAMP, 0.0, np.nan, f_0=-1.0)
     for j in range(1, 8):                           # slope 1e5 > k_hi
-        ps = advance(ps, j * T, np.array([-1.0 - 1e5 * 1e-5 * j]), np.array([-1e-5 * j]), cfg, np.array([-5.0]))
+        ps = advance(ps, j * T, np.array([-1.0 - 1e5 * 1e-5 * j]), np.array([-1e-5 * j]), cfg)
     assert ps.k_e_id[0] == 1000.0
 
 
@@ -238,8 +244,9 @@ def test_one_step_reports_its_margin_and_freezing_keeps_beta(law):
     assert np.all(np.isfinite(res.tau)) and np.all(np.abs(res.tau) <= law.effort_limits)
     assert d.loop_gain <= d.loop_gain_max * (1 + 1e-12) and d.phase == 'approach'
     assert np.all(d.Delta >= law.gains.Delta) and np.all(d.delta_lag >= 0)
-    # e_f against the task (like every law), e_f_d against the phase's own f_d (approach: -touch)
-    np.testing.assert_allclose(d.e_f, -3.0 - (-5.0)) and np.testing.assert_allclose(d.e_f_d, -3.0 + 1.0)
+    # e_f against the task (like every law); in the approach no force is tracked: f_d, e_f_d NaN
+    np.testing.assert_allclose(d.e_f, -3.0 - (-5.0))
+    assert np.all(np.isnan(d.f_d)) and np.all(np.isnan(d.e_f_d))
     assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + cond.lag_periods(40.0, T)))
     st = RobustState(np.array([1.8e-4]), res.state.qd_f, res.state.f_f, phase_state(TRACK, -1.0, 5000.0))
     big = Measurement(0.01, q0, np.array([0.05, -0.1]), np.array([-12.0]))

@@ -12,15 +12,19 @@ start reads -50 N). Phases (m normal directions, all arrays (m,)):
 - contact is detected when every filtered |f_n| >= f_det for t_det; the touch point
   (r_f0, f_0) is stored and RAMP starts at t_c.
 - RAMP: f_d(t) = f_s + (f_nd(t) - f_s) h(sigma), sigma = (t - t_c)/t_ramp, from
-  f_s = the force measured at detection clipped to [min(f_nd(t_c), f_t), f_t] (the light
-  touch force f_t = -touch_force when contact is made gently, the measured force when the
-  start is already pressing, but never beyond the task's own force: a start pressing
-  harder than f_nd is taken back to f_nd at once) to the task's f_nd(t), with the quintic smoothstep
+  f_s = min(f_n(t_c), f_t), the force measured at detection but at least the light touch
+  force f_t = -touch_force, to the task's f_nd(t), with the quintic smoothstep
   h = 10 sigma^3 - 15 sigma^4 + 6 sigma^5 (h, h', h'' vanish at both ends, so f_d, f_d',
   f_d'' of (16), (21) are continuous).
 - TRACK (sigma >= 1): f_d = f_nd(t), the paper's task.
-- No start asks for more than max(|f_nd(t_c)|, touch_force): a start that overloads the
-  surface is taken back at once, one that touches lightly is loaded smoothly.
+- Why from the measured force, also when the start presses harder than the task: f_d then
+  starts where the force is (e_f = 0 at t_c, up to the filtered touch force), so neither a
+  gentle touch nor an overloaded start puts a step into the force loop. A step release of
+  |f_s - f_nd| on a stiff surface is a step of the normal speed r_f' = -D_f e_f of (16)
+  that the delayed loop overshoots (lift-off); the ramp releases the overload within
+  t_ramp instead, with |f_d'| <= 15/8 |f_s - f_nd| / t_ramp (the smoothstep's peak slope)
+  plus |f_nd'|. A start pressing harder than f_nd is so released to the task's force
+  within t_ramp, a light touch is loaded smoothly; no start asks for more than it reads.
 - In RAMP or TRACK, |f_n| < contact_threshold for t_lost sends it back to APPROACH.
 
 Stiffness identification (least squares). While ramping, each normal's samples
@@ -127,16 +131,14 @@ def desired_force(ps: PhaseState, t: float, f_nd: tuple[np.ndarray, np.ndarray, 
     return f_t + w * gap, w * fd + w1 * gap, w * fdd + 2.0 * w1 * fd + w2 * gap
 
 
-def advance(ps: PhaseState, t: float, f_n: np.ndarray, r_f: np.ndarray, cfg: PhaseSettings,
-            f_task: np.ndarray) -> PhaseState:
-    """The phase after seeing the filtered f_n (m,) [N] and r_f (m,) [m] at t [s]; f_task
-    (m,) [N] is the task's f_nd(t) (where a ramp started now may start from)."""
+def advance(ps: PhaseState, t: float, f_n: np.ndarray, r_f: np.ndarray, cfg: PhaseSettings) -> PhaseState:
+    """The phase after seeing the filtered f_n (m,) [N] and r_f (m,) [m] at t [s]."""
     mag = np.abs(f_n)
     if ps.phase == APPROACH:
         if np.all(mag >= cfg.detect_force):
             t_above = t if np.isnan(ps.t_above) else ps.t_above
             if t - t_above >= cfg.detect_time - 1e-12:
-                f_s = np.clip(f_n, np.minimum(f_task, -cfg.touch_force), -cfg.touch_force)
+                f_s = np.minimum(f_n, -cfg.touch_force)
                 return PhaseState(RAMP, np.nan, np.nan, t, r_f.copy(), f_n.copy(), ps.k_e_id, f_s,
                                   np.zeros((r_f.size, 6)))
             return PhaseState(APPROACH, t_above, np.nan, ps.t_c, ps.r_f0, ps.f_0, ps.k_e_id, ps.f_start, ps.sums)

@@ -23,9 +23,9 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    the true s outside the layer, as (25) makes it hold for the other model errors.
    (The current |r_f'| stands for its recent supremum; noise is not bounded, it is what
    the filters, the layer and the dead zone absorb.)
-2. Contact phase (``contact_phase``): APPROACH with z_f = -v_a; RAMP from the touch force
-   (or the measured force, if the start already presses, at most the task's) to f_nd(t);
-   TRACK. f_d replaces f_nd in e_f, (16), (17), (21).
+2. Contact phase (``contact_phase``): APPROACH with z_f = -v_a; RAMP from the measured
+   force (at least the touch force; an overloaded start is released along the ramp) to
+   f_nd(t); TRACK. f_d replaces f_nd in e_f, (16), (17), (21).
 3. Stiffness handling (the delta_Ke trap). delta_z2 = |D_f| delta_Ke |r_f'| (22) puts the
    stiffness uncertainty times the normal speed into delta_r, and the force loop
    r_f' = -D_f K_e (r_f - r_f*) on s = 0 is a discrete loop of gain T D_f k_e. So:
@@ -120,10 +120,11 @@ class RobustState:
 class RobustDiagnostics(Diagnostics):
     """The core's Diagnostics (e_f = f_n - f_nd(t) as measured against the task, like every
     law's) plus: e_f_d (m,) [N] the error the law works on, filtered f_n - the phase's f_d;
-    loop_gain (in-layer T rho(H^-1 (K_s + W))) and
-    loop_gain_max (its bound g_max), Delta (n,) [m/s] used, phase name, f_d (m,) [N] the
-    phase's desired force, k_e_id (m,) [N/m] (nan until identified), D_f (m, m) used,
-    delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step), K_s (n, n) used (M3)."""
+    loop_gain (in-layer T rho(H^-1 (K_s + W))) and loop_gain_max (its bound g_max), Delta
+    (n,) [m/s] used, phase name, f_d (m,) [N] the phase's desired force (f_d and e_f_d are
+    NaN in APPROACH, where the normal loop tracks the speed -v_a and no force; the supervisor
+    judges this law by Delta and f_d), k_e_id (m,) [N/m] (nan until identified), D_f (m, m)
+    used, delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step), K_s (n, n) used (M3)."""
 
     loop_gain: float = float('nan')
     loop_gain_max: float = float('nan')
@@ -214,7 +215,7 @@ class RobustVSA:
         r_f, r_f_dot = ts.r[:m], ts.r_dot[:m]
         # 2. contact phase and identification
         f_nd = core.f_nd(t)
-        ph = advance(state.phase, t, f_f, r_f, self.phase_cfg, f_nd[0])
+        ph = advance(state.phase, t, f_f, r_f, self.phase_cfg)
         identified = ~np.isnan(ph.k_e_id)
         k_id = np.where(identified, ph.k_e_id, 0.0)
         # 3. stiffness interval per normal: the prior (10), intersected with k_e,id (1 +- rho_k)
@@ -304,13 +305,14 @@ class RobustVSA:
         if not np.all(np.isfinite(tau_raw)):
             raise ValueError(f'tau: non-finite torque {tau_raw!r}')
         tau = np.clip(tau_raw, -self.effort_limits, self.effort_limits)
+        tracks_force = ph.phase != APPROACH          # APPROACH tracks the speed -v_a, no force
         new_beta = np.clip(beta_hat + T * rate, beta_lo, beta_hi) if adapting else beta_hat
         diag = RobustDiagnostics(
             e_p=e_p, e_f=f_n - f_nd[0], s=s, z=z, z_1_dot=z_1_dot, delta_r=delta_r, r=ts.r, r_dot=ts.r_dot, T_r=T_r,
             tau_raw=tau_raw, K_f_hat=P.K_f(beta_hat), saturated=bool(np.any(np.abs(tau_raw) > self.effort_limits)),
             contact_lost=contact_lost, sigma_min=ts.sigma_min, loop_gain=layer.gain, loop_gain_max=layer.gain_max,
-            Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=f_d, k_e_id=ph.k_e_id, D_f=D_f,
-            delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s, e_f_d=e_f)
+            Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=np.where(tracks_force, f_d, np.nan), k_e_id=ph.k_e_id,
+            D_f=D_f, delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s, e_f_d=np.where(tracks_force, e_f, np.nan))
         return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next), diagnostics=diag)
 
     def _velocity_terms_lag(self, q: np.ndarray, ts, geo, z: np.ndarray) -> np.ndarray:

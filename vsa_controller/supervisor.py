@@ -15,6 +15,10 @@ a limit of ``SUPERVISOR_TABLE`` is exceeded:
         stale wrench while the task wants contact (f_nd < 0)             wrench_stale_time
         fault (non-finite input or intermediate, singular J_q)           fault_time
 
+Each law is judged by its own design (``input_from_step``): its own boundary layer and
+the force it tracks when it reports them (the robust VSA law), else the configured Delta
+and the task's f_nd.
+
 Latched: once tripped the state keeps its first reason and trip time whatever follows,
 until the caller takes a fresh ``initial_supervisor_state()`` (in the node: an explicit
 service call). While tripped the caller commands ``safe_torque``: the estimated gravity
@@ -270,17 +274,49 @@ def _safe_torque(ctrl: VSAController, q: np.ndarray, qd: np.ndarray, t: float,
         return np.clip(np.nan_to_num(damping), -lim, lim)
 
 
+def reported(diagnostics: Any, name: str, size: int) -> np.ndarray | None:
+    """The step's own ``name`` (size,) when the law's diagnostics report one, else None
+    (a core or baseline Diagnostics has no such field; a faulted step reports an empty one)."""
+    v = getattr(diagnostics, name, None)
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float)
+    return a if a.shape == (size,) else None
+
+
 def input_from_step(t: float, diagnostics: Any, f_n: np.ndarray, f_nd: np.ndarray, Delta: np.ndarray | None,
                     wrench_stale: bool = False, e_p: np.ndarray | None = None,
                     e_f: np.ndarray | None = None) -> SupervisorInput:
     """A SupervisorInput from a step's Diagnostics (controller.Diagnostics): f_n, f_nd (m,)
     [N] as measured and desired at t; Delta (n,) or None ('sgn'); e_p, e_f override the
-    diagnostics' (e.g. the errors at the measurement for a delay-compensated step)."""
+    diagnostics' (e.g. the errors at the measurement for a delay-compensated step).
+
+    Every law is judged by its own design; the controller node, the ROS-free runner and the
+    Monte Carlo study all build the supervisor's input here, so they judge a law alike:
+
+    - a law whose diagnostics report their own boundary layer ``Delta`` (n,) [m/s] (the
+      robust VSA law's layer chosen from the margin (M3), never thinner than the configured
+      one) is judged by that layer, not by the configured ``Delta``: |s_i| beyond the layer
+      the law actually used is what means the sliding condition is lost;
+    - a law whose diagnostics report the force it tracks, ``f_d`` (m,) [N] (the robust VSA
+      law's contact phase: the ramp to f_nd; NaN in the approach, where the normal loop
+      tracks a speed and no force), is judged by e_f = f_n - f_d (NaN entries are not
+      judged; from TRACK on f_d = f_nd) instead of the task's error;
+    - f_nd stays the task's: it says whether the task wants contact (the stale-wrench timer).
+
+    A law without those fields (the paper's law, the baselines) is judged by the configured
+    Delta and its diagnostics' e_f, as before; a baseline whose s is NaN (no sliding
+    variable) never meets the sliding condition's timer.
+    """
     d = diagnostics
+    n, m = np.size(d.s), np.size(f_n)
+    own_Delta, f_d = reported(d, 'Delta', n), reported(d, 'f_d', m)
+    if f_d is not None:
+        e_f = np.asarray(f_n, dtype=float) - f_d
     return SupervisorInput(t=float(t), e_p=d.e_p if e_p is None else e_p, e_f=d.e_f if e_f is None else e_f,
                            f_n=np.asarray(f_n, dtype=float), f_nd=np.asarray(f_nd, dtype=float), s=d.s,
-                           Delta=Delta, saturated=bool(d.saturated), contact_lost=bool(d.contact_lost),
-                           wrench_stale=bool(wrench_stale), fault=bool(d.fault))
+                           Delta=Delta if own_Delta is None else own_Delta, saturated=bool(d.saturated),
+                           contact_lost=bool(d.contact_lost), wrench_stale=bool(wrench_stale), fault=bool(d.fault))
 
 
 def limits_as_params(limits: SupervisorLimits) -> dict[str, Any]:

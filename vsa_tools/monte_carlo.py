@@ -12,11 +12,14 @@ cluster by its scheduler address), with a progress counter.
 Per run, after a start-up window (default 0.5 s; the start from the paper's initial point,
 which a shifted surface turns into a gap or a deep press, is judged by max |f_n| only):
 contact kept (true f_n < 0 at every step), no saturation runaway (no streak of saturated
-commands longer than 0.1 s), no supervisor trip (vsa_controller.supervisor's defaults, run on
-the recorded signals, when that module exists), no numerical fault; success is all of them.
-Metrics: rms e_f, max |e_p|, the torque's total variation per second (summed over joints),
-max |f_n| over the whole run, the saturated fraction, the wall time. Outputs: a CSV (one row
-per scenario x law), box plots per law (PNG) and a markdown summary with the claims of the
+commands longer than 0.1 s), no numerical fault; and over the whole run no supervisor trip,
+judged as the controller node would judge that law (vsa_tools.supervised: the node's own
+supervisor input for each step, the run's supervisor.* limits, defaults where unset); the
+trip's limit, time and reason go into the row. Success is all of them. Metrics: rms e_f
+(the TRUE normal force against the task's f_nd, beside the measured one), max |e_p|, the
+torque's total variation per second (summed over joints), max |f_n| over the whole run, the
+saturated fraction, the wall time. Outputs: a CSV (one row per scenario x law), box plots
+per law (PNG) and a markdown summary with the trip reasons per law and the claims of the
 study checked from the numbers. A nominal pair per law (the paper's plant without and with
 0.05 N force noise) measures how much a little force noise raises the torque variation.
 """
@@ -37,6 +40,7 @@ import numpy as np
 
 from .fast_run import CONTROLLER, PLANT, load_params, run_scenario
 from .recording import Recording
+from .supervised import LIMITS, trip_row, verdict
 
 BASE_PARAMS = 'config/paper_case1.yaml'
 NOMINAL_R_FE = 0.0008          # [m] the paper's surface offset, shifted by r_fe_offset
@@ -55,8 +59,8 @@ FACTORS: dict[str, tuple[float, float, str, str, str]] = {
     'command_delay': (0, 2, 'integer', 'periods', 'the runner\'s command_delay'),
 }
 COLUMNS = ('seed', 'law', *FACTORS, 'duration', 'success', 'contact_kept', 'saturation_runaway',
-           'supervisor_tripped', 'faults', 'rms_e_f', 'max_abs_e_p', 'tv_tau', 'max_abs_f_n', 'sat_fraction',
-           'wall_time', 'error')
+           'supervisor_tripped', 'trip_limit', 'trip_time', 'trip_at_start', 'trip_reason', 'faults', 'rms_e_f',
+           'rms_e_f_measured', 'max_abs_e_p', 'tv_tau', 'max_abs_f_n', 'sat_fraction', 'wall_time', 'error')
 NOMINAL_COLUMNS = ('law', 'force_std', 'tv_tau', 'rms_e_f', 'contact_kept', 'wall_time', 'error')
 
 
@@ -104,52 +108,38 @@ def longest_streak(flags: np.ndarray) -> int:
     return best
 
 
-def supervisor_trip(rec: Recording, Delta: np.ndarray | None) -> bool | None:
-    """Whether vsa_controller.supervisor (its default limits) trips on the recorded signals;
-    None when that module does not exist. The wrench is never stale in the runner."""
-    try:
-        from vsa_controller import supervisor as sv
-    except ImportError:
-        return None
-    limits = sv.make_limits({})
-    state = sv.initial_supervisor_state()
-    e_f, f_n = np.asarray(rec['e_f']), np.asarray(rec['f_n'])
-    for k in range(len(rec)):
-        fault = not (np.all(np.isfinite(e_f[k])) and np.all(np.isfinite(rec['e_p'][k])))
-        inp = sv.SupervisorInput(t=float(rec['t'][k]), e_p=rec['e_p'][k], e_f=e_f[k], f_n=f_n[k],
-                                 f_nd=f_n[k] - e_f[k], s=rec['s'][k], Delta=Delta,
-                                 saturated=bool(rec['saturated'][k]), contact_lost=bool(rec['contact_lost'][k]),
-                                 wrench_stale=False, fault=fault)
-        state = sv.supervise(limits, state, inp)
-    return bool(state.tripped)
-
-
-def evaluate(rec: Recording, startup: float = STARTUP, runaway: float = RUNAWAY,
-             Delta: np.ndarray | None = None) -> dict[str, Any]:
+def evaluate(rec: Recording, startup: float = STARTUP, runaway: float = RUNAWAY) -> dict[str, Any]:
     """The metrics and the success verdict of one run (module docstring).
 
-    rms_e_f [N], max_abs_e_p [m], tv_tau [N m/s] (sum over joints of sum_k |tau_k+1 - tau_k|
-    per second), sat_fraction [-] over t >= startup; max_abs_f_n [N] over the whole run (true force).
+    rms_e_f [N]: rms of the TRUE force error truth_f_n - f_nd(t) (the plant's normal force
+    against the task's, so sensor noise does not count as error; f_nd(t) = f_n - e_f of the
+    recorded step), rms_e_f_measured [N] the same of the recorded (measured) e_f, max_abs_e_p
+    [m], tv_tau [N m/s] (sum over joints of sum_k |tau_k+1 - tau_k| per second), sat_fraction
+    [-], all over t >= startup; max_abs_f_n [N] over the whole run (true force). The
+    supervisor's verdict (vsa_tools.supervised, as the node gives it) covers the whole run.
     """
     t = np.asarray(rec['t'])
     T = float(rec.meta.get('sample_time', t[1] - t[0]))
     w = t >= t[0] + startup - 1e-12
     if w.sum() < 2:
         raise ValueError(f'startup: {startup!r} s leaves fewer than 2 steps of a {t[-1] - t[0] + T:.3f} s run')
-    e_f, e_p, tau = (np.asarray(rec[k], dtype=float)[w] for k in ('e_f', 'e_p', 'tau'))
+    e_f, e_p, tau, f_n = (np.asarray(rec[k], dtype=float)[w] for k in ('e_f', 'e_p', 'tau', 'f_n'))
+    truth_f_n = np.asarray(rec['truth_f_n'], dtype=float)[w].reshape(len(e_f), -1)
     faults = int(np.sum(~np.isfinite(e_f).all(axis=1) | ~np.isfinite(e_p).all(axis=1)))
     ok = np.isfinite(e_f).all(axis=1) & np.isfinite(e_p).all(axis=1)
-    contact_kept = bool(np.all(np.asarray(rec['truth_f_n'])[w] < 0))
+    e_f_true = truth_f_n - (f_n - e_f)
+    contact_kept = bool(np.all(truth_f_n < 0))
     run_away = longest_streak(np.asarray(rec['saturated'])[w] > 0) * T > runaway + 1e-12
-    tripped = supervisor_trip(rec, Delta)
+    trip = trip_row(verdict(rec), float(t[0]))
     span = float(t[w][-1] - t[w][0])
     return {
-        'success': bool(contact_kept and not run_away and not tripped and faults == 0),
+        'success': bool(contact_kept and not run_away and not trip['supervisor_tripped'] and faults == 0),
         'contact_kept': contact_kept,
         'saturation_runaway': bool(run_away),
-        'supervisor_tripped': '' if tripped is None else bool(tripped),
+        **trip,
         'faults': faults,
-        'rms_e_f': float(np.sqrt(np.mean(e_f[ok] ** 2))) if ok.any() else math.nan,
+        'rms_e_f': float(np.sqrt(np.mean(e_f_true[ok] ** 2))) if ok.any() else math.nan,
+        'rms_e_f_measured': float(np.sqrt(np.mean(e_f[ok] ** 2))) if ok.any() else math.nan,
         'max_abs_e_p': float(np.abs(e_p[ok]).max()) if ok.any() else math.nan,
         'tv_tau': float(np.abs(np.diff(tau, axis=0)).sum() / span),
         'max_abs_f_n': float(np.abs(np.asarray(rec['truth_f_n'])).max()),
@@ -169,12 +159,6 @@ class Task:
     force_std: float = 0.0
 
 
-def _law_Delta(base: Mapping[str, Any], law: str) -> np.ndarray | None:
-    if law in ('vsa', 'vsc') and base[CONTROLLER].get('switching', 'sat') == 'sat':
-        return np.asarray(base[CONTROLLER].get('Delta', [0.01, 0.015]), dtype=float)
-    return None
-
-
 def run_one(task: Task) -> dict[str, Any]:
     """Run and evaluate one task; an exception in the run becomes the row's ``error`` (failure)."""
     if task.seed is None:
@@ -187,7 +171,7 @@ def run_one(task: Task) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         rec = run_scenario(task.base, task.duration, over, name=f'mc_{task.seed}_{task.law}', command_delay=delay)
-        row.update(evaluate(rec, task.startup, Delta=_law_Delta(task.base, task.law)), error='')
+        row.update(evaluate(rec, task.startup), error='')
     except Exception as err:          # noqa: BLE001 - a failing run is a result of the study, kept in its row
         row.update(success=False, contact_kept=False, error=f'{type(err).__name__}: {err}')
     row['wall_time'] = time.perf_counter() - t0
@@ -204,19 +188,6 @@ def check_laws(laws: Sequence[str]) -> None:
             raise ValueError(f'laws: {law!r} is not a law (known: {", ".join(LAW_NAMES)})')
         if not available(law):
             raise ValueError(f'laws: {law!r} is not available here (its module is missing)')
-
-
-def check_supervisor() -> None:
-    """Fail fast (before any run) when vsa_controller.supervisor exists but its API differs."""
-    try:
-        from vsa_controller import supervisor  # noqa: F401
-    except ImportError:
-        return
-    n = 8
-    rec = Recording({'t': np.arange(n) * 0.0025, 'e_p': np.zeros((n, 1)), 'e_f': np.zeros((n, 1)),
-                     'f_n': -np.ones((n, 1)) * 10, 's': np.zeros((n, 2)), 'saturated': np.zeros(n),
-                     'contact_lost': np.zeros(n)})
-    supervisor_trip(rec, np.array([0.01, 0.015]))
 
 
 Progress = Callable[[int, int, float], None]
@@ -293,7 +264,8 @@ def _true(v: Any) -> bool:
 
 def summarize(rows: Sequence[Mapping[str, Any]], laws: Sequence[str]) -> dict[str, dict[str, float]]:
     """Per law: runs, success / contact / runaway / trip rates [-], errors, and the median and 90th
-    percentile of rms e_f [N], max |e_p| [m], TV [N m/s] over every run (NaN ignored)."""
+    percentile of rms e_f (true) and rms e_f measured [N], max |e_p| [m], TV [N m/s] over
+    every run (NaN ignored)."""
     out = {}
     for law in laws:
         rs = [r for r in rows if r['law'] == law]
@@ -313,9 +285,24 @@ def summarize(rows: Sequence[Mapping[str, Any]], laws: Sequence[str]) -> dict[st
                           else math.nan),
             'errors': sum(1 for r in rs if r.get('error')),
             **{f'{stat}_{k}': float(fn(col(k))) if np.isfinite(col(k)).any() else math.nan
-               for k in ('rms_e_f', 'max_abs_e_p', 'tv_tau', 'wall_time')
+               for k in ('rms_e_f', 'rms_e_f_measured', 'max_abs_e_p', 'tv_tau', 'wall_time')
                for stat, fn in (('median', np.nanmedian), ('p90', lambda a: np.nanpercentile(a, 90)))},
         }
+    return out
+
+
+def trip_breakdown(rows: Sequence[Mapping[str, Any]], laws: Sequence[str]) -> dict[str, dict[str, tuple[int, int]]]:
+    """Per law, per supervisor limit that tripped (supervised.LIMITS order, only those that
+    tripped some run): (runs tripped by it, of them on the first sample, before any command acted)."""
+    out: dict[str, dict[str, tuple[int, int]]] = {}
+    for law in laws:
+        counts = {}
+        for lim in LIMITS:
+            mine = [r for r in rows if r['law'] == law and _true(r.get('supervisor_tripped'))
+                    and r.get('trip_limit') == lim]
+            if mine:
+                counts[lim] = (len(mine), sum(_true(r.get('trip_at_start')) for r in mine))
+        out[law] = counts
     return out
 
 
@@ -435,12 +422,15 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
     for name, (lo, hi, how, unit, par) in FACTORS.items():
         lines.append(f'| {name} | {lo:g} .. {hi:g} | {how} | {unit} | {par} |')
     lines += ['', ('Success: after the start-up window, true f_n < 0 at every step, no streak of saturated '
-                   f'commands longer than {RUNAWAY} s, no supervisor trip (when the supervisor exists), no '
-                   'numerical fault. Medians and 90th percentiles are over every run of the law, failures '
-                   'included.'), '',
+                   f'commands longer than {RUNAWAY} s, no numerical fault; and over the whole run no supervisor '
+                   'trip, judged as the controller node judges that law (its own boundary layer and tracked force '
+                   'when it reports them, vsa_tools.supervised; default limits). rms e_f is the TRUE normal force '
+                   'against the task\'s f_nd after the start-up window (the measured one, sensor noise included, '
+                   'beside it). Medians and 90th percentiles are over every run of the law, failures included.'), '',
               ('| law | runs | success | contact kept | runaway | supervisor trip | errors | median rms e_f [N] | '
-               'p90 rms e_f [N] | median max abs e_p [mm] | median TV tau [N m/s] | median wall [s] |'),
-              '|---|---|---|---|---|---|---|---|---|---|---|---|']
+               'p90 rms e_f [N] | median rms e_f measured [N] | median max abs e_p [mm] | median TV tau [N m/s] | '
+               'median wall [s] |'),
+              '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for law in laws:
         if law not in summ:
             continue
@@ -449,8 +439,20 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
                      f"{100 * s['runaway_rate']:.1f} % | "
                      f"{_f(100 * s['trip_rate'], '.1f') + ' %' if not math.isnan(s['trip_rate']) else 'n/a'} | "
                      f"{s['errors']} | {_f(s['median_rms_e_f'], '.4f')} | {_f(s['p90_rms_e_f'], '.4f')} | "
+                     f"{_f(s['median_rms_e_f_measured'], '.4f')} | "
                      f"{_f(1e3 * s['median_max_abs_e_p'], '.3f')} | {_f(s['median_tv_tau'], '.1f')} | "
                      f"{_f(s['median_wall_time'], '.2f')} |")
+    trips = trip_breakdown(rows, laws)
+    used = [lim for lim in LIMITS if any(lim in trips[law] for law in laws)]
+    if used:
+        lines += ['', ('Supervisor trips by the limit that tripped, per law: runs (of them on the first sample, '
+                       'before any command acted: the scenario starts outside the envelope). The reasons and trip '
+                       'times of every run are in the CSV (trip_limit, trip_time, trip_reason).'), '',
+                  '| law | ' + ' | '.join(used) + ' |', '|---|' + '---|' * len(used)]
+        for law in laws:
+            if law in summ:
+                cells = [f'{trips[law][lim][0]} ({trips[law][lim][1]})' if lim in trips[law] else '0' for lim in used]
+                lines.append(f'| {law} | ' + ' | '.join(cells) + ' |')
     for key, bins, title in (
             ('command_delay', [(f'{d}', lambda x, d=d: x == d) for d in (0, 1, 2)], 'command delay [periods]'),
             ('k_e', [('500-2000', lambda x: x < 2000), ('2000-10000', lambda x: 2000 <= x < 10000),
@@ -488,7 +490,6 @@ def run_study(n_scenarios: int, laws: Sequence[str], duration: float, out: Path,
     """The whole study: runs, CSVs (out/monte_carlo.csv, out/monte_carlo_nominal.csv), plots
     (out/figures/monte_carlo_*.png) and out/monte_carlo.md. Returns the paths and the rows."""
     check_laws(laws)
-    check_supervisor()
     if duration <= startup:
         raise ValueError(f'duration: {duration!r} s must exceed the start-up window {startup!r} s')
     params = load_params(base)
