@@ -20,12 +20,15 @@ from vsa_controller.supervisor import (
     SUPERVISOR_TABLE,
     SupervisorInput,
     initial_supervisor_state,
+    input_from_step,
     limits_as_params,
     make_limits,
     safe_torque,
     supervise,
 )
 from vsa_tools.fast_run import load_params, run_scenario
+from vsa_tools.supervised import LIMITS as LIMIT_NAMES
+from vsa_tools.supervised import trip_limit
 
 CASE1 = 'config/paper_case1.yaml'
 T = 0.0025
@@ -75,11 +78,14 @@ def test_limits_table_defaults_and_validation():
 
 # --- trip conditions --------------------------------------------------------------------
 
-@pytest.mark.parametrize('field, value, limit', [
+MAGNITUDES = [
     ('e_p', np.array([0.0051]), 'max_e_p'),
     ('f_n', np.array([-60.5]), 'max_f_n'),
     ('e_f', np.array([-20.5]), 'max_e_f'),
-])
+]
+
+
+@pytest.mark.parametrize('field, value, limit', MAGNITUDES)
 def test_a_magnitude_trips_at_the_first_sample_beyond(field, value, limit):
     below = {'e_p': np.array([0.0049]), 'f_n': np.array([-59.5]), 'e_f': np.array([19.5])}[field]
     states = run([nominal(0.0), nominal(T, **{field: below}), nominal(2 * T, **{field: value}), nominal(3 * T)])
@@ -122,6 +128,53 @@ def test_sgn_uses_max_s_and_a_stale_wrench_needs_contact_wanted():
     assert run(sgn)[-1].tripped
     free = [nominal(k * T, wrench_stale=True, f_nd=np.array([0.0])) for k in range(100)]
     assert not run(free)[-1].tripped
+
+
+def diagnostics(**extra):
+    """A step's diagnostics: the core's fields, plus a law's own ``Delta`` / ``f_d`` when given."""
+    from types import SimpleNamespace
+    return SimpleNamespace(e_p=np.array([1e-4]), e_f=np.array([-1.0]), s=np.array([0.0, 0.03]), saturated=False,
+                           contact_lost=False, fault=False, **extra)
+
+
+def test_each_law_is_judged_by_its_own_layer_and_tracked_force():
+    f_n, f_nd = np.array([-9.0]), np.array([-10.0])
+    # a law without its own (the paper's, a baseline): the configured layer and the diagnostics' e_f
+    inp = input_from_step(0.1, diagnostics(), f_n, f_nd, DELTA)
+    np.testing.assert_array_equal(inp.Delta, DELTA)
+    np.testing.assert_array_equal(inp.e_f, [-1.0])
+    # its own layer (the robust law's (M3), 0.05 wide) replaces the configured one: |s| = 0.03 is inside it
+    own = np.array([0.05, 0.05])
+    inp = input_from_step(0.1, diagnostics(Delta=own, f_d=np.array([-30.0])), f_n, f_nd, DELTA, e_f=np.array([7.0]))
+    np.testing.assert_array_equal(inp.Delta, own)
+    np.testing.assert_array_equal(inp.e_f, [21.0])            # f_n - f_d, not the task's (nor the override)
+    np.testing.assert_array_equal(inp.f_nd, f_nd)             # contact wanted: the task's
+    inside = [input_from_step(k * T, diagnostics(Delta=own), f_n, f_nd, DELTA) for k in range(100)]
+    outside = [input_from_step(k * T, diagnostics(), f_n, f_nd, DELTA) for k in range(100)]
+    assert not run(inside)[-1].tripped and run(outside)[-1].tripped
+    # no force tracked (NaN, the approach): that error is not judged, the force itself still is
+    approach = diagnostics(Delta=own, f_d=np.array([np.nan]))
+    assert not run([input_from_step(0.0, approach, np.array([-55.0]), f_nd, DELTA)])[-1].tripped
+    assert run([input_from_step(0.0, approach, np.array([-61.0]), f_nd, DELTA)])[-1].tripped
+    # an empty field (a faulted step of the robust law) is not a layer: the configured one holds
+    inp = input_from_step(0.1, diagnostics(Delta=np.zeros(0), f_d=np.zeros(0)), f_n, f_nd, DELTA)
+    np.testing.assert_array_equal(inp.Delta, DELTA)
+    np.testing.assert_array_equal(inp.e_f, [-1.0])
+
+
+def test_every_trip_reason_names_its_limit():
+    found = set()
+    for field, value, limit in MAGNITUDES:
+        reason = run([nominal(0.0, **{field: value})])[-1].reason
+        assert trip_limit(reason) == limit
+        found.add(limit)
+    for limit, condition in TIMED:
+        reason = run([nominal(k * T, **condition) for k in range(60)])[-1].reason
+        assert trip_limit(reason) == limit
+        found.add(limit)
+    sgn = run([nominal(k * T, Delta=None, s=np.array([0.0, 0.06])) for k in range(60)])[-1].reason
+    assert trip_limit(sgn) == 'sliding_time'
+    assert found == set(LIMIT_NAMES) and trip_limit('') == ''
 
 
 def test_latched_with_the_first_reason_and_time_disabled_never_trips():

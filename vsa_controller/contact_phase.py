@@ -49,6 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 
 APPROACH, RAMP, TRACK = 0, 1, 2
+RAMP_SLOPE = 15.0 / 8.0
+"""max |dh/dsigma| of the smoothstep h (at sigma = 1/2): |f_d'| <= RAMP_SLOPE |f_nd - f_s| / t_ramp + |f_nd'|."""
 PHASE_NAMES = ('approach', 'ramp', 'track')
 
 

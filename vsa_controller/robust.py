@@ -61,6 +61,22 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    beta_hat is set to 1 / k_e,id while the ramp refines k_e,id (and when it is first
    identified) and projected onto the interval the identification guarantees,
    [1/k_up, 1/k_low], intersected with [beta_min, beta_max].
+   A start that presses harder than the task (f_s < f_nd(t_c): the ramp releases) and has
+   no k_e yet holds the feedforward to the approach speed: at the touch beta_hat <-
+   min(beta_hat, v_a / f_d'_max), f_d'_max = 15/8 |f_s - f_nd(t_c)| / t_ramp + max |f_nd'|
+   (the ramp's largest |f_d'|: |h'| <= 15/8 and h <= 1).                          (R5)
+   Why: on s = 0, (16) gives r_f' = Y_1 beta_hat + Y_2 - D_f (e_f + e_I) with Y_1 = f_d'
+   (Y_2 = 0 for 'diagonal'), a normal speed of up to f_d'_max beta_hat from the
+   feedforward alone. Contact is one-sided: pushing in too fast is met by a force that
+   rises at once (the force feedback and the identification, after a change of id_force,
+   see it within a few samples on a stiff surface, where it matters), so a light touch
+   keeps beta_hat_0, which is what loads a soft surface at all while D_f is scaled for k_hi
+   (R2). Pulling out too fast is met by nothing once the force reaches zero: lift-off. The
+   only speed the design knows any surface of the prior (10) survives is the approach
+   speed v_a, so a release without k_e moves no faster; -D_f e_f closes the rest until
+   k_e,id sets beta_hat = 1/k_e,id. With beta_hat_0 = 1/500 m/N the release of a 29 N
+   start on 32000 N/m was ramped at up to 0.7 m/s and threw the tool off the surface within
+   25 ms (Monte Carlo seed 31).
 6. Boundary layer from the margin (``margin``): Delta = (M3) for g_max = gain_fraction
    a_max(d + l_v) of (M2); the gain it gives and Delta are reported.
 7. T_r of (23) with sat(s/Delta) (always a layer, whatever ``switching`` says),
@@ -88,6 +104,7 @@ from .contact_phase import (
     APPROACH,
     PHASE_NAMES,
     RAMP,
+    RAMP_SLOPE,
     TRACK,
     PhaseSettings,
     PhaseState,
@@ -248,6 +265,11 @@ class RobustVSA:
             beta_hi[identified] = np.clip(hi, g.beta_min[identified], g.beta_max[identified])
             reset = identified & ((ph.phase == RAMP) | np.isnan(state.phase.k_e_id))
             beta_hat[reset] = np.clip(1.0 / k_id[reset], beta_lo[reset], beta_hi[reset])
+        # (R5): a release from an overloaded touch, unidentified: feedforward speed held to the approach speed
+        touched = ~identified & (ph.phase == RAMP) & (state.phase.phase == APPROACH) & (ph.f_start < f_nd[0])
+        if np.any(touched):
+            rate_max = RAMP_SLOPE / rb.ramp_time * np.abs(ph.f_start - f_nd[0]) + self.f_nd_rate_max
+            beta_hat[touched] = np.minimum(beta_hat, rb.approach_speed / rate_max)[touched]
         beta_hat = np.clip(beta_hat, beta_lo, beta_hi) if g.adaptation == 'adaptive' else g.beta_hat_0.copy()
         contact_lost = bool(ph.phase != APPROACH and np.any((f_d < 0) & (np.abs(f_f) < g.contact_threshold)))
         adapting = g.adaptation == 'adaptive' and ph.phase == TRACK and not freeze and not contact_lost
