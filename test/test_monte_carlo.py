@@ -39,6 +39,16 @@ def test_a_scenario_sets_the_plant_and_leaves_the_controllers_knowledge():
     assert params['vsa_controller'] == {**base, 'law': 'arc'}
 
 
+def test_the_study_tunes_the_baselines_unless_the_params_file_does():
+    params = mc.study_params()
+    for key, value in mc.BASELINE_GAINS.items():
+        assert params['vsa_controller'][key] == value
+    base = load_params(mc.BASE_PARAMS)
+    assert {k: v for k, v in params['vsa_controller'].items() if k not in mc.BASELINE_GAINS} == base['vsa_controller']
+    own = load_params(mc.BASE_PARAMS, {'vsa_controller': {'hybrid_pi.K_P_f': [0.7]}})
+    assert mc.study_params(own)['vsa_controller']['hybrid_pi.K_P_f'] == [0.7]
+
+
 def synthetic(n=400, T=0.0025, f_n=None, saturated=None, tau=None, noise=0.0):
     """A recording of the paper's law ('vsa', default supervisor limits): measured f_n = -10 N
     (+ noise), e_f = 0.3 N measured, so f_nd = -10.3 N and the true error truth_f_n + 10.3."""
@@ -147,7 +157,7 @@ def test_the_study_writes_one_row_per_scenario_and_law_and_every_artefact(study)
 
 def test_every_row_reruns_alone_from_its_seed(study):
     out, _, _ = study
-    base = load_params(mc.BASE_PARAMS)
+    base = mc.study_params()
     row = next(r for r in mc.read_csv(out / 'monte_carlo.csv') if r['seed'] == '6' and r['law'] == 'arc')
     again = mc.run_one(mc.Task(6, 'arc', DURATION, base))
     for key in ('k_e', 'mu', 'force_std', 'command_delay', 'rms_e_f', 'max_abs_e_p', 'tv_tau', 'max_abs_f_n'):

@@ -22,6 +22,7 @@ DURATION = 2.0
 RMS_E_F_LATE_MAX = 0.6      # [N] after contact establishment (t >= 0.5 s); measured <= 0.46
 TV_NOISE_RATIO_MAX = 5.0    # torque TV at 0.05 N force noise over its noiseless value (issue 9)
 PEAK_F_N_MAX = 30.0         # [N] 2 x max |f_nd|: no overload after the given initial state
+RAMP_TIME = load_params(ROBUST_CASE1)[CONTROLLER]['robust.ramp_time']   # [s] the ramp of (R5)
 K_E_TRUE = {'k_e 500': 500.0, 'k_e 50000': 50000.0, 'k_e 50000, r_fe -2 mm (impact)': 50000.0}
 
 _runs: dict[tuple[str, str], dict] = {}
@@ -47,7 +48,11 @@ def test_keeps_contact_within_its_margin_without_saturating(name):
     assert all(d.loop_gain <= d.loop_gain_max * (1 + 1e-9) for d in diags)
     assert not any(d.fault for d in diags)
     assert res['rms_e_f_late'] <= RMS_E_F_LATE_MAX, res['rms_e_f_late']
-    assert res['peak_f_n'] <= PEAK_F_N_MAX
+    # no overload: after the initial samples never beyond the start's own force or PEAK_F_N_MAX,
+    # and once an overloaded start is released along the ramp (t_ramp 0.1 s), within PEAK_F_N_MAX
+    t, f_n = np.array(res['trace']['t']), np.abs(np.array(res['trace']['f_n']))
+    assert f_n[t >= 0.05].max() <= max(PEAK_F_N_MAX, f_n[0] * (1 + 1e-9))
+    assert f_n[t >= 0.05 + RAMP_TIME].max() <= PEAK_F_N_MAX
     assert diags[-1].phase == 'track'
     # the estimate stays within a factor 2 of the truth (k_e 5000 unless the scenario says)
     k_true = K_E_TRUE.get(name, 5000.0)

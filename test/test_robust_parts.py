@@ -272,6 +272,33 @@ def test_dead_zone_stops_adaptation_on_small_force_errors(law):
     np.testing.assert_array_equal(res.state.beta_hat, st.beta_hat)
 
 
+def test_a_release_without_k_e_holds_its_feedforward_to_the_approach_speed(law):
+    """(R5): at the touch of a start pressing harder than the task, beta_hat becomes
+    v_a / f_d'_max (f_d'_max = 15/8 |f_s - f_nd| / t_ramp + max |f_nd'|), so |Y_1 beta_hat|
+    <= v_a over the whole ramp; a light touch keeps beta_hat_0."""
+    q0, rb, t = np.array([1.0, -2.0]), law.robust, 0.0
+    f_nd0 = law.core.f_nd(t)[0][0]                               # -10 N at t = 0
+    for f_read, releases in ((-40.0, True), (-0.8, False)):
+        st = law.initial_state()
+        st = law.step(st, Measurement(t, q0, np.zeros(2), np.array([f_read]))).state    # filters start here
+        ps = st.phase
+        armed = PhaseState(APPROACH, t - rb.detect_time, np.nan, np.nan, ps.r_f0, ps.f_0, ps.k_e_id, ps.f_start,
+                           ps.sums)
+        res = law.step(RobustState(st.beta_hat, st.qd_f, st.f_f, armed), Measurement(t, q0, np.zeros(2),
+                                                                                      np.array([f_read])))
+        d = res.diagnostics
+        assert d.phase == 'ramp' and np.isnan(d.k_e_id[0])
+        f_s = min(f_read, -rb.touch_force)
+        rate_max = 15 / 8 * abs(f_s - f_nd0) / rb.ramp_time + 5.0 * np.pi       # max |f_nd'| = 5 pi N/s
+        expected = rb.approach_speed / rate_max if releases else law.gains.beta_hat_0[0]
+        assert res.state.beta_hat[0] == pytest.approx(expected, rel=1e-12), (f_read, res.state.beta_hat)
+        if releases:    # the ramp's feedforward speed |f_d'| beta_hat stays at most v_a all along it
+            ts = np.linspace(0.0, rb.ramp_time, 201)
+            speeds = [abs(desired_force(res.state.phase, tt, law.core.f_nd(tt), rb.touch_force, rb.ramp_time)[1][0])
+                      * expected for tt in ts]
+            assert 0.5 * rb.approach_speed < max(speeds) <= rb.approach_speed * (1 + 1e-9)
+
+
 def test_build_robust_refuses_bad_input():
     p = load_params('config/robust_case1.yaml')['vsa_controller']
     with pytest.raises(ValueError, match='^robust.ramp_time:'):

@@ -48,6 +48,16 @@ STARTUP = 0.5                  # [s] start-up window excluded from the success c
 RUNAWAY = 0.1                  # [s] a longer streak of saturated commands is a runaway
 NOISE_CHECK_STD = 0.05         # [N] force noise of the nominal noise check
 
+#: The baselines' gains in the study (controller parameters; a params file that sets one wins).
+#: Tuned, so that no baseline is a straw man, on seeds 1000-1029 (outside the study's seeds) for
+#: the lowest median rms e_f that keeps contact in every scenario the law's defaults keep:
+#: hybrid_pi K_P_f 2, K_I_f 30 (defaults 1, 20: median 0.32 -> 0.25 N; K_P_f 3-4 with K_I_f
+#: 40-60 went lower still but lost stiff scenarios), impedance M_a 0.25 kg, D_a 70 N s/m
+#: (defaults 1, 100: 0.67 -> 0.43 N, contact 93 -> 97 %). arc keeps its defaults (a lower
+#: gain_max gave the same median and more supervisor trips), vsc the paper's gains.
+BASELINE_GAINS: dict[str, Any] = {'hybrid_pi.K_P_f': [2.0], 'hybrid_pi.K_I_f': [30.0],
+                                  'impedance.M_a': [0.25], 'impedance.D_a': [70.0]}
+
 #: The factors: name -> (low, high, how drawn, unit, plant parameter it sets).
 FACTORS: dict[str, tuple[float, float, str, str, str]] = {
     'k_e': (500.0, 50000.0, 'log-uniform', 'N/m', 'surface.k_e'),
@@ -97,6 +107,14 @@ def overrides(sc: Scenario, law: str) -> dict[str, dict[str, Any]]:
                     'surface.r_fe': NOMINAL_R_FE + sc.r_fe_offset, 'noise.force_std': [sc.force_std],
                     'noise.qd_std': [sc.qd_std], 'noise.seed': sc.seed},
             CONTROLLER: {'law': law}}
+
+
+def study_params(base: str | Path | Mapping[str, Any] = BASE_PARAMS) -> dict[str, Any]:
+    """The study's parameters: ``base`` (a params YAML or its loaded dict) with BASELINE_GAINS
+    added where the controller section does not set them."""
+    params = load_params(base)
+    params[CONTROLLER] = {**BASELINE_GAINS, **params[CONTROLLER]}
+    return params
 
 
 def longest_streak(flags: np.ndarray) -> int:
@@ -421,6 +439,10 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
              '| factor | range | drawn | unit | plant parameter |', '|---|---|---|---|---|']
     for name, (lo, hi, how, unit, par) in FACTORS.items():
         lines.append(f'| {name} | {lo:g} .. {hi:g} | {how} | {unit} | {par} |')
+    lines += ['', ('Every law runs on the same estimated model and the paper\'s gains; the baselines\' own gains '
+                   'are their defaults except ' + ', '.join(f'{k} = {v}' for k, v in BASELINE_GAINS.items())
+                   + ' (`BASELINE_GAINS` in vsa_tools/monte_carlo.py: tuned on seeds 1000-1029, outside the '
+                   'study, for the lowest median rms e_f that keeps contact wherever the defaults keep it).')]
     lines += ['', ('Success: after the start-up window, true f_n < 0 at every step, no streak of saturated '
                    f'commands longer than {RUNAWAY} s, no numerical fault; and over the whole run no supervisor '
                    'trip, judged as the controller node judges that law (its own boundary layer and tracked force '
@@ -492,7 +514,7 @@ def run_study(n_scenarios: int, laws: Sequence[str], duration: float, out: Path,
     check_laws(laws)
     if duration <= startup:
         raise ValueError(f'duration: {duration!r} s must exceed the start-up window {startup!r} s')
-    params = load_params(base)
+    params = study_params(base)
     tasks = study_tasks(range(first_seed, first_seed + n_scenarios), laws, duration, params, startup)
     tasks += nominal_tasks(laws, duration, params, startup)
     results = run_tasks(client, tasks, progress)
