@@ -49,14 +49,15 @@ RUNAWAY = 0.1                  # [s] a longer streak of saturated commands is a 
 NOISE_CHECK_STD = 0.05         # [N] force noise of the nominal noise check
 
 #: The baselines' gains in the study (controller parameters; a params file that sets one wins).
-#: Tuned, so that no baseline is a straw man, on seeds 1000-1029 (outside the study's seeds) for
-#: the lowest median rms e_f that keeps contact in every scenario the law's defaults keep:
-#: hybrid_pi K_P_f 2, K_I_f 30 (defaults 1, 20: median 0.32 -> 0.25 N; K_P_f 3-4 with K_I_f
-#: 40-60 went lower still but lost stiff scenarios), impedance M_a 0.25 kg, D_a 70 N s/m
-#: (defaults 1, 100: 0.67 -> 0.43 N, contact 93 -> 97 %). arc keeps its defaults (a lower
-#: gain_max gave the same median and more supervisor trips), vsc the paper's gains.
-BASELINE_GAINS: dict[str, Any] = {'hybrid_pi.K_P_f': [2.0], 'hybrid_pi.K_I_f': [30.0],
-                                  'impedance.M_a': [0.25], 'impedance.D_a': [70.0]}
+#: So that the claim is made against the hardest comparator, the baseline with the lowest
+#: median rms e_f is tuned for it: hybrid_pi K_P_f 2, K_I_f 30 (defaults 1, 20), chosen on
+#: seeds 1000-1029 (outside the study) where it lowered the median 0.32 -> 0.25 N with contact
+#: kept as often (93 %); K_P_f 3-4 with K_I_f 40-60 went lower still but lost stiff scenarios.
+#: On the study's first 60 seeds the price shows: median 0.35 -> 0.27 N, contact kept
+#: 85 -> 65 % (stiff surfaces with delay). impedance (M_a 0.25 kg, D_a 70 N s/m: the same median
+#: there, contact 85 -> 75 %) and arc (a lower gain_max: the same median, more trips) keep
+#: their defaults, vsc the paper's gains.
+BASELINE_GAINS: dict[str, Any] = {'hybrid_pi.K_P_f': [2.0], 'hybrid_pi.K_I_f': [30.0]}
 
 #: The factors: name -> (low, high, how drawn, unit, plant parameter it sets).
 FACTORS: dict[str, tuple[float, float, str, str, str]] = {
@@ -344,7 +345,8 @@ def write_plots(rows: Sequence[Mapping[str, Any]], laws: Sequence[str], figdir: 
     import matplotlib.pyplot as plt
     figdir.mkdir(parents=True, exist_ok=True)
     paths = []
-    panels = (('rms_e_f', 'rms e_f after start-up [N]', 1.0), ('max_abs_e_p', 'max |e_p| after start-up [mm]', 1e3),
+    panels = (('rms_e_f', 'rms e_f (true force) after start-up [N]', 1.0),
+              ('max_abs_e_p', 'max |e_p| after start-up [mm]', 1e3),
               ('tv_tau', 'torque total variation [N m/s]', 1.0))
     for key, label, scale in panels:
         data = []
@@ -441,8 +443,9 @@ def write_markdown(rows: Sequence[Mapping[str, Any]], nominal: Sequence[Mapping[
         lines.append(f'| {name} | {lo:g} .. {hi:g} | {how} | {unit} | {par} |')
     lines += ['', ('Every law runs on the same estimated model and the paper\'s gains; the baselines\' own gains '
                    'are their defaults except ' + ', '.join(f'{k} = {v}' for k, v in BASELINE_GAINS.items())
-                   + ' (`BASELINE_GAINS` in vsa_tools/monte_carlo.py: tuned on seeds 1000-1029, outside the '
-                   'study, for the lowest median rms e_f that keeps contact wherever the defaults keep it).')]
+                   + ' (`BASELINE_GAINS` in vsa_tools/monte_carlo.py: the baseline with the lowest median rms '
+                   'e_f tuned for it on seeds 1000-1029, outside the study, so that the claim below is made against '
+                   'the hardest comparator; the price, fewer contacts kept on stiff surfaces, is in its rates).')]
     lines += ['', ('Success: after the start-up window, true f_n < 0 at every step, no streak of saturated '
                    f'commands longer than {RUNAWAY} s, no numerical fault; and over the whole run no supervisor '
                    'trip, judged as the controller node judges that law (its own boundary layer and tracked force '
