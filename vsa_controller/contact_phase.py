@@ -23,8 +23,10 @@ start reads -50 N). Phases (m normal directions, all arrays (m,)):
   |f_s - f_nd| on a stiff surface is a step of the normal speed r_f' = -D_f e_f of (16)
   that the delayed loop overshoots (lift-off); the ramp releases the overload within
   t_ramp instead, with |f_d'| <= 15/8 |f_s - f_nd| / t_ramp (the smoothstep's peak slope)
-  plus |f_nd'|. A start pressing harder than f_nd is so released to the task's force
-  within t_ramp, a light touch is loaded smoothly; no start asks for more than it reads.
+  plus |f_nd'|. For a start pressing harder than f_nd, f_d so reaches the task's force
+  within t_ramp (the force follows as fast as the law's release allows, see (R5) of
+  ``vsa_controller.robust``), a light touch is loaded smoothly; no start asks for more
+  than it reads.
 - In RAMP or TRACK, |f_n| < contact_threshold for t_lost sends it back to APPROACH.
 
 Stiffness identification (least squares). While ramping, each normal's samples
