@@ -66,7 +66,7 @@ class GainSpec:
             'scalar_positive': '> 0',
             'scalar_nonneg': '>= 0',
             'choice': ' | '.join(self.choices),
-            'bool': 'true | false',
+            'bool': 'true or false',
         }[self.kind]
 
 
