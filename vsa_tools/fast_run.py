@@ -143,7 +143,8 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
             else:
                 if delay_known:      # each command acts from its own state + its own delay on
                     L = arrival_k[k]
-                    sent = [_acting(j, k, arrival_k, stale_after, commands, zero) for j in range(k - 1, k + L)]
+                    held = [_applied_command(j, arrival_k, stale_after, newest=k - 1) for j in range(k - 1, k + L)]
+                    sent = [zero if i is None else commands[i] for i in held]
                 else:
                     # what the controller knows: its own commands, the last L acting over
                     # [t_k, t_k+L), the one before over [t_k-1, t_k) (zero before the first)
@@ -220,22 +221,14 @@ def _arrival_delays(command_delay: int | Sequence[int], steps: int) -> np.ndarra
     return a[:steps].astype(int)
 
 
-def _applied_command(j: int, arrival: Sequence[int], stale_after: int) -> int | None:
-    """The command k held over period j: the newest with k + a_k <= j and j - k <= stale_after."""
-    for k in range(j, max(j - stale_after, 0) - 1, -1):
+def _applied_command(j: int, arrival: Sequence[int], stale_after: int, newest: int | None = None) -> int | None:
+    """The command k held over period j: the newest with k + a_k <= j and j - k <= stale_after
+    (among commands 0 .. ``newest`` when given: those sent so far)."""
+    top = j if newest is None else min(j, newest)
+    for k in range(top, max(j - stale_after, 0) - 1, -1):
         if k + arrival[k] <= j:
             return k
     return None
-
-
-def _acting(j: int, k: int, arrival: Sequence[int], stale_after: int, commands: Sequence[np.ndarray],
-            zero: np.ndarray) -> np.ndarray:
-    """The command held over period j as known at step k (commands 0 .. k-1 sent, command i
-    there from period i + a_i on; zero effort when none, or when older than stale_after)."""
-    for i in range(min(j, k - 1), max(j - stale_after, 0) - 1, -1):
-        if i + arrival[i] <= j:
-            return commands[i]
-    return zero
 
 
 def console_progress(label: str, every: float = 0.25) -> Progress:
