@@ -425,18 +425,46 @@ def _wrench(key: tuple[int, int], kind: str, rng: np.random.Generator):
 
 
 class Spinner:
-    """A node spun by a background executor thread."""
+    """A node spun in a background thread: the campaign's hot subscriptions (the answers it
+    counts, ``subscribe_hot``) by a LeanLoop that takes their messages directly, the rest
+    (diagnostics, the parameter clients' responses) by a non-blocking turn of a
+    SingleThreadedExecutor every ``service_period``. The campaign is a single Python process
+    that publishes, receives and checks every message and makes the parameter calls
+    meanwhile; spun by rclpy's MultiThreadedExecutor it took a whole core at 1 kHz and held
+    the controller phase to about 400 Hz (the controller idled at 15-60 % of a core)."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, service_period: float = 0.002) -> None:
         import rclpy
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
+
+        from vsa_shared.ros_loop import LeanLoop
         self.node = rclpy.create_node(name)
-        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.hot: list[Any] = []
+        self._stop = threading.Event()
+        self.loop = LeanLoop(self.executor, self.hot, service_period=service_period, quiet_gc=False)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.loop.spin_once(0.01)
+            except Exception:   # noqa: BLE001 - shutting down (the context went away under the wait)
+                if not self._stop.is_set():
+                    raise
+                return
+
+    def subscribe_hot(self, msg_type: Any, topic: str, callback: Any, qos: Any) -> Any:
+        """A subscription served by the loop itself (every message, at once)."""
+        sub = self.node.create_subscription(msg_type, topic, callback, qos)
+        self.hot.append(sub)
+        return sub
+
     def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)
         self.executor.shutdown()
         self.node.destroy_node()
 
@@ -593,9 +621,9 @@ def controller_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, An
                 tally.state[key] = (list(msg.name), list(msg.position))
                 tally.state_wall[key] = time.monotonic()
                 answered(key)
-        n.create_subscription(JointState, '/effort_controller/commands_stamped', on_stamped, qos)
-        n.create_subscription(Float64MultiArray, '/effort_controller/commands', on_cmd, qos)
-        n.create_subscription(JointState, '/vsa_controller/state', on_state, qos)
+        sp.subscribe_hot(JointState, '/effort_controller/commands_stamped', on_stamped, qos)
+        sp.subscribe_hot(Float64MultiArray, '/effort_controller/commands', on_cmd, qos)
+        sp.subscribe_hot(JointState, '/vsa_controller/state', on_state, qos)
         n.create_subscription(DiagnosticArray, '/diagnostics', _diag_callback(tally), 10)
         end = time.monotonic() + 10.0
         while time.monotonic() < end and not (pub_js.get_subscription_count() and pub_w.get_subscription_count()):
@@ -778,7 +806,7 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
                     tally.first_over = q
                 elif tally.first_over is not None and q != tally.first_over:
                     tally.integrated_past_limit += 1
-        n.create_subscription(JointState, '/joint_states', on_js, qos)
+        sp.subscribe_hot(JointState, '/joint_states', on_js, qos)
         n.create_subscription(DiagnosticArray, '/diagnostics', _diag_callback(tally), 10)
         end = time.monotonic() + 30.0
         while time.monotonic() < end and not pub.get_subscription_count():
