@@ -1,10 +1,10 @@
 # The paper's case 1 (Section 4) in a REALTIME loop over DDS, with the paper's own gains
 # and boundary layer Delta = [0.01, 0.015]. The plant publishes the state of each instant
-# on the wall clock and latches the newest stamped command at its period boundaries, so
-# the answer to the state of t_k acts from t_k+1 (delay d = 1 period), or later when the
-# answer took longer than a period; the controller answers the newest state (mode:
-# realtime) and predicts the state loop_delay periods ahead with its own model
-# (docs/architecture.md, "Time"). /clock goes out at 100 Hz (clock_decimation 4): nothing
+# on the wall clock; the controller answers the newest state (mode: realtime), predicts
+# the state d periods ahead with its own model, d the delay its command will have
+# (measured, at least loop_delay = 1), and schedules the command for t_k + d T; the plant
+# (command_input: scheduled) applies it from that period boundary on, never earlier
+# (docs/architecture.md, "Timing"). /clock goes out at 100 Hz (clock_decimation 4): nothing
 # in the loop computes with it. Everything else is case 1.
 vsa_plant_sim:
   ros__parameters:
@@ -13,7 +13,7 @@ vsa_plant_sim:
     joints: [joint1, joint2]
     tool_frame: tool
     mode: realtime
-    command_input: stamped
+    command_input: scheduled
     clock_decimation: 4
     control_period: 0.0025
     physics_steps_per_control: 5

@@ -21,6 +21,7 @@ from rosgraph_msgs.msg import Clock
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsa_plant_sim.node import STATE_QOS, PlantNode
 
@@ -75,6 +76,9 @@ class Peer:
         self.answer_stamped: Callable[[JointState], list[float] | None] | None = None
         self.pub = self.node.create_publisher(Float64MultiArray, 'effort_controller/commands', STATE_QOS)
         self.pub_stamped = self.node.create_publisher(JointState, 'effort_controller/commands_stamped', STATE_QOS)
+        self.pub_scheduled = self.node.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled',
+                                                        STATE_QOS)
+        self.answer_scheduled: Callable[[JointState], tuple[list[float], int] | None] | None = None
         self.wrench: list[WrenchStamped] = []
         self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
         self.node.create_subscription(WrenchStamped, 'ft_sensor/wrench', self.wrench.append, STATE_QOS)
@@ -91,6 +95,10 @@ class Peer:
             u = self.answer_stamped(msg)
             if u is not None:
                 self.send_stamped(u, msg)
+        if self.answer_scheduled is not None:
+            got = self.answer_scheduled(msg)
+            if got is not None:
+                self.send_scheduled(got[0], msg, got[1])
 
     def send(self, u: list[float]) -> None:
         self.pub.publish(Float64MultiArray(data=[float(v) for v in u]))
@@ -100,6 +108,14 @@ class Peer:
         msg = JointState(name=list(names or answers.name), effort=[float(v) for v in u])
         msg.header.stamp = answers.header.stamp
         self.pub_stamped.publish(msg)
+
+    def send_scheduled(self, u: list[float], answers: JointState, delay_ns: int, points: int = 1) -> None:
+        """A scheduled command answering ``answers``: to act ``delay_ns`` after its stamp."""
+        point = JointTrajectoryPoint(effort=[float(v) for v in u])
+        point.time_from_start.sec, point.time_from_start.nanosec = divmod(int(delay_ns), 1_000_000_000)
+        msg = JointTrajectory(joint_names=list(answers.name), points=[point] * points)
+        msg.header.stamp = answers.header.stamp
+        self.pub_scheduled.publish(msg)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float = 5.0) -> bool:
         deadline = time.monotonic() + timeout

@@ -121,3 +121,33 @@ def test_the_steps_own_lead_is_measured_and_a_single_stall_does_not_count(node, 
     answer(node, 7, 0.0, clock['ns'])
     assert node._lead_ns == 500_000, 'the 90th percentile of the window ignores one stall'
     assert answer(node, 8, 0.0, clock['ns']) == 1
+
+
+def test_each_command_is_scheduled_for_the_delay_it_was_computed_for(node, still_clock):
+    """Realtime: effort_controller/commands_scheduled carries the answered state's stamp, the
+    efforts of the stamped command and time_from_start = d T, the d the step predicted over
+    (what a scheduling plant waits for before it applies the command)."""
+    from trajectory_msgs.msg import JointTrajectory
+    got = []
+    from rclpy.executors import SingleThreadedExecutor
+    sub = node.create_subscription(JointTrajectory, 'effort_controller/commands_scheduled', got.append, 100)
+    ex = SingleThreadedExecutor(context=node.context)
+    ex.add_node(node)
+    end = time.monotonic() + 5.0
+    while node._pub_cmd_scheduled.get_subscription_count() == 0 and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+    delays = [answer(node, k, age) for k, age in ((0, 0.2), (1, 0.0001), (3, 0.0026), (6, 0.0060))]
+    assert delays == [0, 1, 2, 3]
+    end = time.monotonic() + 5.0
+    while len(got) < 4 and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+    ex.remove_node(node)
+    ex.shutdown()
+    assert len(got) == 4
+    for msg, k, d, (_, _, tau) in zip(got, (0, 1, 3, 6), delays, list(node._history)[-4:]):
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == k * T_NS
+        assert msg.joint_names == list(node.joints) and len(msg.points) == 1
+        point = msg.points[0]
+        assert point.time_from_start.sec * 10**9 + point.time_from_start.nanosec == d * T_NS
+        assert list(point.effort) == tau.tolist()
+    node.destroy_subscription(sub)

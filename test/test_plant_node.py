@@ -120,6 +120,51 @@ def test_realtime_applies_the_newest_stamped_command_with_its_delay(context, pee
         assert np.isnan(next(m for m in peer.truth if stamp(m) == zero).position[-1])   # no command acted
 
 
+def test_realtime_scheduled_command_acts_from_its_boundary_never_earlier(context, peer):
+    """command_input 'scheduled': an answer computed for a delay of 3 periods acts from the
+    boundary t_s + 3 T (later only when it came after it: a missed schedule, counted), never
+    from the first boundary after it arrived as a stamped one would; the effort carries the
+    answered state's index, so the applied command names its own state."""
+    D = 3
+    peer.answer_scheduled = lambda msg: ([round(stamp(msg) / T) % 1000 / 100.0, 0.0], D * 1_000_000_000 // 400)
+    with running_plant(context, mode='realtime', command_input='scheduled', max_command_delay=8.0) as plant:
+        assert peer.spin_until(lambda: len(peer.states) > 200, timeout=10.0)
+        by_stamp = {round(stamp(m) / T): m for m in peer.states}
+        delays = []
+        for m in peer.truth[10:]:
+            j = round(stamp(m) / T)
+            d = m.position[-1]
+            if not np.isfinite(d) or j not in by_stamp:
+                continue
+            delays.append(d)
+            # state j reports the effort and delay of the period before it, [t_j-1, t_j): the
+            # answer to state j - 1 - d
+            assert by_stamp[j].effort[0] == pytest.approx((j - 1 - round(d)) % 1000 / 100.0), (j, d)
+        delays = np.array(delays)
+        assert delays.size > 100 and delays.min() >= D                # never before its boundary
+        assert np.mean(delays == D) > 0.5                             # on time, unless the machine is loaded
+        if np.any(delays > D):                                          # late ones were counted
+            assert plant.counters['missed_schedules'] > 0
+        assert plant.counters['rejected_commands'] == 0
+
+
+def test_scheduled_commands_that_cannot_act_are_rejected(context, peer):
+    """More than one point, a delay beyond max_command_delay or a wrong joint set: rejected,
+    counted, never applied; a due one in lockstep steps the plant like a stamped answer."""
+    with running_plant(context, command_input='scheduled', lockstep_timeout=LONG, max_command_delay=4.0) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        s0 = peer.states[0]
+        peer.send_scheduled([1.0, 1.0], s0, 0, points=2)
+        peer.send_scheduled([1.0, 1.0], s0, 5 * 2_500_000)
+        peer.send_scheduled([1.0], s0, 0)
+        assert peer.spin_until(lambda: plant.counters['rejected_commands'] == 3)
+        peer.spin_for(0.2)
+        assert len(peer.states) == 1                                   # none was an answer
+        peer.send_scheduled([2.0, -1.0], s0, 0)
+        assert peer.spin_until(lambda: len(peer.states) == 2)
+        assert_allclose(peer.states[1].effort, [2.0, -1.0])
+
+
 def test_injected_faults_drop_the_wrench_in_the_gap_and_change_the_stiffness(context, peer):
     """fault.wrench_gap: no wrench for states in [start, start + length); fault.stiffness_jump:
     the true k_e changes at its time (the contact force jumps with it)."""

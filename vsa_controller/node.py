@@ -4,7 +4,10 @@ One control step of the core per answered joint state: ``joint_states`` +
 ``ft_sensor/wrench`` (matched by stamp) in; ``effort_controller/commands_stamped``
 (sensor_msgs/JointState: header.stamp = the answered joint state's stamp, name = ``joints``,
 effort [N m]) and ``effort_controller/commands`` (std_msgs/Float64MultiArray ordered by
-``joints``, the ros2_control JointGroupEffortController convention) out, computed at t = the
+``joints``, the ros2_control JointGroupEffortController convention) out, in realtime also
+``effort_controller/commands_scheduled`` (trajectory_msgs/JointTrajectory: the same stamp,
+one point with the efforts and time_from_start = d T, the delay the step was computed
+for, so a scheduling plant applies it from t_s + d T on), computed at t = the
 stamp of the answered joint state, never the node's own clock. ``~/errors`` and ``~/state``
 carry e_p, e_f and the step's diagnostics (layout: docs/topics.md). All names relative.
 
@@ -59,6 +62,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from vsa_shared.param_check import ParamSpec
 from vsa_shared.ros_loop import LeanLoop
@@ -358,6 +362,12 @@ class VSAControllerNode(LifecycleNode):
         self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
         self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
         self._msg_cmd = JointState(name=list(self.joints))
+        # realtime: the same command with the delay it was computed for (a plant with
+        # command_input 'scheduled' applies it from t_k + d T on, never earlier)
+        self._pub_cmd_scheduled = (self.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled', QOS)
+                                   if self.mode == 'realtime' else None)
+        self._msg_point = JointTrajectoryPoint()
+        self._msg_scheduled = JointTrajectory(joint_names=list(self.joints), points=[self._msg_point])
         self._msg_array = Float64MultiArray()
         self._msg_errors = JointState(name=self._names_errors)
         self._msg_state = JointState(name=self._names_state)
@@ -799,6 +809,13 @@ class VSAControllerNode(LifecycleNode):
         tau = self._supervise(p, tau, diag, f_n, e, stale)
         compute = time.perf_counter() - c0
         tau_list = tau.tolist()
+        d = self._step_d if diag is not None else self.loop_delay
+        if self._pub_cmd_scheduled is not None:     # realtime: first, the one a scheduling plant reads
+            sched, point = self._msg_scheduled, self._msg_point
+            sched.header.stamp = p.stamp
+            point.effort = tau_list
+            point.time_from_start.sec, point.time_from_start.nanosec = divmod(d * self._T_ns, 1_000_000_000)
+            self._pub_cmd_scheduled.publish(sched)
         cmd = self._msg_cmd
         cmd.header.stamp = p.stamp
         cmd.effort = tau_list
@@ -809,7 +826,7 @@ class VSAControllerNode(LifecycleNode):
             self._decided_ns = 0
         self._msg_array.data = tau_list
         self._pub_cmd.publish(self._msg_array)
-        self._history.append((k, self._step_d if diag is not None else self.loop_delay, tau))
+        self._history.append((k, d, tau))
         now_ns = time.time_ns()
         self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
@@ -998,7 +1015,8 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
                 code = EXIT_SAFE_MODE
             if rclpy.ok() and hasattr(node, '_pub_cmd'):   # what we published reaches every reader
                 end = time.monotonic() + 2.0                   # (a lagging recorder) before we go
-                for pub in (node._pub_cmd_stamped, node._pub_cmd, node._pub_state, node._pub_err):
+                for pub in (node._pub_cmd_stamped, node._pub_cmd, node._pub_state, node._pub_err,
+                            node._pub_cmd_scheduled):
                     pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)

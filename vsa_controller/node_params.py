@@ -35,7 +35,7 @@ NODE_TABLE: tuple[ParamSpec, ...] = (
               '(reported once)', 'wall s', low=0.0, low_open=True, timer=True),
     ParamSpec('delay_measured', 'bool', True, 'realtime, with loop_delay > 0: each step predicts over the delay its '
               'command will really have (measured from the state\'s publication), not the fixed loop_delay'),
-    ParamSpec('delay_margin', 'double', 0.0004, "with delay_measured: the time from the command's publication to "
+    ParamSpec('delay_margin', 'double', 0.001, "with delay_measured: the time from the command's publication to "
               "its arrival at the plant, plus the plant's lag from its tick to the state's publication (the "
               "step's own time is measured)", 'wall s', low=0.0, high=0.1),
 )

@@ -25,7 +25,10 @@ Subscribes ``effort_controller/commands_stamped`` (sensor_msgs/JointState: heade
 = the stamp of the joint state the command answers, name = joint names, effort [N m]) and
 ``effort_controller/commands`` (std_msgs/Float64MultiArray, one effort per joint in
 ``joints`` order, unstamped: the ros2_control JointGroupEffortController convention);
-``command_input`` picks which. Serves ``~/reset`` (std_srvs/Trigger): back to the initial
+``command_input`` picks which, or ``effort_controller/commands_scheduled``
+(trajectory_msgs/JointTrajectory: header.stamp = the answered state's stamp, one point
+with the efforts and time_from_start = the delay d T the command was predicted for).
+Serves ``~/reset`` (std_srvs/Trigger): back to the initial
 state, t = 0, zero effort.
 
 Timing (docs/architecture.md). ``lockstep``: once the controller is matched (a subscriber
@@ -43,7 +46,11 @@ far and integrates one period with it (zero-order hold on the plant's own period
 boundaries: a command that arrives mid-period acts from the next boundary). A stamped
 command answering the state of t_s that acts from t_j has delay d = (t_j - t_s) / T >= 1
 periods (lockstep: d = 0); it is applied only while
-d <= max_command_delay, else zero effort (stale, counted). An unstamped command is stale
+d <= max_command_delay, else zero effort (stale, counted). A scheduled command acts from
+the first boundary at or after t_s + its time_from_start, never earlier (the newest one
+due wins; one that comes after its boundary acts from the next, counted as a missed
+schedule), so the controller's prediction and the plant agree on when each torque acts.
+An unstamped command is stale
 command_timeout wall seconds after it arrived. A tick more than half a period later
 than one period after the previous is counted late; whole periods lost between two ticks
 are counted as overruns (sim time then lags wall time by them: a late tick is not caught
@@ -79,6 +86,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from vsa_shared.param_check import check_parameter_name, check_value
 from vsa_shared.paths import resolve
@@ -165,11 +173,15 @@ class PlantNode(Node):
         if self.command_input in ('auto', 'array'):
             self.hot_subscriptions.append(self.create_subscription(
                 Float64MultiArray, 'effort_controller/commands', self._on_command, COMMAND_QOS))
+        if self.command_input == 'scheduled':
+            self.hot_subscriptions.append(self.create_subscription(
+                JointTrajectory, 'effort_controller/commands_scheduled', self._on_scheduled_command, COMMAND_QOS))
         self.hot_timers: list[Any] = []
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, clamped_commands=0, late_commands=0,
-                             stale_steps=0, saturated_steps=0, late_ticks=0, overruns=0, off_surface_periods=0)
+                             stale_steps=0, saturated_steps=0, late_ticks=0, overruns=0, off_surface_periods=0,
+                             missed_schedules=0)
         self._touched = False       # the tool has been in contact (true f_n < 0) since the start
         self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
@@ -177,6 +189,7 @@ class PlantNode(Node):
         self._cmd_delay = math.nan               # its delay [periods] (NaN: none / unstamped)
         self._array: tuple[float, np.ndarray] | None = None      # newest unstamped command: wall arrival, u
         self._stamped: tuple[int, np.ndarray] | None = None      # newest stamped command: answered ns, u
+        self._scheduled: list[tuple[int, int, np.ndarray]] = []   # scheduled, not yet due: answered ns, due ns, u
         self._seen_stamped = False
         self._awaiting = False                   # lockstep: a published state awaits its answer
         self._warned_wait = False
@@ -338,14 +351,7 @@ class PlantNode(Node):
         ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         self._seen_stamped = True
         if self.mode == 'lockstep':
-            if self._awaiting and ns == self._published_ns:
-                self._cmd, self._cmd_delay = cmd, 0.0
-                self._advance()
-            elif ns <= self._published_ns:
-                self.counters['late_commands'] += 1     # the answer to an older state: never a newer one's
-                self._window['late_commands'] += 1
-            else:
-                self._reject_future(ns)
+            self._take_stamped(ns, cmd)
             return
         if ns > self._published_ns:
             self._reject_future(ns)
@@ -356,6 +362,78 @@ class PlantNode(Node):
         else:
             self.counters['late_commands'] += 1         # older than the one held: superseded
             self._window['late_commands'] += 1
+
+    def _take_stamped(self, ns: int, cmd: np.ndarray) -> None:
+        """Lockstep: a command stamped ``ns`` steps on only when it answers the published state."""
+        if self._awaiting and ns == self._published_ns:
+            self._cmd, self._cmd_delay = cmd, 0.0
+            self._advance()
+        elif ns <= self._published_ns:
+            self.counters['late_commands'] += 1     # the answer to an older state: never a newer one's
+            self._window['late_commands'] += 1
+        else:
+            self._reject_future(ns)
+
+    def _on_scheduled_command(self, msg: JointTrajectory) -> None:
+        """A scheduled command: header.stamp = the state it answers (t_s), one point with the
+        efforts and time_from_start = d T, the delay the controller computed it for. Realtime:
+        it acts from the first period boundary at or after t_s + d T (``_due``), never
+        earlier, so the torque meets the state it was predicted for even when it arrives
+        early; one that arrives after that boundary acts from the next (counted as a missed
+        schedule). Lockstep: it is the answer to the state of its stamp, as a stamped one."""
+        names = list(msg.joint_names)
+        if len(msg.points) != 1 or sorted(names) != sorted(self.world.joint_names) or \
+                len(msg.points[0].effort) != len(names):
+            self._reject(f'scheduled command with joints {names} and {len(msg.points)} points: need one point '
+                         f'with an effort for each of {self.world.joint_names} once')
+            return
+        point = msg.points[0]
+        delay_ns = int(point.time_from_start.sec) * 1_000_000_000 + int(point.time_from_start.nanosec)
+        if delay_ns < 0 or delay_ns > self._live['max_command_delay'] * self._T_ns:
+            self._reject(f'scheduled command: time_from_start {delay_ns * 1e-9:.4f} s is not within '
+                         f'[0, max_command_delay = {self._live["max_command_delay"]:g} periods]')
+            return
+        order = [self.world.joint_names.index(j) for j in names]
+        u = self._check_effort(point.effort, 'scheduled efforts', self.world.effort_limits[order])
+        if u is None:
+            return
+        cmd = np.empty(self.world.n)
+        cmd[order] = u
+        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        if self.mode == 'lockstep':
+            self._take_stamped(ns, cmd)
+            return
+        if ns > self._published_ns:
+            self._reject_future(ns)
+            return
+        if self._stamped is not None and ns <= self._stamped[0]:
+            self.counters['late_commands'] += 1         # older than the one acting: superseded
+            self._window['late_commands'] += 1
+            return
+        due = ns + delay_ns
+        if self._first_answer or due <= self._published_ns:
+            if not self._first_answer:                  # its boundary has passed (that tick latched
+                self.counters['missed_schedules'] += 1  # before it came): it acts from the next
+            self._stamped = (ns, cmd)
+            self._scheduled = [c for c in self._scheduled if c[0] > ns]
+            if self._first_answer:
+                self._start_clock()
+            return
+        self._scheduled.append((ns, due, cmd))
+
+    def _promote_due(self) -> None:
+        """Realtime, at a period boundary: the newest scheduled command that is due now acts
+        (and every older one is dropped); the rest wait for their boundary."""
+        if not self._scheduled:
+            return
+        now = self._published_ns
+        due = [c for c in self._scheduled if c[1] <= now]
+        if not due:
+            return
+        newest = max(due, key=lambda c: c[0])
+        if self._stamped is None or newest[0] > self._stamped[0]:
+            self._stamped = (newest[0], newest[2])
+        self._scheduled = [c for c in self._scheduled if c[0] > newest[0]]
 
     def _watchdog(self) -> None:
         if self._awaiting and not self._warned_wait and \
@@ -387,6 +465,7 @@ class PlantNode(Node):
     def _latch(self) -> None:
         """Realtime: the effort for the period that starts now (t_k = the state just published)."""
         d = math.nan
+        self._promote_due()
         if self._stamped is not None:
             d = (self._published_ns - self._stamped[0]) / self._T_ns
             cmd = self._stamped[1] if d <= self._live['max_command_delay'] else None
@@ -481,6 +560,7 @@ class PlantNode(Node):
         self.world.reset()
         self._cmd, self._cmd_delay = np.zeros(self.world.n), math.nan
         self._array = self._stamped = None
+        self._scheduled.clear()
         self._published_ns = -1
         self.done = False
         self.diverged = ''

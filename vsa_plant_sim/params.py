@@ -17,7 +17,7 @@ from vsa_shared.param_check import TIMER_MAX_S
 from .config import WorldConfig
 
 MODES = ('lockstep', 'realtime')
-COMMAND_INPUTS = ('auto', 'stamped', 'array')
+COMMAND_INPUTS = ('auto', 'stamped', 'array', 'scheduled')
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,10 @@ NODE_PARAMS: tuple[PlantParam, ...] = (
                read_only=False, dynamic=True),
     PlantParam('command_input', 'auto', "'stamped' (effort_controller/commands_stamped, sensor_msgs/JointState "
                "stamped with the state it answers), 'array' (effort_controller/commands, Float64MultiArray, "
-               "unstamped), or 'auto' (both; once a stamped command came, unstamped ones are ignored)"),
+               "unstamped), 'auto' (both; once a stamped command came, unstamped ones are ignored), or "
+               "'scheduled' (effort_controller/commands_scheduled, trajectory_msgs/JointTrajectory: stamped with the "
+               "state it answers, one point whose time_from_start is the delay it was computed for; realtime applies "
+               "it from that period boundary on, never earlier)"),
     PlantParam('clock_decimation', 1.0, 'publish /clock every this many periods (integer >= 1)', dynamic=True),
     PlantParam('fault.wrench_gap', [0.0, 0.0], 'fault injection: [start, length] sim s during which no wrench is '
                'published (length 0 = off)', dynamic=True),
