@@ -8,7 +8,8 @@ period, and true f_n < 0 in every recorded row),
 rms e_f against the lockstep run of the same case (the ROS-free runner, equal to lockstep
 step for step), max |e_p|, the state-to-applied-command delay in periods (median, p99 and
 max, from the plant's ground truth), late ticks and overruns of the plant's period,
-stale periods, states the controller dropped, supervisor trips, the CPU share of a core
+stale periods, scheduled commands that came after their boundary (miss; NaN with a
+stamped plant), states the controller dropped, supervisor trips, the CPU share of a core
 of each node and the share of the plant's periods the recording kept (rec %: a starved
 recorder loses rows; the verdicts then rest on the rows it kept and the plant's count),
 beside a bare rclpy round trip between two processes measured in the same run. Then the
@@ -245,7 +246,7 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
     d = d[np.isfinite(d)]
     row['delay'] = (float(np.median(d)), float(np.percentile(d, 99)), float(d.max())) if d.size else (np.nan,) * 3
     plant_log, ctrl_log = logs.get('vsa_plant_sim', ''), logs.get('vsa_controller', '')
-    for key in ('late_ticks', 'overruns', 'stale_steps', 'steps'):
+    for key in ('late_ticks', 'overruns', 'stale_steps', 'steps', 'missed_schedules'):
         row[f'plant_{key}'] = summary_value(plant_log, key)
     row['dropped'] = summary_value(ctrl_log, 'dropped_states')
     row['trips'] = len(re.findall(r'SAFE MODE at', ctrl_log))
@@ -291,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f'{a.runs} realtime runs of {a.duration:g} s at {a.rate} Hz{" with a ~/errors echo" if a.echo else ""}, '
           f'recorder on; params {params.name}; fault: {a.fault}')
     head = (f'{"run":>3} {"contact":>7} {"rms e_f":>8} {"x lock":>6} {"max e_p":>8} {"delay med/p99/max":>17} '
-            f'{"late":>5} {"ovr":>4} {"stale":>5} {"drop":>5} {"trip":>4} {"answer ms":>11} '
+            f'{"late":>5} {"ovr":>4} {"stale":>5} {"miss":>5} {"drop":>5} {"trip":>4} {"answer ms":>11} '
             f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} {"rec %":>5} exit')
     print(head)
     rows = []
@@ -307,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{i:3d} {"yes" if r["contact"] else "NO":>7} {r["rms_e_f"]:8.4f} {r["rms_e_f"] / ref_rms:6.2f} '
               f'{1e3 * r["max_e_p"]:6.3f}mm {r["delay"][0]:5.1f}/{r["delay"][1]:4.1f}/{r["delay"][2]:4.1f}   '
               f'{r["plant_late_ticks"]:5.0f} {r["plant_overruns"]:4.0f} {r["plant_stale_steps"]:5.0f} '
-              f'{r["dropped"]:5.0f} {r["trips"]:4d} {r["answer_ms"][0]:5.3f}/{r["answer_ms"][1]:5.3f} '
+              f'{r["plant_missed_schedules"]:5.0f} {r["dropped"]:5.0f} {r["trips"]:4d} '
+              f'{r["answer_ms"][0]:5.3f}/{r["answer_ms"][1]:5.3f} '
               f'{100 * cpu.get("vsa_plant_sim", np.nan):8.0f}% {100 * cpu.get("vsa_controller", np.nan):7.0f}% '
               f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {100 * r["recorded"]:5.0f} {r["codes"]}', flush=True)
     ok = [r for r in rows if 'error' not in r]
@@ -333,15 +335,16 @@ def main(argv: list[str] | None = None) -> int:
 def markdown(rows: list[dict], ref_rms: float) -> str:
     """The runs as the README's Markdown table."""
     out = ['| run | contact kept | rms e_f [N] | x lockstep | max \\|e_p\\| [mm] | delay median / p99 / max [periods] '
-           '| late ticks | lost periods | stale periods | dropped states | trips | answer median / p99 [ms] '
-           '| CPU plant / controller / recorder [% of a core] | rows recorded [%] |',
-           '|' + '---|' * 14]
+           '| late ticks | lost periods | stale periods | missed schedules | dropped states | trips '
+           '| answer median / p99 [ms] | CPU plant / controller / recorder [% of a core] | rows recorded [%] |',
+           '|' + '---|' * 15]
     for i, r in enumerate(rows):
         cpu = [100 * r['cpu'].get(n, np.nan) for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder')]
         out.append(f'| {i} | {"yes" if r["contact"] else "NO"} | {r["rms_e_f"]:.4f} | {r["rms_e_f"] / ref_rms:.2f} '
                    f'| {1e3 * r["max_e_p"]:.3f} | {r["delay"][0]:.1f} / {r["delay"][1]:.1f} / {r["delay"][2]:.1f} '
                    f'| {r["plant_late_ticks"]:.0f} | {r["plant_overruns"]:.0f} | {r["plant_stale_steps"]:.0f} '
-                   f'| {r["dropped"]:.0f} | {r["trips"]} | {r["answer_ms"][0]:.3f} / {r["answer_ms"][1]:.3f} '
+                   f'| {r["plant_missed_schedules"]:.0f} | {r["dropped"]:.0f} | {r["trips"]} '
+                   f'| {r["answer_ms"][0]:.3f} / {r["answer_ms"][1]:.3f} '
                    f'| {cpu[0]:.0f} / {cpu[1]:.0f} / {cpu[2]:.0f} | {100 * r["recorded"]:.0f} |')
     return '\n'.join(out)
 
