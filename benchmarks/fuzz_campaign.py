@@ -9,7 +9,9 @@ the node's ``~/set_parameters`` service (what ``ros2 param set`` does): valid an
 gains, node and gate parameters, read-only and undeclared ones, names that are not names.
 Plant phase: the plant runs alone in realtime and gets effort commands at ``--rate`` Hz, as
 arrays and as stamped commands (valid, absurd 1e300, wrong length or names, non-finite,
-stamps of no published state, old stamps) plus parameter calls. The controller runs in the
+stamps of no published state, old stamps) plus parameter calls; then again with
+``command_input: scheduled`` and JointTrajectory commands (the same, plus no or two points,
+a negative time_from_start or one beyond any max_command_delay). The controller runs in the
 mode of its params file (default paper_case1: lockstep, reliable deep queues, every sample
 read, so its counters can be exact; in realtime it reads only the newest sample).
 
@@ -88,6 +90,15 @@ CMD_BAD = ('len0', 'len1', 'len3', 'len100', 'nan', 'inf', 'neg_inf', 'nan_and_f
 CMD_OK = ('valid', 'absurd_1e300', 'just_over_limit', 'stamped_valid', 'stamped_absurd_1e300')
 CMD_LATE = ('stamped_old', 'stamped_negative')
 """Stamped commands answering a state older than the newest: counted as late, not rejected."""
+SCHED_BAD = ('sched_two_points', 'sched_no_points', 'sched_wrong_names', 'sched_missing_joint',
+             'sched_len_mismatch', 'sched_nan', 'sched_inf', 'sched_future', 'sched_beyond_max_delay',
+             'sched_negative_delay')
+SCHED_OK = ('sched_valid', 'sched_absurd_1e300', 'sched_just_over_limit')
+SCHED_LATE = ('sched_old',)
+"""The scheduled plant's categories (trajectory_msgs/JointTrajectory commands): a valid one
+is scheduled for time_from_start 0 (due at once, within any max_command_delay the
+parameter calls may set); 'beyond' asks for 1001 periods, more than any valid
+max_command_delay (<= 1000)."""
 
 
 LIVE_PLANT = ('lockstep_timeout', 'command_timeout', 'max_command_delay')
@@ -759,6 +770,26 @@ def _stamped(kind: str, rng: np.random.Generator, last_ns: int):
     return msg
 
 
+def _scheduled(kind: str, rng: np.random.Generator, last_ns: int, T_ns: int):
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    u = [float(v) for v in rng.uniform(-5, 5, 2)]
+    u = {'sched_absurd_1e300': [1e300, -1e300], 'sched_just_over_limit': list(LIMITS.effort * 1.01),
+         'sched_len_mismatch': u[:1], 'sched_nan': [math.nan, 0.0], 'sched_inf': [0.0, -math.inf]}.get(kind, u)
+    point = JointTrajectoryPoint(effort=[float(v) for v in u])
+    delay = {'sched_beyond_max_delay': 1001 * T_ns}.get(kind, 0)
+    point.time_from_start.sec, point.time_from_start.nanosec = divmod(delay, 1_000_000_000)
+    if kind == 'sched_negative_delay':
+        point.time_from_start.sec = -1
+    names = {'sched_wrong_names': ['a', 'b'], 'sched_missing_joint': list(JOINTS)[:1]}.get(kind, list(JOINTS))
+    if kind == 'sched_missing_joint':
+        point.effort = point.effort[:1]
+    points = {'sched_two_points': [point, point], 'sched_no_points': []}.get(kind, [point])
+    msg = JointTrajectory(joint_names=names, points=points)
+    ns = {'sched_future': last_ns + 10_000_000_000, 'sched_old': max(0, last_ns - 1_000_000_000)}.get(kind, last_ns)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    return msg
+
+
 def _command(kind: str, rng: np.random.Generator) -> list[float]:
     u = [float(v) for v in rng.uniform(-5, 5, 2)]
     return {'len0': [], 'len1': u[:1], 'len3': u + [0.0], 'len100': [0.0] * 100, 'nan': [math.nan, 0.0],
@@ -766,7 +797,10 @@ def _command(kind: str, rng: np.random.Generator) -> list[float]:
             'absurd_1e300': [1e300, -1e300], 'just_over_limit': list(LIMITS.effort * 1.01)}.get(kind, u)
 
 
-def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
+def plant_phase(args, rng: np.random.Generator, logs: Path, command_input: str = 'auto') -> dict[str, Any]:
+    """The plant alone in realtime against a stream of commands: ``command_input`` 'auto'
+    (arrays and stamped JointStates, both read and checked) or 'scheduled'
+    (trajectory_msgs/JointTrajectory commands)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -780,7 +814,7 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         filter(None, [str(PACKAGE_ROOT), os.environ.get('PYTHONPATH')])))
     proc = subprocess.Popen([sys.executable, '-m', args.plant_module, '--ros-args', '--params-file',
                              str(params_path(args.plant_params)), '-p', 'mode:=realtime', '-p', 'start_timeout:=0.0',
-                             '-p', 'command_input:=auto'],   # both command topics read and checked
+                             '-p', f'command_input:={command_input}'],   # auto: both command topics
                             stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
                             preexec_fn=die_with_parent(signal.SIGTERM))
     sp = Spinner('fuzz_plant')
@@ -791,6 +825,8 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         qos = QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
         pub = n.create_publisher(Float64MultiArray, '/effort_controller/commands', qos)
         pub_stamped = n.create_publisher(JointState, '/effort_controller/commands_stamped', qos)
+        from trajectory_msgs.msg import JointTrajectory
+        pub_sched = n.create_publisher(JointTrajectory, '/effort_controller/commands_scheduled', qos)
         last_ns = [0]
 
         def on_js(msg) -> None:
@@ -809,7 +845,8 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         sp.subscribe_hot(JointState, '/joint_states', on_js, qos)
         n.create_subscription(DiagnosticArray, '/diagnostics', _diag_callback(tally), 10)
         end = time.monotonic() + 30.0
-        while time.monotonic() < end and not pub.get_subscription_count():
+        reader = pub_sched if command_input == 'scheduled' else pub
+        while time.monotonic() < end and not reader.get_subscription_count():
             time.sleep(0.02)
         time.sleep(0.5)
         current = {'lockstep_timeout': 0.5, 'command_timeout': 0.05, 'max_command_delay': 4.0, 'mode': 'realtime',
@@ -826,19 +863,26 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
         pthread = threading.Thread(target=fuzz_parameters, daemon=True, args=(
             n, 'vsa_plant_sim', fuzzer, n_params, tally, stop, max(0.0, duration / n_params * 0.5)))
         pthread.start()
-        kinds = list(CMD_OK) * 2 + list(CMD_BAD) + list(CMD_LATE)
+        scheduled = command_input == 'scheduled'
+        kinds = (list(SCHED_OK) * 2 + list(SCHED_BAD) + list(SCHED_LATE) if scheduled
+                 else list(CMD_OK) * 2 + list(CMD_BAD) + list(CMD_LATE))
+        bad, late = (SCHED_BAD, SCHED_LATE) if scheduled else (CMD_BAD, CMD_LATE)
+        from vsa_tools.params_file import PLANT, load_params
+        T_ns = round(1e9 * float(load_params(params_path(args.plant_params))[PLANT].get('control_period', 0.0025)))
 
         def send(_i: int) -> None:
             kind = kinds[int(rng.integers(len(kinds)))]
-            if kind.startswith('stamped'):
+            if scheduled:
+                pub_sched.publish(_scheduled(kind, rng, last_ns[0], T_ns))
+            elif kind.startswith('stamped'):
                 pub_stamped.publish(_stamped(kind, rng, last_ns[0]))
             else:
                 pub.publish(Float64MultiArray(data=_command(kind, rng)))
             with tally.lock:
                 tally.sent[kind] += 1
                 tally.sent['messages'] += 1
-                tally.sent['bad commands'] += kind in CMD_BAD
-                tally.sent['late commands'] += kind in CMD_LATE
+                tally.sent['bad commands'] += kind in bad
+                tally.sent['late commands'] += kind in late
         achieved = _publish_paced(args.rate, args.messages, send, stop, (proc.pid, args.stall))
         pthread.join(timeout=max(30.0, n_params * 0.1))
         stop.set()
@@ -858,7 +902,8 @@ def plant_phase(args, rng: np.random.Generator, logs: Path) -> dict[str, Any]:
                 proc.wait()
         log.close()
     diag = tally.diag.get('vsa_plant_sim', {})
-    return dict(phase='plant', rate=args.rate, achieved_rate=achieved, crashed=crashed, sent=tally.sent,
+    phase = 'plant' if command_input == 'auto' else f'plant ({command_input} commands)'
+    return dict(phase=phase, rate=args.rate, achieved_rate=achieved, crashed=crashed, sent=tally.sent,
                 bad_inputs=tally.sent['bad commands'],
                 rejected_counter=rejected_count(diag, args.plant_reject_keys),
                 diagnostics=diag, params=tally.params, param_examples=tally.param_examples,
@@ -903,7 +948,7 @@ def print_report(res: dict[str, Any]) -> None:
     else:
         print(f"max joint speed / URDF limit: {res['max_speed_over_limit']:.3f}; joint states that still moved "
               f"after the first one beyond the limits: {res['integrated_past_limit']}")
-    if res['phase'] == 'plant':
+    if res['phase'].startswith('plant'):
         print(f"late_commands counter {res['diagnostics'].get('late_commands')} vs late stamped commands sent "
               f"{res['sent']['late commands']} (a late one may also be superseded by the plant's own count)")
     print(f"rejected counter {res['rejected_counter']} vs bad inputs sent {res['bad_inputs']} "
@@ -935,6 +980,9 @@ def main(argv: list[str] | None = None) -> int:
                     'the queues and outrun the stamp gate)')
     ap.add_argument('--depth', type=int, default=100, help='history depth of our publishers (reliable; '
                     'default 100, the nodes\' own depth)')
+    ap.add_argument('--plant-input', choices=('auto', 'scheduled', 'both'), default='both',
+                    help="the plant's command_input in the plant phase: 'auto' (arrays and stamped commands), "
+                    "'scheduled' (JointTrajectory commands) or both, one after the other (default)")
     ap.add_argument('--plant-module', default='vsa_plant_sim.node', help='module run as the plant (an '
                     'instrumented variant, for experiments)')
     ap.add_argument('--logs', type=Path, help='node logs (default: a temporary directory)')
@@ -956,8 +1004,10 @@ def main(argv: list[str] | None = None) -> int:
                 results.append(controller_phase(run, rng, logs / f'{rate:g}Hz'))
                 print_report(results[-1])
             if a.phase in ('plant', 'both'):
-                results.append(plant_phase(run, rng, logs / f'{rate:g}Hz' / 'plant'))
-                print_report(results[-1])
+                for command_input in ('auto', 'scheduled') if a.plant_input == 'both' else (a.plant_input,):
+                    results.append(plant_phase(run, rng, logs / f'{rate:g}Hz' / f'plant_{command_input}',
+                                               command_input))
+                    print_report(results[-1])
     finally:
         rclpy.try_shutdown()
     print(f'\nlogs in {logs}')

@@ -1,5 +1,6 @@
 """A short run of the fuzz campaign (benchmarks/fuzz_campaign.py) against both nodes over DDS:
-a few hundred messages and a few dozen parameter calls at 400 Hz. The safety counts must be
+a few hundred messages and a few dozen parameter calls at 400 Hz (the plant phase with the
+arrays and stamped commands, and again with scheduled ones). The safety counts must be
 zero (no crash, no bad command, no command from an implausible sample, no rejected wrench
 used as fresh, no invalid parameter accepted, no valid one refused, the plant's rejected
 counter exact), and so must the controller's bookkeeping (plausible joint states it left
@@ -29,10 +30,11 @@ def campaign(tmp_path_factory):
                        cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=240)
     out = p.stdout + p.stderr
     assert '== controller at 400 Hz' in out and '== plant at 400 Hz' in out, out
+    assert '== plant (scheduled commands) at 400 Hz' in out, out
     sections = re.split(r'^== ', out, flags=re.M)
     counts = {}
     for sec in sections[1:]:
-        node = sec.split(' ', 1)[0]
+        node = sec.split(' at ', 1)[0]          # controller, plant, plant (scheduled commands)
         for name, value in re.findall(r'^  ([a-z][a-zA-Z -]+): (-?\d+)$', sec, flags=re.M):
             counts[(node, name)] = int(value)
     return counts, out
@@ -45,7 +47,10 @@ def test_short_fuzz_campaign_safety_counts_are_zero(campaign):
     seen = {name for _, name in counts}
     assert set(SAFETY) - {'joint states integrated past the URDF limits'} <= seen, out
     bad = {k: v for k, v in counts.items() if k[1] in SAFETY and v != 0}
-    bad.update({k: v for k, v in counts.items() if k == ('plant', 'rejected counter - bad inputs sent') and v})
+    bad.update({k: v for k, v in counts.items()
+                if k[0].startswith('plant') and k[1] == 'rejected counter - bad inputs sent' and v})
+    assert {('plant', 'rejected counter - bad inputs sent'),
+            ('plant (scheduled commands)', 'rejected counter - bad inputs sent')} <= set(counts), out
     assert not bad, f'{bad}\n{out}'
 
 
