@@ -4,6 +4,7 @@ the topics' layout, input rejection, the stale-wrench policy, finite and limited
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -432,5 +433,26 @@ def test_a_managed_controller_holds_until_active_and_again_when_deactivated(ros_
         tau, st = rig.next_command()
         assert st['hold'] == 1.0
         np.testing.assert_allclose(tau, hold)
+    finally:
+        rig.close()
+
+
+def test_realtime_a_late_wake_that_finds_the_deadline_and_the_wrench_together_uses_the_wrench(ros_context):
+    """Realtime: the wrench often lands a little after its joint state; a wake late enough to
+    find wrench_wait expired and the wrench queued together serves the timer first, which
+    must not answer with the previous wrench (under load that answered state after state
+    stale until the supervisor's stale-wrench limit tripped)."""
+    rig = Rig(ros_context, mode='realtime', wrench_wait=0.02,
+              **{'supervisor.enabled': False, 'gate.stamp_check_clock': False})
+    try:
+        import vsa_controller.node as node_module
+        assert node_module.__file__.startswith(str(Path(__file__).resolve().parents[1]))
+        rig.js(0.0025)
+        assert rig.spin(lambda: rig.node._pending is not None, 5.0)
+        rig.wrench(0.0025)
+        time.sleep(0.2)                        # > wrench_wait: the deadline passes unseen
+        cmd = rig.next_command()
+        assert cmd is not None and cmd[1]['wrench_stale'] == 0.0
+        assert rig.node.counters['stale_wrench_steps'] == 0
     finally:
         rig.close()

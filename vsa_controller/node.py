@@ -102,6 +102,12 @@ EXIT_SAFE_MODE = 3
 GRACE_NS = 1_000_000
 """When wrench_wait expires, one more millisecond in which a wrench already queued (the
 process was descheduled past the deadline) is taken before the stale policy applies."""
+REALTIME_GRACE_NS = 200_000
+"""[ns] realtime: the grace after wrench_wait, for the same reason: a late wake finds the
+expired deadline and the wrench together and serves the timer first. Seen under load
+without it: runs whose steps were answered with the previous period's wrench, state after
+state ("no wrench for t: using the one of t - T"), until the supervisor's stale-wrench
+limit tripped, while the recorder got every wrench on time."""
 LEAD_WINDOW = 32
 """Recent steps whose lead (deciding d to the commands out) the measured delay looks at: it
 takes their 90th percentile, so a single stall does not inflate the next steps' d."""
@@ -696,11 +702,14 @@ class VSAControllerNode(LifecycleNode):
             self._answer(force, stale=False, t_wrench=self._last_wrench[0])
 
     def _on_wait_expired(self) -> None:
-        if self._pending is not None and not self._grace and self.mode == 'lockstep':
+        if self._pending is not None and not self._grace:
             # A deadline seen late (the process was descheduled) may find the wrench already
-            # queued behind this timer: let the executor take it first.
+            # queued behind this timer (the loop serves a wake's timers before its messages,
+            # and the plant's wrench often lands a little after its joint state): let the
+            # wrench be taken first. In realtime the grace is short: the wrench is either in
+            # the queue of this very wake or missing.
             self._grace = True
-            self._wait_timer.timer_period_ns = GRACE_NS
+            self._wait_timer.timer_period_ns = GRACE_NS if self.mode == 'lockstep' else REALTIME_GRACE_NS
             self._wait_timer.reset()
             return
         self._wait_timer.cancel()
