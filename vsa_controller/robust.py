@@ -6,10 +6,19 @@ controller parameter ``law: robust_vsa``; ``build_robust(params)`` builds it. Ea
 uses the core's pure functions (``task_space``, ``law``, ``adaptation``) on conditioned
 inputs, in this order (symbols as in the core; m normals, n task coordinates):
 
-1. Conditioning (``conditioning``): q' and f_n pass first-order low-passes (F); s, z, (21)
-   and (25) use the filtered values. Their lags are model errors, bounded by (L):
-   e_q' = (1-a_v)/a_v T q''_max per joint and e_f = (1-a_f)/a_f T k_up (|r_f'| + e_r'f),
-   with e_r' = |J_q| e_q' and k_up the stiffness upper bound of 3. They change r' by at
+1. Conditioning (``conditioning``, ``force_observer``): q' and f_n pass first-order
+   low-passes (F). The law's velocity is the blend q'_c = w (q_k - q_k-1)/T + (1 - w) LP(q')
+   of (D) (w = ``robust.qd_from_q``: the joint positions carry far less noise than q'), its
+   force ^f the filtered f_n until k_e is identified and then, if ``robust.observer_cutoff``
+   > 0, the observer (O), which predicts f_n from r_f by the contact model (8) with ^k_e and
+   corrects it by the sensor through a low-pass: no lag where the model is right, so the
+   correction may be slow and pass little of the sensor's noise. s, z, (21) and (25) use
+   q'_c and ^f. Their errors are model errors, bounded by (D), (L) and (B):
+   e_q' = l_v T q''_max per joint with l_v = w/2 + (1-w)(1-a_v)/a_v the blend's lag in
+   periods, and e_f = (1-a_f)/a_f T k_up (|r_f'| + e_r'f) for the filtered f_n, with
+   e_r' = |J_q| e_q' and k_up the stiffness upper bound of 3, or for the observer e_f = b_k
+   of (B), b_k = (1 - a_o)(b_k-1 + delta_k |r_f,k - r_f,k-1|) (delta_k the half width of the
+   stiffness interval of 3; it starts from the filter's bound). They change r' by at
    most e_r', z by dz = [|D_f| e_f; 0], s by ds = e_r' + dz, z_1' by dz1 =
    [|D_f ^K_e| e_r'f + omega_I |D_f| e_f + |Y_1 Gamma Y_1^T| e_f; |D_p| e_r'p] and f_n by
    e_f, so T_r of (23) differs from the law on true signals by at most
@@ -39,7 +48,9 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    (c) D_f is scaled so that T rho(D_f diag(k_up)) <= g_f, with
    g_f = gain_fraction a_max(d + l_f + l_v + 1/g_max) of (M2): the force loop sees the
    command delay d, both filter lags l_f, l_v and the inner loop's settling (about 1/g_max
-   periods) as delay;                                                               (R2)
+   periods) as delay (with the observer the force path has no filter lag where the model is
+   right and the rest is carried by (B), (O2); l_f is still counted, which only errs on the
+   safe side);                                                                      (R2)
    (d) the boundary layer follows delta_r (M3), so a large delta_z2 (impact, a wide
    prior) widens Delta instead of raising the in-layer gain past the margin.
    Gamma: on s = 0, k_f e_f' = -D_f e_f - (beta_hat - k_f) f_d', so e_f follows
@@ -78,7 +89,8 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    start on 32000 N/m was ramped at up to 0.7 m/s and threw the tool off the surface within
    25 ms (Monte Carlo seed 31).
 6. Boundary layer from the margin (``margin``): Delta = (M3) for g_max = gain_fraction
-   a_max(d + l_v) of (M2); the gain it gives and Delta are reported.
+   a_max(d + l_v) of (M2) (l_v the blend's lag of 1.); the gain it gives and Delta are
+   reported.
 7. T_r of (23) with sat(s/Delta) (always a layer, whatever ``switching`` says),
    tau = J_q^T T_r within the limits.
 
@@ -98,7 +110,8 @@ import numpy as np
 
 from . import law
 from .adaptation import adaptation_rate, project_rate
-from .conditioning import lag_bound, lag_periods, low_pass, smoothing
+from .conditioning import backward_difference, blend_lag_periods, lag_periods, low_pass, smoothing
+from .force_observer import error_bound, loop_alpha, predict_correct
 from .config import STRUCTURAL_DEFAULTS, build
 from .contact_phase import (
     APPROACH,
@@ -123,7 +136,9 @@ class RobustState:
     """beta_hat (k,) [m/N]; the filter states qd_f (n,) [rad/s] and f_f (m,) [N] (None
     before the first sample); the contact phase (``contact_phase.PhaseState``); e_I (m,) [N]
     the integral force term omega_I int e_f dt and e_Ip (n-m,) [m] the integral motion term
-    omega_p int e_p dt of (R3) (None: zero)."""
+    omega_p int e_p dt of (R3) (None: zero); the force observer (O) of ``force_observer``:
+    f_hat (m,) [N] its estimate ^f, f_hat_bound (m,) [N] its error bound b of (B) and r_f
+    (m,) [m] the r_f they belong to (None: not started)."""
 
     beta_hat: np.ndarray
     qd_f: np.ndarray | None
@@ -131,6 +146,10 @@ class RobustState:
     phase: PhaseState
     e_I: np.ndarray | None = None
     e_Ip: np.ndarray | None = None
+    f_hat: np.ndarray | None = None
+    f_hat_bound: np.ndarray | None = None
+    r_f: np.ndarray | None = None
+    q: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -141,7 +160,9 @@ class RobustDiagnostics(Diagnostics):
     (n,) [m/s] used, phase name, f_d (m,) [N] the phase's desired force (f_d and e_f_d are
     NaN in APPROACH, where the normal loop tracks the speed -v_a and no force; the supervisor
     judges this law by Delta and f_d), k_e_id (m,) [N/m] (nan until identified), D_f (m, m)
-    used, delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step), K_s (n, n) used (M3)."""
+    used, delta_lag (n,) [N] of (R1), adapting (beta_hat moved this step), K_s (n, n) used (M3),
+    f_hat (m,) [N] the force the law works on (the observer's ^f, else the filtered f_n) and
+    f_hat_bound (m,) [N] the bound on its error that (R1) carries."""
 
     loop_gain: float = float('nan')
     loop_gain_max: float = float('nan')
@@ -154,6 +175,8 @@ class RobustDiagnostics(Diagnostics):
     adapting: bool = False
     K_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     e_f_d: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    f_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    f_hat_bound: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class RobustVSA:
@@ -170,10 +193,11 @@ class RobustVSA:
         self.dims, self.T, self.effort_limits = core.dims, core.T, core.effort_limits
         T, r = self.T, robust
         self.alpha_v, self.alpha_f = smoothing(r.qd_cutoff, T), smoothing(r.f_cutoff, T)
-        l_v, l_f = lag_periods(r.qd_cutoff, T), lag_periods(r.f_cutoff, T)
+        self.alpha_o = smoothing(r.observer_cutoff, T) if r.observer_cutoff > 0 else 1.0
+        l_v, l_f = blend_lag_periods(r.qd_from_q, r.qd_cutoff, T), lag_periods(r.f_cutoff, T)
         self.gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_v)
         self.force_gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_f + l_v + 1.0 / self.gain_max)
-        self.e_qd = float(lag_bound(r.qd_cutoff, T, r.qdd_max))
+        self.e_qd = l_v * T * r.qdd_max            # the lag bound of (D) and (L) for the blend
         self.f_nd_rate_max = float(np.linalg.norm(core.f_nd.amplitude * core.f_nd.omega))
         self.f_lag_time = l_f * T
         self.k_lo, self.k_hi = np.full(core.dims.m, r.k_e_min), np.full(core.dims.m, r.k_e_max)
@@ -225,10 +249,12 @@ class RobustVSA:
                 raise ValueError(f'measurement {label}: {v!r} must be {size} finite values')
         # 1. conditioning (F)
         qd_f = np.array(qd, dtype=float) if state.qd_f is None else low_pass(state.qd_f, qd, self.alpha_v)
+        w = rb.qd_from_q
+        qd_c = qd_f if state.q is None or w == 0 else w * backward_difference(state.q, q, T) + (1.0 - w) * qd_f
         f_f = f_n.copy() if state.f_f is None else low_pass(state.f_f, f_n, self.alpha_f)
-        js = core.model.evaluate(q, qd_f)
-        geo = core.surface.evaluate(js.x, js.J @ qd_f, t)
-        ts = task_space(js, geo, qd_f, self.bounds)
+        js = core.model.evaluate(q, qd_c)
+        geo = core.surface.evaluate(js.x, js.J @ qd_c, t)
+        ts = task_space(js, geo, qd_c, self.bounds)
         r_f, r_f_dot = ts.r[:m], ts.r_dot[:m]
         # 2. contact phase and identification
         f_nd = core.f_nd(t)
@@ -250,11 +276,23 @@ class RobustVSA:
         lam_a = float(np.max(np.abs(np.linalg.eigvals(g.Gamma)))) * self.f_nd_rate_max ** 2 / float(
             np.min(np.abs(np.linalg.eigvals(D_f))))
         Gamma = g.Gamma * min(scale, rb.adaptation_ratio * lam_f / lam_a) if lam_a > 0 else g.Gamma
+        # the force the law works on: the observer (O) once k_e is identified, else the filtered f_n;
+        # its error bound (B), else the filter's lag bound (L), goes into (R1)
+        e_r = np.abs(ts.J_q) @ np.full(n, self.e_qd)
+        e_f_lag = self.f_lag_time * k_up * (np.abs(r_f_dot) + e_r[:m])
+        observe = identified & (ph.phase != APPROACH) & (rb.observer_cutoff > 0) & (state.f_hat is not None)
+        if np.any(observe):
+            k_hat, delta_k = 0.5 * (k_low + k_up), 0.5 * (k_up - k_low)
+            a_o = loop_alpha(self.alpha_o, T, np.abs(D_f).sum(axis=1), delta_k)
+            f_hat = np.where(observe, predict_correct(state.f_hat, r_f, state.r_f, k_hat, f_n, a_o), f_f)
+            f_hat_bound = np.where(observe, error_bound(state.f_hat_bound, r_f, state.r_f, delta_k, a_o), e_f_lag)
+        else:
+            f_hat, f_hat_bound = f_f, e_f_lag
         # desired trajectories
         r_pd, r_pd_dot, r_pd_ddot = core.r_pd(t)
         f_d, f_d_dot, f_d_ddot = desired_force(ph, t, f_nd, rb.touch_force, rb.ramp_time)
         e_p, e_p_dot = ts.r[m:] - r_pd, ts.r_dot[m:] - r_pd_dot
-        e_f = f_f - f_d
+        e_f = f_hat - f_d
         e_I = np.zeros(m) if state.e_I is None or ph.phase == APPROACH else state.e_I
         # 4. adaptation: identified start, guaranteed box, dead zone, gating
         P = core.parameterization
@@ -280,8 +318,6 @@ class RobustVSA:
             rate = adaptation_rate(Gamma, Y_1, e_dz, beta_hat, g.sigma, g.beta_hat_0)
             rate = project_rate(beta_hat, rate, beta_lo, beta_hi)
         # design functions (16), z_1' (21), delta_z2 (22); APPROACH: z_f = -v_a, z_f' = 0
-        e_r = np.abs(ts.J_q) @ np.full(n, self.e_qd)
-        e_f_lag = self.f_lag_time * k_up * (np.abs(r_f_dot) + e_r[:m])
         if ph.phase == APPROACH:
             z = np.concatenate([np.full(m, -rb.approach_speed), r_pd_dot - g.D_p @ e_p])
             z_1_dot = np.concatenate([np.zeros(m), r_pd_ddot - g.D_p @ e_p_dot])
@@ -301,9 +337,9 @@ class RobustVSA:
                                  f_d_dot, r_pd_ddot, g.D_p, e_p_dot)
             z_1_dot[:m] -= D_f @ e_I_rate
             dz2 = law.delta_z2(D_f, delta_Ke, np.abs(r_f_dot) + e_r[:m], n)
-            dz = np.concatenate([np.abs(D_f) @ e_f_lag, np.zeros(n - m)])
-            dz1_f = (np.abs(D_f @ K_e_hat) @ e_r[:m] + omega_I * np.abs(D_f) @ e_f_lag
-                     + (np.abs(Y_1 @ Gamma @ Y_1.T) @ e_f_lag if adapting else 0.0))
+            dz = np.concatenate([np.abs(D_f) @ f_hat_bound, np.zeros(n - m)])
+            dz1_f = (np.abs(D_f @ K_e_hat) @ e_r[:m] + omega_I * np.abs(D_f) @ f_hat_bound
+                     + (np.abs(Y_1 @ Gamma @ Y_1.T) @ f_hat_bound if adapting else 0.0))
             dz1 = np.concatenate([dz1_f, np.abs(g.D_p) @ e_r[m:]])
         # (R3) on the motion side: z_p = r_pd' - D_p (e_p + e_Ip), e_Ip' = omega_p e_p
         e_Ip = np.zeros(n - m) if state.e_Ip is None else state.e_Ip
@@ -314,14 +350,14 @@ class RobustVSA:
         z[m:] -= g.D_p @ e_Ip
         z_1_dot[m:] -= g.D_p @ e_Ip_rate
         s = ts.r_dot - z
-        delta_lag = (np.abs(ts.H) @ dz1 + np.abs(ts.C_r) @ dz + (np.abs(ts.L_r) + ts.delta_Lr) @ e_f_lag
+        delta_lag = (np.abs(ts.H) @ dz1 + np.abs(ts.C_r) @ dz + (np.abs(ts.L_r) + ts.delta_Lr) @ f_hat_bound
                      + np.abs(g.K_s) @ (e_r + dz) + self._velocity_terms_lag(q, ts, geo, z))
         delta_r = law.robust_bound(ts.delta_H, ts.H, z_1_dot, dz2, ts.delta_C, z, ts.delta_G, ts.delta_Ft,
-                                   ts.delta_Ftilde, ts.delta_Lr, f_f) + delta_lag
+                                   ts.delta_Ftilde, ts.delta_Lr, f_hat) + delta_lag
         # 5. the layer from the margin (M3)
         layer = choose_layer(ts.H, g.K_s, g.epsilon, delta_r, g.Delta, T, self.gain_max)
         # 6. T_r (23) with sat(s/Delta)
-        T_r = law.task_force(ts.H, z_1_dot, ts.C_r, z, ts.G_r, ts.F_t, ts.L_r, f_f, delta_r, layer.K_s,
+        T_r = law.task_force(ts.H, z_1_dot, ts.C_r, z, ts.G_r, ts.F_t, ts.L_r, f_hat, delta_r, layer.K_s,
                              g.epsilon, s, layer.Delta)
         tau_raw = ts.J_q.T @ T_r
         if not np.all(np.isfinite(tau_raw)):
@@ -334,8 +370,10 @@ class RobustVSA:
             tau_raw=tau_raw, K_f_hat=P.K_f(beta_hat), saturated=bool(np.any(np.abs(tau_raw) > self.effort_limits)),
             contact_lost=contact_lost, sigma_min=ts.sigma_min, loop_gain=layer.gain, loop_gain_max=layer.gain_max,
             Delta=layer.Delta, phase=PHASE_NAMES[ph.phase], f_d=np.where(tracks_force, f_d, np.nan), k_e_id=ph.k_e_id,
-            D_f=D_f, delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s, e_f_d=np.where(tracks_force, e_f, np.nan))
-        return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next), diagnostics=diag)
+            D_f=D_f, delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s, e_f_d=np.where(tracks_force, e_f, np.nan),
+            f_hat=f_hat, f_hat_bound=f_hat_bound)
+        return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next, f_hat, f_hat_bound,
+                                                     r_f.copy(), np.array(q, dtype=float)), diagnostics=diag)
 
     def _velocity_terms_lag(self, q: np.ndarray, ts, geo, z: np.ndarray) -> np.ndarray:
         """The part of (R1) from the model terms evaluated at the filtered q': C_r z and
