@@ -198,3 +198,15 @@ def test_observer_restarts_from_the_filtered_force_after_a_reset():
     st = law.reset_adaptation(tracking_state(law, -8.0))
     res = law.step(st, Measurement(0.5 + T, np.array([1.0, -2.0]), np.zeros(2), np.array([-9.0])))
     np.testing.assert_array_equal(res.diagnostics.f_hat, res.state.f_f)
+
+
+def test_an_irregular_sample_falls_back_to_the_filtered_velocity():
+    """(D) needs the previous sample one period back (within [T/2, 3T/2]); after a gap of
+    3 T the law uses LP(q') and its bound (L) for that step, so the measured q' counts again."""
+    law = build_robust({**PARAMS, 'robust.qd_from_q': 1.0})
+    st = tracking_state(law, -8.0)
+    q1 = np.array([1.0005, -2.0004])
+    for dt, uses_qd in ((T, False), (1.4 * T, False), (3 * T, True)):
+        taus = [law.step(st, Measurement(0.5 + dt, q1, qd, np.array([-8.0])), freeze_adaptation=True).tau
+                for qd in (np.zeros(2), np.array([0.3, -0.2]))]
+        assert np.allclose(taus[0], taus[1], rtol=0, atol=1e-12) != uses_qd, dt

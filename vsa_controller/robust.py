@@ -8,7 +8,8 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
 
 1. Conditioning (``conditioning``, ``force_observer``): q' and f_n pass first-order
    low-passes (F). The law's velocity is the blend q'_c = w (q_k - q_k-1)/T + (1 - w) LP(q')
-   of (D) (w = ``robust.qd_from_q``: the joint positions carry far less noise than q'), its
+   of (D) (w = ``robust.qd_from_q``: the joint positions carry far less noise than q'; the
+   difference over the samples' own spacing, LP(q') alone after an irregular one), its
    force ^f the filtered f_n until k_e is identified and then, if ``robust.observer_cutoff``
    > 0, the observer (O), which predicts f_n from r_f by the contact model (8) with ^k_e and
    corrects it by the sensor through a low-pass: no lag where the model is right, so the
@@ -110,7 +111,7 @@ import numpy as np
 
 from . import law
 from .adaptation import adaptation_rate, project_rate
-from .conditioning import backward_difference, blend_lag_periods, lag_periods, low_pass, smoothing
+from .conditioning import backward_difference, blend_lag_periods, lag_bound, lag_periods, low_pass, smoothing
 from .force_observer import error_bound, loop_alpha, predict_correct
 from .config import STRUCTURAL_DEFAULTS, build
 from .contact_phase import (
@@ -138,7 +139,8 @@ class RobustState:
     the integral force term omega_I int e_f dt and e_Ip (n-m,) [m] the integral motion term
     omega_p int e_p dt of (R3) (None: zero); the force observer (O) of ``force_observer``:
     f_hat (m,) [N] its estimate ^f, f_hat_bound (m,) [N] its error bound b of (B) and r_f
-    (m,) [m] the r_f they belong to (None: not started)."""
+    (m,) [m] the r_f they belong to; q (n,) [rad] and t_q [s] the previous sample of (D)
+    (None: not started)."""
 
     beta_hat: np.ndarray
     qd_f: np.ndarray | None
@@ -150,6 +152,7 @@ class RobustState:
     f_hat_bound: np.ndarray | None = None
     r_f: np.ndarray | None = None
     q: np.ndarray | None = None
+    t_q: float | None = None
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,7 @@ class RobustVSA:
         self.gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_v)
         self.force_gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_f + l_v + 1.0 / self.gain_max)
         self.e_qd = l_v * T * r.qdd_max            # the lag bound of (D) and (L) for the blend
+        self.e_qd_filter = float(lag_bound(r.qd_cutoff, T, r.qdd_max))       # (L) alone
         self.f_nd_rate_max = float(np.linalg.norm(core.f_nd.amplitude * core.f_nd.omega))
         self.f_lag_time = l_f * T
         self.k_lo, self.k_hi = np.full(core.dims.m, r.k_e_min), np.full(core.dims.m, r.k_e_max)
@@ -249,8 +253,14 @@ class RobustVSA:
                 raise ValueError(f'measurement {label}: {v!r} must be {size} finite values')
         # 1. conditioning (F)
         qd_f = np.array(qd, dtype=float) if state.qd_f is None else low_pass(state.qd_f, qd, self.alpha_v)
-        w = rb.qd_from_q
-        qd_c = qd_f if state.q is None or w == 0 else w * backward_difference(state.q, q, T) + (1.0 - w) * qd_f
+        # (D) over the samples' own spacing dt; an irregular one (dt outside [T/2, 3T/2]: a lost,
+        # repeated or late sample) uses LP(q') alone for this step, with its bound (L)
+        w, dt = rb.qd_from_q, (t - state.t_q if state.t_q is not None else np.nan)
+        if w > 0 and state.q is not None and 0.5 * T <= dt <= 1.5 * T:
+            qd_c = w * backward_difference(state.q, q, dt) + (1.0 - w) * qd_f
+            e_qd = w * 0.5 * dt * rb.qdd_max + (1.0 - w) * self.e_qd_filter
+        else:
+            qd_c, e_qd = qd_f, self.e_qd_filter
         f_f = f_n.copy() if state.f_f is None else low_pass(state.f_f, f_n, self.alpha_f)
         js = core.model.evaluate(q, qd_c)
         geo = core.surface.evaluate(js.x, js.J @ qd_c, t)
@@ -278,7 +288,7 @@ class RobustVSA:
         Gamma = g.Gamma * min(scale, rb.adaptation_ratio * lam_f / lam_a) if lam_a > 0 else g.Gamma
         # the force the law works on: the observer (O) once k_e is identified, else the filtered f_n;
         # its error bound (B), else the filter's lag bound (L), goes into (R1)
-        e_r = np.abs(ts.J_q) @ np.full(n, self.e_qd)
+        e_r = np.abs(ts.J_q) @ np.full(n, e_qd)
         e_f_lag = self.f_lag_time * k_up * (np.abs(r_f_dot) + e_r[:m])
         observe = identified & (ph.phase != APPROACH) & (rb.observer_cutoff > 0) & (state.f_hat is not None)
         if np.any(observe):
@@ -351,7 +361,7 @@ class RobustVSA:
         z_1_dot[m:] -= g.D_p @ e_Ip_rate
         s = ts.r_dot - z
         delta_lag = (np.abs(ts.H) @ dz1 + np.abs(ts.C_r) @ dz + (np.abs(ts.L_r) + ts.delta_Lr) @ f_hat_bound
-                     + np.abs(g.K_s) @ (e_r + dz) + self._velocity_terms_lag(q, ts, geo, z))
+                     + np.abs(g.K_s) @ (e_r + dz) + self._velocity_terms_lag(q, ts, geo, z, e_qd))
         delta_r = law.robust_bound(ts.delta_H, ts.H, z_1_dot, dz2, ts.delta_C, z, ts.delta_G, ts.delta_Ft,
                                    ts.delta_Ftilde, ts.delta_Lr, f_hat) + delta_lag
         # 5. the layer from the margin (M3)
@@ -373,16 +383,16 @@ class RobustVSA:
             D_f=D_f, delta_lag=delta_lag, adapting=adapting, K_s=layer.K_s, e_f_d=np.where(tracks_force, e_f, np.nan),
             f_hat=f_hat, f_hat_bound=f_hat_bound)
         return StepResult(tau=tau, state=RobustState(new_beta, qd_f, f_f, ph, e_I_next, e_Ip_next, f_hat, f_hat_bound,
-                                                     r_f.copy(), np.array(q, dtype=float)), diagnostics=diag)
+                                                     r_f.copy(), np.array(q, dtype=float), t), diagnostics=diag)
 
-    def _velocity_terms_lag(self, q: np.ndarray, ts, geo, z: np.ndarray) -> np.ndarray:
+    def _velocity_terms_lag(self, q: np.ndarray, ts, geo, z: np.ndarray, e: float) -> np.ndarray:
         """The part of (R1) from the model terms evaluated at the filtered q': C_r z and
         F_t = -H v_t' - C_r v_t of (7) change with q' only through C(q, q') and J'(q, q'),
         both linear in q', so with A_j = J_q^-T C(q, e_j) J_q^-1 - ^H J_r J'(q, e_j) J_q^-1
         (the change of C_r per unit of q'_j) the change is at most
         sum_j |A_j| e_q' (|z| + |v_t|); the viscous friction bound b_v |q'| of delta_F~
-        (10) adds |J_q^-T| b_v e_q'. (n,) [N]."""
-        n, model, e = self.dims.n, self.core.model, self.e_qd
+        (10) adds |J_q^-T| b_v e_q' (e = e_q' [rad/s] of this step). (n,) [N]."""
+        n, model = self.dims.n, self.core.model
         Ji, A = ts.J_q_inv, np.zeros((n, n))
         for j in range(n):
             e_j = np.zeros(n)
