@@ -3,6 +3,8 @@
 the settings table, and one step's invariants."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -247,7 +249,8 @@ def test_one_step_reports_its_margin_and_freezing_keeps_beta(law):
     # e_f against the task (like every law); in the approach no force is tracked: f_d, e_f_d NaN
     np.testing.assert_allclose(d.e_f, -3.0 - (-5.0))
     assert np.all(np.isnan(d.f_d)) and np.all(np.isnan(d.e_f_d))
-    assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + cond.lag_periods(40.0, T)))
+    l_v = cond.blend_lag_periods(law.robust.qd_from_q, 40.0, T)          # the velocity's lag (D), (F)
+    assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + l_v))
     st = RobustState(np.array([1.8e-4]), res.state.qd_f, res.state.f_f, phase_state(TRACK, -1.0, 5000.0))
     big = Measurement(0.01, q0, np.array([0.05, -0.1]), np.array([-12.0]))
     moved = law.step(st, big)
@@ -314,24 +317,35 @@ def continuous_part(d) -> np.ndarray:
     return d.T_r + (d.delta_r + 1.0) * np.clip(d.s / d.Delta, -1, 1) + d.K_s @ d.s
 
 
+@pytest.mark.parametrize('w', [0.0, 1.0])
 @pytest.mark.parametrize('accel', [[4.0, -3.0], [-5.0, 5.0], [0.5, 2.0]])
-def test_lag_bound_covers_what_the_filtered_velocity_changes(law, accel):
-    """(R1): the same state seen through the lagging filter and through a filter already at
-    the true q' differs, in T_r's continuous part plus K_s s, by no more than delta_lag."""
+def test_lag_bound_covers_what_the_filtered_velocity_changes(accel, w):
+    """(R1): the same state seen through the lagging velocity (the blend of (D) and (F),
+    w = robust.qd_from_q) and through one already at the true q' differs, in T_r's
+    continuous part plus K_s s, by no more than delta_lag."""
+    law = build_robust({**load_params('config/robust_case1.yaml')['vsa_controller'], 'robust.qd_from_q': w})
     assert np.all(law.gains.epsilon == 1.0)
-    q, a = np.array([1.0, -2.0]), np.array(accel)          # |q''| <= robust.qdd_max = 5 rad/s^2
+    q0, a = np.array([1.0, -2.0]), np.array(accel)          # |q''| <= robust.qdd_max = 5 rad/s^2
     st = RobustState(np.array([1.8e-4]), None, None, phase_state(TRACK, -1.0, 5000.0))
     K = 120
-    for k in range(K):                                    # constant acceleration from rest
-        st = law.step(st, Measurement(k * T, q, a * k * T, np.array([-8.0])), freeze_adaptation=True).state
-    meas = Measurement(K * T, q, a * K * T, np.array([-8.0]))
-    lagging = law.step(st, meas, freeze_adaptation=True).diagnostics
-    exact = law.step(RobustState(st.beta_hat, meas.qd.copy(), st.f_f, st.phase, st.e_I, st.e_Ip), meas,
-                     freeze_adaptation=True).diagnostics
-    lag = np.abs(a * K * T - law.step(st, meas).state.qd_f)
+
+    def meas(k: int) -> Measurement:                       # constant acceleration from rest
+        return Measurement(k * T, q0 + 0.5 * a * (k * T) ** 2, a * k * T, np.array([-8.0]))
+
+    for k in range(K):
+        st = law.step(st, meas(k), freeze_adaptation=True).state
+    mK = meas(K)
+    lagging = law.step(st, mK, freeze_adaptation=True)
+    # the same state with the velocity conditioning at the true q'(t_K): filter state q'(t_K)
+    # and a previous position whose difference is q'(t_K)
+    at_true = dataclasses.replace(st, qd_f=mK.qd.copy(), q=mK.q - T * mK.qd)
+    exact = law.step(at_true, mK, freeze_adaptation=True).diagnostics
+    qd_c = w * (mK.q - st.q) / T + (1 - w) * lagging.state.qd_f
+    lag = np.abs(qd_c - mK.qd)
     assert np.all(lag <= law.e_qd * (1 + 1e-9)) and np.all(lag > 0.5 * law.e_qd * np.abs(a) / 5.0)   # a real lag
-    diff = np.abs(continuous_part(lagging) - continuous_part(exact)) + np.abs(lagging.K_s) @ np.abs(lagging.s - exact.s)
-    assert np.all(diff <= lagging.delta_lag), (diff, lagging.delta_lag)
+    d = lagging.diagnostics
+    diff = np.abs(continuous_part(d) - continuous_part(exact)) + np.abs(d.K_s) @ np.abs(d.s - exact.s)
+    assert np.all(diff <= d.delta_lag), (diff, d.delta_lag)
 
 
 def test_reset_adaptation_forgets_the_surface(law):
