@@ -103,9 +103,9 @@ vsa_controller:
       design_delay: 2.0
       gain_fraction: 0.8
       qd_cutoff: 40.0
-      qd_from_q: 0.0
+      qd_from_q: 1.0
       f_cutoff: 80.0
-      observer_cutoff: 0.0
+      observer_cutoff: 5.0
       qdd_max: 5.0
       dead_zone: 0.2
       adaptation_ratio: 0.1

@@ -174,10 +174,13 @@ def test_law_observes_the_force_through_its_model_once_k_e_is_identified():
 
 def test_law_with_velocity_from_positions_ignores_the_measured_velocity():
     """robust.qd_from_q = 1: after the first sample q' enters only through (q_k - q_k-1)/T,
-    so any measured q' (noise) leaves the torque unchanged; 0 feeds it through (F)."""
+    so any measured q' (noise) leaves the torque unchanged; 0 feeds it through (F). The lag
+    bound in (R1) is the blend's, the margins' gain budget the same for both."""
     q0, q1 = np.array([1.0, -2.0]), np.array([1.0005, -2.0004])
+    margins = set()
     for w in (1.0, 0.0):
         law = build_robust({**PARAMS, 'robust.qd_from_q': w})
+        margins.add((law.gain_max, law.force_gain_max))
         st = tracking_state(law, -8.0)
         taus = [law.step(st, Measurement(0.5 + T, q1, qd, np.array([-8.0])), freeze_adaptation=True).tau
                 for qd in (np.zeros(2), np.array([0.3, -0.2]))]
@@ -190,6 +193,7 @@ def test_law_with_velocity_from_positions_ignores_the_measured_velocity():
             assert not np.allclose(taus[0], taus[1])
         assert law.e_qd == pytest.approx(cond.blend_lag_periods(w, law.robust.qd_cutoff, T) * T
                                          * law.robust.qdd_max)
+    assert len(margins) == 1          # the margins count the low-pass's lag whatever the source
 
 
 def test_observer_restarts_from_the_filtered_force_after_a_reset():

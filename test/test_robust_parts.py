@@ -249,8 +249,8 @@ def test_one_step_reports_its_margin_and_freezing_keeps_beta(law):
     # e_f against the task (like every law); in the approach no force is tracked: f_d, e_f_d NaN
     np.testing.assert_allclose(d.e_f, -3.0 - (-5.0))
     assert np.all(np.isnan(d.f_d)) and np.all(np.isnan(d.e_f_d))
-    l_v = cond.blend_lag_periods(law.robust.qd_from_q, 40.0, T)          # the velocity's lag (D), (F)
-    assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + l_v))
+    # the margin counts the low-pass's lag whatever the velocity source (robust.qd_from_q)
+    assert np.isclose(d.loop_gain_max, 0.8 * delay_gain_limit(2.0 + cond.lag_periods(40.0, T)))
     st = RobustState(np.array([1.8e-4]), res.state.qd_f, res.state.f_f, phase_state(TRACK, -1.0, 5000.0))
     big = Measurement(0.01, q0, np.array([0.05, -0.1]), np.array([-12.0]))
     moved = law.step(st, big)

@@ -15,7 +15,7 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    corrects it by the sensor through a low-pass: no lag where the model is right, so the
    correction may be slow and pass little of the sensor's noise. s, z, (21) and (25) use
    q'_c and ^f. Their errors are model errors, bounded by (D), (L) and (B):
-   e_q' = l_v T q''_max per joint with l_v = w/2 + (1-w)(1-a_v)/a_v the blend's lag in
+   e_q' = l_q T q''_max per joint with l_q = w/2 + (1-w)(1-a_v)/a_v the blend's lag in
    periods, and e_f = (1-a_f)/a_f T k_up (|r_f'| + e_r'f) for the filtered f_n, with
    e_r' = |J_q| e_q' and k_up the stiffness upper bound of 3, or for the observer e_f = b_k
    of (B), b_k = (1 - a_o)(b_k-1 + delta_k |r_f,k - r_f,k-1|) (delta_k the half width of the
@@ -32,7 +32,12 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    which is added to delta_r of (25): the sliding condition of Theorem 1 then holds for
    the true s outside the layer, as (25) makes it hold for the other model errors.
    (The current |r_f'| stands for its recent supremum; noise is not bounded, it is what
-   the filters, the layer and the dead zone absorb.)
+   the filters, the layer and the dead zone absorb.) The margins (M2), (R2) count the
+   low-pass's lag l_v = (1-a_v)/a_v whatever w: a velocity with less lag buys phase
+   margin, not gain. The in-layer gain is computed with ^H, so an arm lighter than modelled
+   runs above it, and the contact mode (arm mass on the surface spring) is not in (M1):
+   counted at the blend's lag l_q the budget rose by a fifth and an arm 10 % lighter than
+   modelled on 10^4 N/m with two periods of delay cycled at 32 Hz (Monte Carlo seed 43).
 2. Contact phase (``contact_phase``): APPROACH with z_f = -v_a; RAMP from the measured
    force (at least the touch force; an overloaded start is released along the ramp) to
    f_nd(t); TRACK. f_d replaces f_nd in e_f, (16), (17), (21).
@@ -90,8 +95,8 @@ inputs, in this order (symbols as in the core; m normals, n task coordinates):
    start on 32000 N/m was ramped at up to 0.7 m/s and threw the tool off the surface within
    25 ms (Monte Carlo seed 31).
 6. Boundary layer from the margin (``margin``): Delta = (M3) for g_max = gain_fraction
-   a_max(d + l_v) of (M2) (l_v the blend's lag of 1.); the gain it gives and Delta are
-   reported.
+   a_max(d + l_v) of (M2) (l_v the low-pass's lag, see 1.); the gain it gives and Delta
+   are reported.
 7. T_r of (23) with sat(s/Delta) (always a layer, whatever ``switching`` says),
    tau = J_q^T T_r within the limits.
 
@@ -197,10 +202,13 @@ class RobustVSA:
         T, r = self.T, robust
         self.alpha_v, self.alpha_f = smoothing(r.qd_cutoff, T), smoothing(r.f_cutoff, T)
         self.alpha_o = smoothing(r.observer_cutoff, T) if r.observer_cutoff > 0 else 1.0
-        l_v, l_f = blend_lag_periods(r.qd_from_q, r.qd_cutoff, T), lag_periods(r.f_cutoff, T)
+        # the margins (M2) count the low-pass's lag l_v whatever the velocity source: a blend
+        # with less lag (D) buys phase margin, not gain (see 1. in the module docstring)
+        l_v, l_f = lag_periods(r.qd_cutoff, T), lag_periods(r.f_cutoff, T)
         self.gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_v)
         self.force_gain_max = r.gain_fraction * delay_gain_limit(r.design_delay + l_f + l_v + 1.0 / self.gain_max)
-        self.e_qd = l_v * T * r.qdd_max            # the lag bound of (D) and (L) for the blend
+        # the lag bound of (D) and (L) for the blend, in (R1)
+        self.e_qd = blend_lag_periods(r.qd_from_q, r.qd_cutoff, T) * T * r.qdd_max
         self.e_qd_filter = float(lag_bound(r.qd_cutoff, T, r.qdd_max))       # (L) alone
         self.f_nd_rate_max = float(np.linalg.norm(core.f_nd.amplitude * core.f_nd.omega))
         self.f_lag_time = l_f * T

@@ -59,11 +59,11 @@ ROBUST_TABLE: tuple[RobustSpec, ...] = (
                '-', 0.8, 0.0, 1.0, low_open=True, high_open=True),
     RobustSpec('qd_cutoff', "cut-off of the first-order low-pass on q'", 'Hz', 40.0, 0.0, float('inf'), low_open=True),
     RobustSpec('qd_from_q', "weight w of the backward difference (q_k - q_k-1)/T in the law's q': "
-               "w (q_k - q_k-1)/T + (1 - w) low-pass(q'); 0 = the filtered q' alone", '-', 0.0, 0.0, 1.0),
+               "w (q_k - q_k-1)/T + (1 - w) low-pass(q'); 0 = the filtered q' alone", '-', 1.0, 0.0, 1.0),
     RobustSpec('f_cutoff', 'cut-off of the first-order low-pass on f_n', 'Hz', 80.0, 0.0, float('inf'), low_open=True),
     RobustSpec('observer_cutoff', 'cut-off f_o of the force observer (O) once k_e is identified: the contact '
                'model predicts f_n from r_f, a low-pass at f_o corrects it by the sensor; 0 = off (the '
-               'low-pass on f_n alone)', 'Hz', 0.0, 0.0),
+               'low-pass on f_n alone)', 'Hz', 5.0, 0.0),
     RobustSpec('qdd_max', "bound on abs(q'') for the velocity filter's lag bound (L)", 'rad/s^2', 5.0, 0.0),
     RobustSpec('dead_zone', 'dead zone on e_f of the adaptation (17)', 'N', 0.2, 0.0),
     RobustSpec('adaptation_ratio', "largest adaptation rate Gamma Y_1^2 / D_f of (17), in units of the force "
