@@ -1026,7 +1026,8 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
                 end = time.monotonic() + 2.0                   # (a lagging recorder) before we go
                 for pub in (node._pub_cmd_stamped, node._pub_cmd, node._pub_state, node._pub_err,
                             node._pub_cmd_scheduled):
-                    pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
+                    if pub is not None:                            # (no scheduled commands in lockstep)
+                        pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
             node.destroy_node()
             rclpy.logging.get_logger(NODE_NAME).info(summary)
         rclpy.try_shutdown()

@@ -38,7 +38,9 @@ start_timeout passed, publish state 0; the command that answers the published st
 to t_k+1 (stamped: the one whose stamp is t_k; a late answer to an older state is dropped
 and counted, never taken for the newer one; unstamped: the first valid one after the
 state went out). The plant waits as long as it takes (after lockstep_timeout it says so,
-once per wait), so a run is deterministic even across a stalled controller.
+once per wait), so a run is deterministic even across a stalled controller; when a new
+command writer appears while it waits (a controller restarted after a crash, which never
+saw the state), that state goes out once more (counted, state_resends).
 ``realtime``: once the controller answered state 0 (sent again every FIRST_STATE_RESEND
 until then; the arm is held still meanwhile), every control_period on the wall clock the
 plant publishes the state of that instant, then latches the newest command received so
@@ -181,7 +183,7 @@ class PlantNode(Node):
 
         self.counters = dict(steps=0, lockstep_misses=0, rejected_commands=0, clamped_commands=0, late_commands=0,
                              stale_steps=0, saturated_steps=0, late_ticks=0, overruns=0, off_surface_periods=0,
-                             missed_schedules=0)
+                             missed_schedules=0, state_resends=0)
         self._touched = False       # the tool has been in contact (true f_n < 0) since the start
         self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
@@ -192,6 +194,8 @@ class PlantNode(Node):
         self._scheduled: list[tuple[int, int, np.ndarray]] = []   # scheduled, not yet due: answered ns, due ns, u
         self._seen_stamped = False
         self._awaiting = False                   # lockstep: a published state awaits its answer
+        self._writers_base, self._base_ns = 0, -1  # lockstep: command writers of this wait (see _watchdog)
+        self._resent_ns = -1                     # lockstep: the state last sent again
         self._warned_wait = False
         self._published_ns = -1
         self._published_at = 0.0
@@ -436,6 +440,27 @@ class PlantNode(Node):
         self._scheduled = [c for c in self._scheduled if c[0] > newest[0]]
 
     def _watchdog(self) -> None:
+        # A controller that was restarted (killed, then started again) never saw the state
+        # this plant waits on (it was published before the new one listened). So: the command
+        # writers matched in the first lockstep_timeout of a wait are the base (discovery
+        # finishing at the start included); later a writer that leaves lowers it (a dead
+        # participant may also linger until its lease ends), and one more than the base (a
+        # new controller) gets the state once more, when our joint states reach it. An
+        # observer that joins writes no commands; a stalled controller adds no writer.
+        writers = sum(sub.get_publisher_count() for sub in self.hot_subscriptions)
+        if self._awaiting:
+            if self._base_ns != self._published_ns:
+                self._base_ns, self._writers_base = self._published_ns, writers
+            if self._now() - self._published_at <= self._live['lockstep_timeout']:
+                self._writers_base = max(self._writers_base, writers)
+            elif writers < self._writers_base:
+                self._writers_base = writers
+            elif writers > self._writers_base and self._resent_ns != self._published_ns \
+                    and self._pub_js.get_subscription_count() >= 1 + self.observers:
+                self._resent_ns, self._writers_base = self._published_ns, writers
+                self.counters['state_resends'] += 1
+                self.get_logger().info(f'a new controller: the state of t = {self.world.t:.4f} s goes out again')
+                self._publish_state()
         if self._awaiting and not self._warned_wait and \
                 self._now() - self._published_at > self._live['lockstep_timeout']:
             self._warned_wait = True
