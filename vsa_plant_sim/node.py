@@ -117,6 +117,11 @@ THROTTLE_S = 1.0
 """[s] at most one repeated warning or error per second."""
 
 
+def _stamp_ns(t: Any) -> int:
+    """A builtin_interfaces Time or Duration in integer nanoseconds."""
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
 class PlantNode(Node):
     """The plant world in a ROS node; see the module docstring."""
 
@@ -346,13 +351,10 @@ class PlantNode(Node):
             self._reject(f'stamped command names {names} with {len(msg.effort)} efforts: need each of '
                          f'{self.world.joint_names} once')
             return
-        order = [self.world.joint_names.index(j) for j in names]
-        u = self._check_effort(msg.effort, 'stamped efforts', self.world.effort_limits[order])
-        if u is None:
+        cmd = self._named_command(names, msg.effort, 'stamped efforts')
+        if cmd is None:
             return
-        cmd = np.empty(self.world.n)
-        cmd[order] = u
-        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        ns = _stamp_ns(msg.header.stamp)
         self._seen_stamped = True
         if self.mode == 'lockstep':
             self._take_stamped(ns, cmd)
@@ -366,6 +368,17 @@ class PlantNode(Node):
         else:
             self.counters['late_commands'] += 1         # older than the one held: superseded
             self._window['late_commands'] += 1
+
+    def _named_command(self, names: list[str], efforts: Any, what: str) -> np.ndarray | None:
+        """The efforts named by ``names`` (each joint once, checked by the caller) in world
+        order, clamped to the effort limits; None when rejected (counted)."""
+        order = [self.world.joint_names.index(j) for j in names]
+        u = self._check_effort(efforts, what, self.world.effort_limits[order])
+        if u is None:
+            return None
+        cmd = np.empty(self.world.n)
+        cmd[order] = u
+        return cmd
 
     def _take_stamped(self, ns: int, cmd: np.ndarray) -> None:
         """Lockstep: a command stamped ``ns`` steps on only when it answers the published state."""
@@ -392,18 +405,15 @@ class PlantNode(Node):
                          f'with an effort for each of {self.world.joint_names} once')
             return
         point = msg.points[0]
-        delay_ns = int(point.time_from_start.sec) * 1_000_000_000 + int(point.time_from_start.nanosec)
+        delay_ns = _stamp_ns(point.time_from_start)
         if delay_ns < 0 or delay_ns > self._live['max_command_delay'] * self._T_ns:
             self._reject(f'scheduled command: time_from_start {delay_ns * 1e-9:.4f} s is not within '
                          f'[0, max_command_delay = {self._live["max_command_delay"]:g} periods]')
             return
-        order = [self.world.joint_names.index(j) for j in names]
-        u = self._check_effort(point.effort, 'scheduled efforts', self.world.effort_limits[order])
-        if u is None:
+        cmd = self._named_command(names, point.effort, 'scheduled efforts')
+        if cmd is None:
             return
-        cmd = np.empty(self.world.n)
-        cmd[order] = u
-        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        ns = _stamp_ns(msg.header.stamp)
         if self.mode == 'lockstep':
             self._take_stamped(ns, cmd)
             return
