@@ -64,6 +64,24 @@ def gate_command(data: Any, effort_limits: np.ndarray) -> CommandVerdict:
     return CommandVerdict(np.clip(u, -lim, lim), None, clamped)
 
 
+def gate_efforts(u: Sequence[float], limits: Sequence[float]) -> tuple[list[float] | None, str | None, bool]:
+    """:func:`gate_command` on plain numbers, for the hot path (no arrays built): ``u`` and
+    ``limits`` (n,) [N m] sequences of floats. Returns (tau clamped or None when rejected,
+    the reason or None, whether any joint was clamped); the same verdict as gate_command."""
+    n = len(limits)
+    if len(u) != n:
+        return None, f'command has {len(u)} values (shape ({len(u)},)); need {n} efforts', False
+    tau, clamped = [], False
+    for i, (v, lim) in enumerate(zip(u, limits)):
+        if not math.isfinite(v):
+            return None, f'command[{i}] = {v!r} is not finite', False
+        if v > lim or v < -lim:
+            clamped = True
+            v = lim if v > 0 else -lim
+        tau.append(v)
+    return tau, None, clamped
+
+
 class Counters:
     """Named event counters, exact under concurrent increments (one lock).
 
@@ -113,6 +131,8 @@ class StateLimits:
     position_margin: float = 0.0
     velocity_factor: float = 1.0
     effort: np.ndarray = field(default=None)  # type: ignore[assignment]
+    bounds: tuple[list[float], list[float], list[float]] = field(init=False, repr=False, compare=False)
+    """(q_min - margin, q_max + margin, velocity_factor qd_max) as lists (derived), for the per-period check."""
 
     def __post_init__(self) -> None:
         n = len(self.joints)
@@ -130,6 +150,8 @@ class StateLimits:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= low):
                 raise ValueError(f'{label}: {v!r} must be a finite number >= {low:g}')
             object.__setattr__(self, label, float(v))
+        lo, hi = self.q_min - self.position_margin, self.q_max + self.position_margin
+        object.__setattr__(self, 'bounds', (lo.tolist(), hi.tolist(), (self.velocity_factor * self.qd_max).tolist()))
 
 
 def urdf_limits(urdf_path: str | Path, joints: Sequence[str], position_margin: float = 0.0,
@@ -166,13 +188,11 @@ def state_within_limits(q: Any, qd: Any, limits: StateLimits) -> str | None:
     n = len(limits.joints)
     if q.shape != (n,) or qd.shape != (n,):
         return f'state has shapes {q.shape}, {qd.shape}; need ({n},)'
-    lo, hi = limits.q_min - limits.position_margin, limits.q_max + limits.position_margin
-    v = limits.velocity_factor * limits.qd_max
-    for i, name in enumerate(limits.joints):
-        if not lo[i] <= q[i] <= hi[i]:      # also catches NaN
-            return f'q[{name}] = {q[i]:.6g} rad left [{lo[i]:.6g}, {hi[i]:.6g}]'
-        if not abs(qd[i]) <= v[i]:
-            return f'qd[{name}] = {qd[i]:.6g} rad/s beyond +-{v[i]:.6g}'
+    for name, qi, vi, lo, hi, v in zip(limits.joints, q.tolist(), qd.tolist(), *limits.bounds):
+        if not lo <= qi <= hi:      # also catches NaN
+            return f'q[{name}] = {qi:.6g} rad left [{lo:.6g}, {hi:.6g}]'
+        if not abs(vi) <= v:
+            return f'qd[{name}] = {vi:.6g} rad/s beyond +-{v:.6g}'
     return None
 
 

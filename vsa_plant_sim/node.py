@@ -97,8 +97,9 @@ from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
 
-from .command_gate import STATE_LIMIT_TABLE, gate_command, state_within_limits, urdf_limits
+from .command_gate import STATE_LIMIT_TABLE, gate_efforts, state_within_limits, urdf_limits
 from .config import WorldConfig
+from .node_wire import StateOut, array_fields, scheduled_fields, stamped_fields
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
 
@@ -115,11 +116,9 @@ EXIT_DIVERGED = 4
 machine) gets every sample instead of losing the ones a 10-deep writer history drops."""
 THROTTLE_S = 1.0
 """[s] at most one repeated warning or error per second."""
-
-
-def _stamp_ns(t: Any) -> int:
-    """A builtin_interfaces Time or Duration in integer nanoseconds."""
-    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+READERS_CHECK_S = 0.1
+"""[s] of sim time between looks at whether ~/ground_truth has readers (it is neither built
+nor sent while nobody reads it; a reader that matches later gets it from the next look on)."""
 
 
 class PlantNode(Node):
@@ -148,6 +147,9 @@ class PlantNode(Node):
             raise ValueError(f'joints must be a permutation of {self.world.joint_names}, got {joints!r}')
         self.joints = list(joints)
         self._perm = np.array([self.world.joint_names.index(j) for j in self.joints])
+        self._perm_l = self._perm.tolist()
+        self._identity = self._perm_l == list(range(self.world.n))
+        self._orders: dict[tuple[str, ...], tuple[list[int], list[float]]] = {}   # command names: order, limits
         self._live = {n: float(values[n]) for n in ('lockstep_timeout', 'command_timeout', 'max_command_delay')}
         self.start_timeout, self.duration = float(values['start_timeout']), float(values['duration'])
         self.observers = float(values['wait_for_observers'])
@@ -164,6 +166,7 @@ class PlantNode(Node):
         self.diverged = ''                       # why the plant stopped integrating ('' while it runs)
         self.T = self.world.control_period
         self._T_ns = round(self.T * 1e9)
+        self._readers_ns = round(READERS_CHECK_S * 1e9)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -176,13 +179,14 @@ class PlantNode(Node):
         self.hot_subscriptions = []
         if self.command_input in ('auto', 'stamped'):
             self.hot_subscriptions.append(self.create_subscription(
-                JointState, 'effort_controller/commands_stamped', self._on_stamped_command, COMMAND_QOS))
+                JointState, 'effort_controller/commands_stamped', self._on_stamped_command, COMMAND_QOS, raw=True))
         if self.command_input in ('auto', 'array'):
             self.hot_subscriptions.append(self.create_subscription(
-                Float64MultiArray, 'effort_controller/commands', self._on_command, COMMAND_QOS))
+                Float64MultiArray, 'effort_controller/commands', self._on_command, COMMAND_QOS, raw=True))
         if self.command_input == 'scheduled':
             self.hot_subscriptions.append(self.create_subscription(
-                JointTrajectory, 'effort_controller/commands_scheduled', self._on_scheduled_command, COMMAND_QOS))
+                JointTrajectory, 'effort_controller/commands_scheduled', self._on_scheduled_command, COMMAND_QOS,
+                raw=True))
         self.hot_timers: list[Any] = []
         self.create_service(Trigger, '~/reset', self._on_reset)
 
@@ -192,11 +196,12 @@ class PlantNode(Node):
         self._touched = False       # the tool has been in contact (true f_n < 0) since the start
         self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
-        self._cmd = np.zeros(self.world.n)      # the effort latched for the current period, world order
+        self._zero = [0.0] * self.world.n
+        self._cmd: list[float] = self._zero      # the effort latched for the current period, world order
         self._cmd_delay = math.nan               # its delay [periods] (NaN: none / unstamped)
-        self._array: tuple[float, np.ndarray] | None = None      # newest unstamped command: wall arrival, u
-        self._stamped: tuple[int, np.ndarray] | None = None      # newest stamped command: answered ns, u
-        self._scheduled: list[tuple[int, int, np.ndarray]] = []   # scheduled, not yet due: answered ns, due ns, u
+        self._array: tuple[float, list[float]] | None = None      # newest unstamped command: wall arrival, u
+        self._stamped: tuple[int, list[float]] | None = None      # newest stamped command: answered ns, u
+        self._scheduled: list[tuple[int, int, list[float]]] = []   # scheduled, not yet due: answered ns, due ns, u
         self._seen_stamped = False
         self._awaiting = False                   # lockstep: a published state awaits its answer
         self._writers_base, self._base_ns = 0, -1  # lockstep: command writers of this wait (see _watchdog)
@@ -209,7 +214,13 @@ class PlantNode(Node):
         self._resend: Any = None
         self._started_at = self._now()
         self._loop_started = 0.0                  # wall time state 0 went out
-        self._msgs = self._messages()
+        self._out = StateOut(self.world.config.tool_frame, self.joints, self.world.observe().truth.names()
+                             + ['cmd_delay'])
+        if not self._out.raw:
+            self.get_logger().warning('the middleware does not read plain CDR as this node writes it: publishing '
+                                      'message objects (slower)')
+        self._readers_at_ns = -1                 # sim ns of the next look at the optional topics' readers
+        self._truth_read = True
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         # both modes start once the loop's peers are matched: a realtime clock started before
         # the controller listens would run the arm uncommanded
@@ -250,14 +261,6 @@ class PlantNode(Node):
         """At most one message per key per THROTTLE_S (our throttle: rclpy's inspects the
         caller's frame on every call, suppressed or not, which costs more than a period's physics)."""
         log_throttled(self.get_logger(), self._throttle, level, key, text, time.monotonic())
-
-    def _messages(self) -> dict[str, Any]:
-        """The outgoing messages, built once and refilled every period (publish copies them)."""
-        w = WrenchStamped()
-        w.header.frame_id = self.world.config.tool_frame
-        obs = self.world.observe()
-        return dict(clock=ClockMsg(), wrench=w, truth=JointState(name=obs.truth.names() + ['cmd_delay']),
-                    js=JointState(name=list(self.joints)))
 
     # --- loop ------------------------------------------------------------------------
     def _try_start(self) -> None:
@@ -318,24 +321,35 @@ class PlantNode(Node):
     def _reject_future(self, ns: int) -> None:
         self._reject(f'stamp {ns * 1e-9:.4f} s answers no published state (last {self._published_ns * 1e-9:.4f} s)')
 
-    def _check_effort(self, u: Any, what: str, limits: np.ndarray) -> np.ndarray | None:
+    def _check_effort(self, u: Any, what: str, limits: list[float]) -> list[float] | None:
         """The command clamped to the effort limits (``limits`` in the command's joint order),
         or None when rejected (wrong length, non-finite); both counted."""
-        verdict = gate_command(u, limits)
-        if not verdict.accepted:
-            self._reject(f'{what}: {verdict.reason} for {self.joints}')
+        tau, reason, clamped = gate_efforts(u, limits)
+        if tau is None:
+            self._reject(f'{what}: {reason} for {self.joints}')
             return None
-        if verdict.clamped.any():
+        if clamped:
             self.counters['clamped_commands'] += 1
             self._log('warning', 'clamped', f'{what} beyond the effort limits: clamped to them')
-        return verdict.tau
+        return tau
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        u = self._check_effort(msg.data, 'efforts', self.world.effort_limits[self._perm])
+    def _decoded(self, read: Any, data: bytes, what: str) -> Any:
+        """A raw command's fields (``read`` of :mod:`.node_wire`), or None when unreadable (rejected)."""
+        try:
+            return read(data)
+        except ValueError as e:
+            self._reject(f'{what}: {e}')
+            return None
+
+    def _on_command(self, data: bytes) -> None:
+        efforts = self._decoded(array_fields, data, 'efforts')
+        if efforts is None:
+            return
+        order, limits = self._order(tuple(self.joints))
+        u = self._check_effort(efforts, 'efforts', limits)
         if u is None or (self.command_input == 'auto' and self._seen_stamped):
             return
-        cmd = np.empty(self.world.n)
-        cmd[self._perm] = u
+        cmd = self._world_order(order, u)
         if self.mode == 'lockstep':
             if self._awaiting:
                 self._cmd, self._cmd_delay = cmd, math.nan
@@ -345,16 +359,19 @@ class PlantNode(Node):
             if self._first_answer:
                 self._start_clock()
 
-    def _on_stamped_command(self, msg: JointState) -> None:
-        names = list(msg.name)
-        if len(msg.effort) != len(names) or sorted(names) != sorted(self.world.joint_names):
+    def _on_stamped_command(self, data: bytes) -> None:
+        msg = self._decoded(stamped_fields, data, 'stamped command')
+        if msg is None:
+            return
+        names = msg.name
+        if len(msg.effort) != len(names) or self._order(tuple(names)) is None:
             self._reject(f'stamped command names {names} with {len(msg.effort)} efforts: need each of '
                          f'{self.world.joint_names} once')
             return
         cmd = self._named_command(names, msg.effort, 'stamped efforts')
         if cmd is None:
             return
-        ns = _stamp_ns(msg.header.stamp)
+        ns = msg.stamp_ns
         self._seen_stamped = True
         if self.mode == 'lockstep':
             self._take_stamped(ns, cmd)
@@ -369,18 +386,31 @@ class PlantNode(Node):
             self.counters['late_commands'] += 1         # older than the one held: superseded
             self._window['late_commands'] += 1
 
-    def _named_command(self, names: list[str], efforts: Any, what: str) -> np.ndarray | None:
-        """The efforts named by ``names`` (each joint once, checked by the caller) in world
-        order, clamped to the effort limits; None when rejected (counted)."""
-        order = [self.world.joint_names.index(j) for j in names]
-        u = self._check_effort(efforts, what, self.world.effort_limits[order])
-        if u is None:
-            return None
-        cmd = np.empty(self.world.n)
-        cmd[order] = u
+    def _order(self, names: tuple[str, ...]) -> tuple[list[int], list[float]] | None:
+        """For a command naming ``names``: each name's world joint index and effort limit
+        [N m]; None unless it names every joint once (remembered per name tuple)."""
+        got = self._orders.get(names)
+        if got is None:
+            if sorted(names) != sorted(self.world.joint_names):
+                return None
+            order = [self.world.joint_names.index(j) for j in names]
+            got = self._orders[names] = (order, self.world.effort_limits[order].tolist())
+        return got
+
+    def _world_order(self, order: list[int], u: list[float]) -> list[float]:
+        cmd = [0.0] * self.world.n
+        for i, v in zip(order, u):
+            cmd[i] = v
         return cmd
 
-    def _take_stamped(self, ns: int, cmd: np.ndarray) -> None:
+    def _named_command(self, names: list[str], efforts: Any, what: str) -> list[float] | None:
+        """The efforts named by ``names`` (each joint once, checked by the caller) in world
+        order, clamped to the effort limits; None when rejected (counted)."""
+        order, limits = self._order(tuple(names))
+        u = self._check_effort(efforts, what, limits)
+        return None if u is None else self._world_order(order, u)
+
+    def _take_stamped(self, ns: int, cmd: list[float]) -> None:
         """Lockstep: a command stamped ``ns`` steps on only when it answers the published state."""
         if self._awaiting and ns == self._published_ns:
             self._cmd, self._cmd_delay = cmd, 0.0
@@ -391,29 +421,30 @@ class PlantNode(Node):
         else:
             self._reject_future(ns)
 
-    def _on_scheduled_command(self, msg: JointTrajectory) -> None:
+    def _on_scheduled_command(self, data: bytes) -> None:
         """A scheduled command: header.stamp = the state it answers (t_s), one point with the
         efforts and time_from_start = d T, the delay the controller computed it for. Realtime:
         it acts from the first period boundary at or after t_s + d T (``_due``), never
         earlier, so the torque meets the state it was predicted for even when it arrives
         early; one that arrives after that boundary acts from the next (counted as a missed
         schedule). Lockstep: it is the answer to the state of its stamp, as a stamped one."""
-        names = list(msg.joint_names)
-        if len(msg.points) != 1 or sorted(names) != sorted(self.world.joint_names) or \
-                len(msg.points[0].effort) != len(names):
-            self._reject(f'scheduled command with joints {names} and {len(msg.points)} points: need one point '
+        msg = self._decoded(scheduled_fields, data, 'scheduled command')
+        if msg is None:
+            return
+        names = msg.joint_names
+        if len(msg.efforts) != 1 or self._order(tuple(names)) is None or len(msg.efforts[0]) != len(names):
+            self._reject(f'scheduled command with joints {names} and {len(msg.efforts)} points: need one point '
                          f'with an effort for each of {self.world.joint_names} once')
             return
-        point = msg.points[0]
-        delay_ns = _stamp_ns(point.time_from_start)
+        delay_ns = msg.time_from_start_ns[0]
         if delay_ns < 0 or delay_ns > self._live['max_command_delay'] * self._T_ns:
             self._reject(f'scheduled command: time_from_start {delay_ns * 1e-9:.4f} s is not within '
                          f'[0, max_command_delay = {self._live["max_command_delay"]:g} periods]')
             return
-        cmd = self._named_command(names, point.effort, 'scheduled efforts')
+        cmd = self._named_command(names, msg.efforts[0], 'scheduled efforts')
         if cmd is None:
             return
-        ns = _stamp_ns(msg.header.stamp)
+        ns = msg.stamp_ns
         if self.mode == 'lockstep':
             self._take_stamped(ns, cmd)
             return
@@ -513,7 +544,7 @@ class PlantNode(Node):
                 self.counters['stale_steps'] += 1
                 self._window['stale'] += 1
                 self._log('warning', 'stale', 'no fresh command: zero effort')
-            cmd, d = np.zeros(self.world.n), math.nan
+            cmd, d = self._zero, math.nan
         else:
             self._window['delays'].append(d)
         self._cmd, self._cmd_delay = cmd, d
@@ -529,7 +560,7 @@ class PlantNode(Node):
             self.get_logger().warning(f'fault injected: surface stiffness is now {k_jump:g} N/m')
         info = self.world.step(self._cmd)
         self.counters['steps'] += 1
-        self.counters['saturated_steps'] += int(np.any(info.saturated))
+        self.counters['saturated_steps'] += int(info.saturated.any())
         why = state_within_limits(*self.world.joint_state(), self._state_limits)
         if why is not None:     # a diverged simulation is no plant to control: stop, say so, exit 4
             self.diverged = f'at t = {self.world.t:.4f} s the arm left its URDF limits: {why}'
@@ -551,35 +582,33 @@ class PlantNode(Node):
         elif self._touched:
             self.counters['off_surface_periods'] += 1
         ns = round(obs.t * 1e9)
-        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        m = self._msgs
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        out = self._out
         if (ns // self._T_ns) % self._clock_every == 0:
-            m['clock'].clock = stamp
-            self._pub_clock.publish(m['clock'])
-        w = m['wrench']
-        w.header.stamp = stamp
-        f, tq = w.wrench.force, w.wrench.torque
-        f.x, f.y, f.z = float(obs.force[0]), float(obs.force[1]), float(obs.force[2])
-        tq.x, tq.y, tq.z = float(obs.torque[0]), float(obs.torque[1]), float(obs.torque[2])
+            self._pub_clock.publish(out.clock(sec, nanosec))
         gap_start, gap_length = self._wrench_gap
         if not gap_start <= obs.t < gap_start + gap_length:   # (fault injection: no wrench in the gap)
-            self._pub_wrench.publish(w)
-        gt = m['truth']
-        gt.header.stamp = stamp
-        gt.position = obs.truth.values() + [float(self._cmd_delay) if self.world.t > 0.0 else math.nan]
-        self._pub_truth.publish(gt)
-        js = m['js']
-        js.header.stamp = stamp
-        js.position = obs.q[self._perm].tolist()
-        js.velocity = obs.qd[self._perm].tolist()
-        js.effort = self.world.tau[self._perm].tolist()
-        self._pub_js.publish(js)
+            self._pub_wrench.publish(out.wrench(sec, nanosec, obs.force.tolist(), obs.torque.tolist()))
+        if ns >= self._readers_at_ns or ns < self._readers_at_ns - self._readers_ns:   # (or a reset)
+            self._look_for_readers(ns)
+        if self._truth_read:
+            self._pub_truth.publish(out.truth(sec, nanosec, obs.truth.values()
+                                              + [float(self._cmd_delay) if self.world.t > 0.0 else math.nan]))
+        q, qd, tau = obs.q.tolist(), obs.qd.tolist(), self.world.tau.tolist()
+        if not self._identity:
+            q, qd, tau = ([v[i] for i in self._perm_l] for v in (q, qd, tau))
+        self._pub_js.publish(out.joint_state(sec, nanosec, q, qd, tau))
         self._published_ns = ns
         self._published_at = self._now()
         if not self._loop_started:
             self._loop_started = self._published_at
         self._awaiting = self.mode == 'lockstep'
         self._warned_wait = False
+
+    def _look_for_readers(self, ns: int) -> None:
+        """Whether ~/ground_truth has readers now (looked at every READERS_CHECK_S)."""
+        self._readers_at_ns = ns + self._readers_ns
+        self._truth_read = self._pub_truth.get_subscription_count() > 0
 
     def _finish(self) -> None:
         self.done = True
@@ -593,7 +622,7 @@ class PlantNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.world.reset()
-        self._cmd, self._cmd_delay = np.zeros(self.world.n), math.nan
+        self._cmd, self._cmd_delay = self._zero, math.nan
         self._array = self._stamped = None
         self._scheduled.clear()
         self._published_ns = -1
@@ -614,6 +643,8 @@ class PlantNode(Node):
         they give (WARN: late or stale periods, rejected or late commands; OK otherwise)."""
         win, self._window = self._window, dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0,
                                                late_commands=0)
+        if not self._pub_diag.get_subscription_count():
+            return                  # (nobody reads them: not built)
         status = DiagnosticStatus(name='vsa_plant_sim: loop', hardware_id='pybullet')
         events = win['stale'] + win['late_ticks'] + win['overruns'] + win['rejected']
         waiting = self._awaiting and self._warned_wait
