@@ -130,3 +130,26 @@ def test_hot_path_gate_gives_the_array_gate_verdict(u, limits):
     else:
         assert tau == verdict.tau.tolist() and clamped == bool(verdict.clamped.any())
         assert all(math.isfinite(v) for v in tau)
+
+
+@fast
+@given(st.lists(st.tuples(st.sampled_from([['joint1', 'joint2'], ['joint2', 'joint1'], ['j1', 'j2'], ['joint1']]),
+                          st.sampled_from(['', 'a']), stamps, st.lists(floats, min_size=1, max_size=2),
+                          st.sampled_from([[], [0.5]]), stamps, st.integers(1, 2)), min_size=1, max_size=8))
+def test_the_layout_remembering_reader_equals_the_plain_decoders(commands):
+    """A stream of commands whose layouts repeat, change and come back (names swapped or of
+    another length, a frame_id, positions, a second point, other lengths of efforts)."""
+    reader = cdr.CommandReader()
+    for names, frame_id, stamp, effort, positions, tfs, n_points in commands:
+        js = _joint_state(names, stamp, frame_id, positions, [], effort)
+        assert reader.joint_state(serialize(js)) == cdr.decode_joint_state(serialize(js))
+        m = JointTrajectory(joint_names=names)
+        m.header.stamp.sec, m.header.stamp.nanosec = stamp
+        m.header.frame_id = frame_id
+        for _ in range(n_points):
+            p = JointTrajectoryPoint(positions=positions, effort=effort)
+            p.time_from_start.sec, p.time_from_start.nanosec = tfs
+            m.points.append(p)
+        raw = serialize(m)
+        assert reader.joint_trajectory(raw) == cdr.decode_joint_trajectory(raw)
+        assert reader.joint_trajectory(raw) == cdr.decode_joint_trajectory(raw)      # (a remembered layout)

@@ -10,7 +10,8 @@ and takes its commands raw (``raw=True``), with the fixed layouts here:
   its constant parts (frame_id, joint names, sequence lengths) serialized once; each
   ``encode`` packs only the stamp and the numbers into a copy of that template.
 - :func:`decode_joint_state`, :func:`decode_joint_trajectory`, :func:`decode_float64_array`:
-  the fields a command carries, read straight from the bytes.
+  the fields a command carries, read straight from the bytes; :class:`CommandReader` the
+  same, with the layout of a stream of like commands remembered.
 
 The encoding is classic CDR (OMG CDR / XCDR1, what ROS 2's DDS layers put on the wire): a
 4-byte encapsulation header (0x00 0x01 = little endian, 0x00 0x00 = big endian, then two
@@ -210,7 +211,10 @@ def decode_joint_state(data: bytes) -> JointStateFields:
 
 
 def decode_joint_trajectory(data: bytes) -> TrajectoryFields:
-    r = _Reader(data)
+    return _joint_trajectory(_Reader(data))
+
+
+def _joint_trajectory(r: _Reader) -> TrajectoryFields:
     stamp, names = r.header_ns(), r.strings()
     efforts, delays = [], []
     for _ in range(r.uint32()):
@@ -218,6 +222,70 @@ def decode_joint_trajectory(data: bytes) -> TrajectoryFields:
         efforts.append(r.doubles())
         delays.append(r.stamp_ns())
     return TrajectoryFields(stamp, names, efforts, delays)
+
+
+class _Layout(NamedTuple):
+    """Where the numbers of a message of one byte layout are: its length, its encapsulation
+    header, the bytes between the stamp and the efforts (frame_id, names, the other sequences,
+    the effort count), the names, the efforts' struct and offset, and the Duration after them
+    (-1: none). Every byte up to the end of the last field is either compared or a number."""
+
+    size: int
+    head: bytes
+    middle: bytes
+    names: tuple[str, ...]
+    efforts: struct.Struct
+    at: int
+    tail: int
+
+
+class CommandReader:
+    """The command decoders with the previous message's layout remembered: a command whose
+    bytes around its stamp and numbers are those of the previous one (a controller's stream:
+    same frame_id, joint names and sequence lengths) is read with two unpacks; any other
+    goes through :func:`decode_joint_state` / :func:`decode_joint_trajectory` and sets the
+    layout for the next. Same results as those, always."""
+
+    def __init__(self) -> None:
+        self._state: _Layout | None = None
+        self._trajectory: _Layout | None = None
+
+    @staticmethod
+    def _hit(k: _Layout | None, data: bytes) -> bool:
+        return k is not None and len(data) == k.size and data[:_HEADER] == k.head and data[12:k.at] == k.middle
+
+    @staticmethod
+    def _stamp(data: bytes) -> int:
+        sec, nanosec = _STAMP.unpack_from(data, _HEADER)
+        return sec * 1_000_000_000 + nanosec
+
+    def joint_state(self, data: bytes) -> JointStateFields:
+        k = self._state
+        if self._hit(k, data):
+            return JointStateFields(self._stamp(data), list(k.names), (), (), k.efforts.unpack_from(data, k.at))
+        r = _Reader(data)
+        stamp, names, position, velocity = r.header_ns(), r.strings(), r.doubles(), r.doubles()
+        effort = r.doubles()
+        if r.e == '<' and not position and not velocity and effort:
+            at = r.pos - 8 * len(effort)
+            self._state = _Layout(len(data), bytes(data[:_HEADER]), bytes(data[12:at]), tuple(names),
+                                  struct.Struct(f'<{len(effort)}d'), at, -1)
+        return JointStateFields(stamp, names, position, velocity, effort)
+
+    def joint_trajectory(self, data: bytes) -> TrajectoryFields:
+        k = self._trajectory
+        if self._hit(k, data):
+            sec, nanosec = _STAMP.unpack_from(data, k.tail)
+            return TrajectoryFields(self._stamp(data), list(k.names), [k.efforts.unpack_from(data, k.at)],
+                                    [sec * 1_000_000_000 + nanosec])
+        r = _Reader(data)
+        fields = _joint_trajectory(r)
+        if r.e == '<' and len(fields.efforts) == 1 and fields.efforts[0]:
+            n = len(fields.efforts[0])
+            at = r.pos - 8 - 8 * n                      # (the efforts end where the Duration starts)
+            self._trajectory = _Layout(len(data), bytes(data[:_HEADER]), bytes(data[12:at]),
+                                       tuple(fields.joint_names), struct.Struct(f'<{n}d'), at, r.pos - 8)
+        return fields
 
 
 def decode_float64_array(data: bytes) -> tuple[float, ...]:

@@ -67,6 +67,7 @@ use_sim_time says. ``main`` spins the command subscriptions and the period timer
 from __future__ import annotations
 
 import math
+import statistics
 import sys
 import time
 from typing import Any
@@ -83,6 +84,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -99,7 +101,7 @@ from vsa_shared.throttle import Throttle, log_throttled
 
 from .command_gate import STATE_LIMIT_TABLE, gate_efforts, state_within_limits, urdf_limits
 from .config import WorldConfig
-from .node_wire import StateOut, array_fields, scheduled_fields, stamped_fields
+from .node_wire import CommandsIn, StateOut
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
 
@@ -116,6 +118,10 @@ EXIT_DIVERGED = 4
 machine) gets every sample instead of losing the ones a 10-deep writer history drops."""
 THROTTLE_S = 1.0
 """[s] at most one repeated warning or error per second."""
+SERVICE_PERIOD = {'lockstep': 0.02, 'realtime': 0.1}
+"""[s] how often the lean loop gives the executor (parameters, ~/reset, the 1 Hz diagnostics)
+a turn: a turn costs some 0.4 ms of a core, so in realtime only every 0.1 s (its services
+answer within that); in lockstep the watchdog's 0.05 s timer needs it more often."""
 READERS_CHECK_S = 0.1
 """[s] of sim time between looks at whether ~/ground_truth has readers (it is neither built
 nor sent while nobody reads it; a reader that matches later gets it from the next look on)."""
@@ -176,6 +182,8 @@ class PlantNode(Node):
         self._pub_truth = self.create_publisher(JointState, '~/ground_truth', STATE_QOS)
         self._pub_js = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        serialize_message(DiagnosticArray(status=[DiagnosticStatus(values=[KeyValue()])]))  # (loads their type
+        # support now, not at the first second of the loop: that took 15 ms, a late tick)
         self.hot_subscriptions = []
         if self.command_input in ('auto', 'stamped'):
             self.hot_subscriptions.append(self.create_subscription(
@@ -219,6 +227,7 @@ class PlantNode(Node):
         if not self._out.raw:
             self.get_logger().warning('the middleware does not read plain CDR as this node writes it: publishing '
                                       'message objects (slower)')
+        self._in = CommandsIn()
         self._readers_at_ns = -1                 # sim ns of the next look at the optional topics' readers
         self._truth_read = True
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
@@ -334,7 +343,8 @@ class PlantNode(Node):
         return tau
 
     def _decoded(self, read: Any, data: bytes, what: str) -> Any:
-        """A raw command's fields (``read`` of :mod:`.node_wire`), or None when unreadable (rejected)."""
+        """A raw command's fields (``read``: a :class:`.node_wire.CommandsIn` method), or None when
+        unreadable (rejected)."""
         try:
             return read(data)
         except ValueError as e:
@@ -342,7 +352,7 @@ class PlantNode(Node):
             return None
 
     def _on_command(self, data: bytes) -> None:
-        efforts = self._decoded(array_fields, data, 'efforts')
+        efforts = self._decoded(self._in.array, data, 'efforts')
         if efforts is None:
             return
         order, limits = self._order(tuple(self.joints))
@@ -360,7 +370,7 @@ class PlantNode(Node):
                 self._start_clock()
 
     def _on_stamped_command(self, data: bytes) -> None:
-        msg = self._decoded(stamped_fields, data, 'stamped command')
+        msg = self._decoded(self._in.stamped, data, 'stamped command')
         if msg is None:
             return
         names = msg.name
@@ -428,7 +438,7 @@ class PlantNode(Node):
         earlier, so the torque meets the state it was predicted for even when it arrives
         early; one that arrives after that boundary acts from the next (counted as a missed
         schedule). Lockstep: it is the answer to the state of its stamp, as a stamped one."""
-        msg = self._decoded(scheduled_fields, data, 'scheduled command')
+        msg = self._decoded(self._in.scheduled, data, 'scheduled command')
         if msg is None:
             return
         names = msg.joint_names
@@ -643,8 +653,11 @@ class PlantNode(Node):
         they give (WARN: late or stale periods, rejected or late commands; OK otherwise)."""
         win, self._window = self._window, dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0,
                                                late_commands=0)
-        if not self._pub_diag.get_subscription_count():
-            return                  # (nobody reads them: not built)
+        if self._pub_diag.get_subscription_count():    # (nobody reads them: not built)
+            self._pub_diag.publish(self._diagnostics(win))
+
+    def _diagnostics(self, win: dict[str, Any]) -> DiagnosticArray:
+        """The diagnostics of the window ``win`` (plain Python: no array work once a second)."""
         status = DiagnosticStatus(name='vsa_plant_sim: loop', hardware_id='pybullet')
         events = win['stale'] + win['late_ticks'] + win['overruns'] + win['rejected']
         waiting = self._awaiting and self._warned_wait
@@ -652,15 +665,16 @@ class PlantNode(Node):
                         DiagnosticStatus.WARN if events or waiting else DiagnosticStatus.OK)
         running = f'{self.mode}, t = {self.world.t:.3f} s' + (', waiting for the controller' if waiting else '')
         status.message = f'DIVERGED {self.diverged}' if self.diverged else running
-        d = np.asarray(win['delays'])
-        window = {'delay_median_periods': float(np.median(d)) if d.size else math.nan,
-                  'delay_max_periods': float(d.max()) if d.size else math.nan,
+        d = win['delays']
+        known = bool(d) and not any(math.isnan(v) for v in d)      # (NaN: an unstamped command acted)
+        window = {'delay_median_periods': statistics.median(d) if known else math.nan,
+                  'delay_max_periods': max(d) if known else math.nan,
                   **{f'{k}_last_s': v for k, v in win.items() if k != 'delays'}}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in {**self.counters, **window}.items()]
         msg = DiagnosticArray(status=[status])
         ns = round(self.world.t * 1e9)
         msg.header.stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        self._pub_diag.publish(msg)
+        return msg
 
     def wait_for_readers(self, timeout: float) -> None:
         """Wait (at most ``timeout`` s) until every reader acknowledged what we published: a
@@ -691,7 +705,8 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
         node = PlantNode()
         executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers, passive=node.passive_subscriptions)
+        loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers, passive=node.passive_subscriptions,
+                        service_period=SERVICE_PERIOD[node.mode])
         while rclpy.ok() and not node.done and not stop:
             loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
     except ExternalShutdownException:

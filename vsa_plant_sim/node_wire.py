@@ -5,9 +5,9 @@
 and every reader gets the very message the objects would have given). It checks once, at
 construction, that the middleware reads its encoders' bytes as the intended messages;
 where it does not (a middleware with another encoding) every method returns message
-objects instead. The ``*_fields`` functions read a raw command (a ``raw=True``
-subscription's bytes) with :mod:`vsa_plant_sim.cdr`, or with the middleware's
-deserializer when the bytes are not plain CDR. See :mod:`vsa_plant_sim.cdr` for why.
+objects instead. :class:`CommandsIn` reads a raw command (a ``raw=True`` subscription's
+bytes) with :mod:`vsa_plant_sim.cdr`, or with the middleware's deserializer when the
+bytes are not plain CDR. See :mod:`vsa_plant_sim.cdr` for why.
 """
 from __future__ import annotations
 
@@ -109,32 +109,39 @@ def _ns(t: Any) -> int:
     return int(t.sec) * _NS + int(t.nanosec)
 
 
-def stamped_fields(data: bytes) -> cdr.JointStateFields:
-    """A raw sensor_msgs/JointState (a stamped command); ValueError when unreadable."""
-    try:
-        return cdr.decode_joint_state(data)
-    except ValueError:
-        m = _deserialize(data, JointState)
-        return cdr.JointStateFields(_ns(m.header.stamp), list(m.name), tuple(m.position), tuple(m.velocity),
-                                    tuple(m.effort))
+class CommandsIn:
+    """Raw commands (a ``raw=True`` subscription's bytes) read into their fields; ValueError
+    when unreadable. Plain CDR through :class:`~vsa_plant_sim.cdr.CommandReader` (which
+    remembers the stream's layout), anything else through the middleware's deserializer."""
 
+    def __init__(self) -> None:
+        self._cdr = cdr.CommandReader()
 
-def scheduled_fields(data: bytes) -> cdr.TrajectoryFields:
-    """A raw trajectory_msgs/JointTrajectory (a scheduled command); ValueError when unreadable."""
-    try:
-        return cdr.decode_joint_trajectory(data)
-    except ValueError:
-        m = _deserialize(data, JointTrajectory)
-        return cdr.TrajectoryFields(_ns(m.header.stamp), list(m.joint_names), [tuple(p.effort) for p in m.points],
-                                    [_ns(p.time_from_start) for p in m.points])
+    def stamped(self, data: bytes) -> cdr.JointStateFields:
+        """A sensor_msgs/JointState (a stamped command)."""
+        try:
+            return self._cdr.joint_state(data)
+        except ValueError:
+            m = _deserialize(data, JointState)
+            return cdr.JointStateFields(_ns(m.header.stamp), list(m.name), tuple(m.position), tuple(m.velocity),
+                                        tuple(m.effort))
 
+    def scheduled(self, data: bytes) -> cdr.TrajectoryFields:
+        """A trajectory_msgs/JointTrajectory (a scheduled command)."""
+        try:
+            return self._cdr.joint_trajectory(data)
+        except ValueError:
+            m = _deserialize(data, JointTrajectory)
+            return cdr.TrajectoryFields(_ns(m.header.stamp), list(m.joint_names),
+                                        [tuple(p.effort) for p in m.points], [_ns(p.time_from_start) for p in m.points])
 
-def array_fields(data: bytes) -> tuple[float, ...]:
-    """A raw std_msgs/Float64MultiArray's data; ValueError when unreadable."""
-    try:
-        return cdr.decode_float64_array(data)
-    except ValueError:
-        return tuple(_deserialize(data, Float64MultiArray).data)
+    @staticmethod
+    def array(data: bytes) -> tuple[float, ...]:
+        """A std_msgs/Float64MultiArray's data."""
+        try:
+            return cdr.decode_float64_array(data)
+        except ValueError:
+            return tuple(_deserialize(data, Float64MultiArray).data)
 
 
 def _deserialize(data: bytes, cls: type) -> Any:
