@@ -336,3 +336,27 @@ def test_diagnostics_are_stamped_with_sim_time_and_levelled_over_the_last_second
         assert peer.spin_until(lambda: len(diags) > n and diags[-1].status[0].level == DiagnosticStatus.OK, 4.0)
         values = {kv.key: kv.value for kv in diags[-1].status[0].values}
         assert values['rejected_commands'] == '1' and values['rejected_last_s'] == '0'
+
+
+def test_state_goes_out_as_cdr_bytes_and_the_ground_truth_only_to_its_readers(context, peer):
+    """The per-period messages are published as bytes (the middleware agreed with the
+    encoders), read back as the same messages; ~/ground_truth is not sent while nobody reads
+    it, and a reader that matches mid-run gets it from the next look on."""
+    from vsa_plant_sim.node import READERS_CHECK_S, STATE_QOS
+    for sub in [s for s in peer.node.subscriptions if s.topic_name.endswith('ground_truth')]:
+        peer.node.destroy_subscription(sub)
+    with running_plant(context, lockstep_timeout=LONG) as plant:
+        assert plant._out.raw
+        peer.answer = lambda msg: [0.5, -0.25]
+        assert peer.spin_until(lambda: len(peer.states) > 20)
+        assert not plant._truth_read and not peer.truth
+        late: list = []
+        peer.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', late.append, STATE_QOS)
+        t_join = plant.world.t
+        assert peer.spin_until(lambda: len(late) > 5, timeout=10.0)
+        assert stamp(late[0]) > t_join and stamp(late[0]) <= t_join + READERS_CHECK_S + 2.0
+        assert late[-1].name == ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y', 'cmd_delay']
+        assert np.isnan(late[-1].position[-1])        # cmd_delay: the commands are unstamped
+        assert late[-1].velocity.tolist() == [] and late[-1].effort.tolist() == []
+        assert_allclose(peer.states[-1].effort, [0.5, -0.25])
+        assert peer.wrench and peer.wrench[-1].header.frame_id == 'tool'

@@ -8,7 +8,7 @@ Publishes, each control period, stamped with the simulated time t_k (in this ord
   and moment the end effector exerts ON the surface, in the tool frame (see
   :mod:`vsa_plant_sim.world`: f_n = n_hat . F_world <= 0 in contact).
 - ``~/ground_truth`` (sensor_msgs/JointState used as a stamped named float array, for
-  evaluation only): name = ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y'] (+ 'z' for a
+  evaluation only; sent only while it has a reader, looked at every READERS_CHECK_S): name = ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y'] (+ 'z' for a
   spatial arm) + ['cmd_delay'], position = their values [m, N, rad, periods]; cmd_delay is
   the delay d [periods] of the command that acted over the period ending at t_k (it
   answered the state of t_{k-1-d}; see "Timing"), NaN when none acted (zero effort) or it
@@ -62,7 +62,9 @@ A command of the wrong length, with unknown joints or non-finite values is rejec
 (throttled error) and never applied. All names are relative (except /clock and
 /diagnostics) and remappable. Timers run on the steady clock, so the node works whatever
 use_sim_time says. ``main`` spins the command subscriptions and the period timer with
-:class:`vsa_shared.ros_loop.LeanLoop`.
+:class:`vsa_shared.ros_loop.LeanLoop`. The per-period messages go out as CDR bytes and
+the commands are taken raw (:mod:`vsa_plant_sim.node_wire`): the same messages on the
+wire, without rclpy's message conversions, which cost more of a core than the physics.
 """
 from __future__ import annotations
 
