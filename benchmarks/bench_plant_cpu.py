@@ -164,8 +164,9 @@ def instrument(parts: Parts) -> None:
 
     _patch_class(parts, world.World, ['step', 'observe'], 'physics.')
     _patch_class(parts, plant_node.PlantNode,
-                 ['_realtime_tick', '_publish_state', '_latch', '_advance', '_promote_due', '_publish_diagnostics',
-                  '_on_scheduled_command', '_on_stamped_command', '_on_command', '_watchdog', '_log'], 'node.')
+                 ['_realtime_tick', 'realtime_tick', '_publish_state', '_latch', '_advance', '_promote_due',
+                  '_publish_diagnostics', '_on_scheduled_command', '_on_stamped_command', '_on_command', '_watchdog',
+                  '_log'], 'node.')
     for name in ('gate_command', 'state_within_limits'):
         if hasattr(plant_node, name):
             setattr(plant_node, name, parts.wrap(f'gate.{name}', getattr(plant_node, name)))
@@ -193,6 +194,29 @@ def instrument(parts: Parts) -> None:
             def WaitSet(*args: Any) -> _TimedWaitSet:      # noqa: N802 (rclpy's name)
                 return _TimedWaitSet(real.WaitSet(*args), parts)
         ros_loop._rclpy = _Impl()
+    try:
+        import vsa_plant_sim.node_periods as periods
+    except ImportError:          # (a checkout whose realtime plant is ticked by the lean loop's timer)
+        periods = None
+    if periods is not None:
+        periods.take_queued = parts.wrap('periods.take_queued (incl. callback)', periods.take_queued)
+        real_time = periods.time
+
+        class _Time:
+            def __getattr__(self, name: str) -> Any:
+                return getattr(real_time, name)
+
+            @staticmethod
+            def sleep(seconds: float) -> None:
+                if not parts.on:
+                    return real_time.sleep(seconds)
+                c0, w0 = time.thread_time_ns(), time.perf_counter_ns()
+                real_time.sleep(seconds)
+                parts.ns['periods.sleep (cpu)'] += time.thread_time_ns() - c0
+                parts.ns['periods.sleep (wall, blocked)'] += time.perf_counter_ns() - w0
+                parts.calls['periods.sleep (cpu)'] += 1
+                parts.calls['periods.sleep (wall, blocked)'] += 1
+        periods.time = _Time()
     real_init = plant_node.PlantNode.__init__
 
     def init(self: Any, *args: Any, **kwargs: Any) -> None:

@@ -8,11 +8,12 @@ Publishes, each control period, stamped with the simulated time t_k (in this ord
   and moment the end effector exerts ON the surface, in the tool frame (see
   :mod:`vsa_plant_sim.world`: f_n = n_hat . F_world <= 0 in contact).
 - ``~/ground_truth`` (sensor_msgs/JointState used as a stamped named float array, for
-  evaluation only; sent only while it has a reader, looked at every READERS_CHECK_S): name = ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y'] (+ 'z' for a
-  spatial arm) + ['cmd_delay'], position = their values [m, N, rad, periods]; cmd_delay is
-  the delay d [periods] of the command that acted over the period ending at t_k (it
-  answered the state of t_{k-1-d}; see "Timing"), NaN when none acted (zero effort) or it
-  carried no stamp.
+  evaluation only; sent only while it has a reader, looked at every READERS_CHECK_S):
+  name = ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y'] (+ 'z' for a spatial arm) +
+  ['cmd_delay'], position = their values [m, N, rad, periods]; cmd_delay is the delay d
+  [periods] of the command that acted over the period ending at t_k (it answered the
+  state of t_{k-1-d}; see "Timing"), NaN when none acted (zero effort) or it carried no
+  stamp.
 - ``joint_states`` (sensor_msgs/JointState): names in ``joints`` order, position q [rad],
   velocity q' as measured [rad/s], effort = the effort applied over the period that ended
   at t_k, after the URDF limits [N m] (zero at t = 0). Published last, so the wrench of
@@ -61,8 +62,10 @@ up).
 A command of the wrong length, with unknown joints or non-finite values is rejected
 (throttled error) and never applied. All names are relative (except /clock and
 /diagnostics) and remappable. Timers run on the steady clock, so the node works whatever
-use_sim_time says. ``main`` spins the command subscriptions and the period timer with
-:class:`vsa_shared.ros_loop.LeanLoop`. The per-period messages go out as CDR bytes and
+use_sim_time says. ``main`` spins the command subscriptions (and, lockstep, the timers)
+with :class:`vsa_shared.ros_loop.LeanLoop`; once a realtime clock runs, it ticks the
+periods itself (:mod:`vsa_plant_sim.node_periods`: a sleep to each boundary, then the
+queued commands, then the tick). The per-period messages go out as CDR bytes and
 the commands are taken raw (:mod:`vsa_plant_sim.node_wire`): the same messages on the
 wire, without rclpy's message conversions, which cost more of a core than the physics.
 """
@@ -103,6 +106,7 @@ from vsa_shared.throttle import Throttle, log_throttled
 
 from .command_gate import STATE_LIMIT_TABLE, gate_efforts, state_within_limits, urdf_limits
 from .config import WorldConfig
+from .node_periods import run_periods
 from .node_wire import CommandsIn, StateOut
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
@@ -173,7 +177,11 @@ class PlantNode(Node):
                                          sl['state_limit.position_margin'], sl['state_limit.velocity_factor'])
         self.diverged = ''                       # why the plant stopped integrating ('' while it runs)
         self.T = self.world.control_period
-        self._T_ns = round(self.T * 1e9)
+        self._T_ns = self.period_ns = round(self.T * 1e9)
+        self.external_period = False
+        """Realtime: the caller ticks every period (:func:`.node_periods.run_periods`, as ``main``
+        does), not an rcl timer of this node (as an executor needs: the tests')."""
+        self.clock_origin: float | None = None   # realtime: the monotonic time [s] the clock started
         self._readers_ns = round(READERS_CHECK_S * 1e9)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -309,8 +317,9 @@ class PlantNode(Node):
         self._first_answer = False
         if self._resend is not None:
             self._resend.cancel()
-        self._last_tick = self._now()
-        self.hot_timers.append(self.create_timer(self.T, self._realtime_tick, clock=self._steady))
+        self._last_tick = self.clock_origin = self._now()
+        if not self.external_period:
+            self.hot_timers.append(self.create_timer(self.T, self.realtime_tick, clock=self._steady))
         self._latch()
         self._advance()
 
@@ -521,7 +530,7 @@ class PlantNode(Node):
             self.get_logger().warning(f'lockstep: no answer to the state of t = {self.world.t:.4f} s for '
                                       f"{self._live['lockstep_timeout']} s; waiting for the controller")
 
-    def _realtime_tick(self) -> None:
+    def realtime_tick(self) -> None:
         """Publish the state of now, latch the newest command, integrate one period (docstring)."""
         if self.done or self.diverged:
             return
@@ -709,8 +718,12 @@ def _run(args: list[str] | None, stop: StopFlag) -> int:
         executor.add_node(node)
         loop = LeanLoop(executor, node.hot_subscriptions, node.hot_timers, passive=node.passive_subscriptions,
                         service_period=SERVICE_PERIOD[node.mode])
+        node.external_period = node.mode == 'realtime'
         while rclpy.ok() and not node.done and not stop:
-            loop.spin_once(0.05)   # (node.hot_timers gains the period timer when the loop starts)
+            if node.clock_origin is not None and node.external_period:   # realtime, the clock runs
+                run_periods(node, executor, lambda: node.done or bool(stop), SERVICE_PERIOD['realtime'])
+                break
+            loop.spin_once(0.05)
     except ExternalShutdownException:
         pass
     except (ValueError, FileNotFoundError, ParameterException) as e:   # a bad parameter: one line
