@@ -581,7 +581,7 @@ class PlantNode(Node):
             self.get_logger().warning(f'fault injected: surface stiffness is now {k_jump:g} N/m')
         info = self.world.step(self._cmd)
         self.counters['steps'] += 1
-        self.counters['saturated_steps'] += int(info.saturated.any())
+        self.counters['saturated_steps'] += True in info.saturated.tolist()
         why = state_within_limits(*self.world.joint_state(), self._state_limits)
         if why is not None:     # a diverged simulation is no plant to control: stop, say so, exit 4
             self.diverged = f'at t = {self.world.t:.4f} s the arm left its URDF limits: {why}'
