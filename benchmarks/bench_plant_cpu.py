@@ -313,9 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     if not env.get('PYTHONPATH'):
         env['PYTHONPATH'] = str(ROOT)
     me = [sys.executable, str(Path(__file__).resolve()), '--params', str(args.params), '--delay', str(args.delay)]
-    helpers = [subprocess.Popen(me + ['--role', 'source'], env=env)]
+    quiet = dict(env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    helpers = [subprocess.Popen(me + ['--role', 'source'], **quiet)]
     if args.observer:
-        helpers.append(subprocess.Popen(me + ['--role', 'observer'], env=env))
+        helpers.append(subprocess.Popen(me + ['--role', 'observer'], **quiet))
     with tempfile.TemporaryFile('w+') as log:
         try:
             plant = subprocess.run(me + ['--role', 'plant', '--duration', str(args.duration), '--profile',
@@ -326,7 +327,11 @@ def main(argv: list[str] | None = None) -> int:
             for h in helpers:
                 h.terminate()
             for h in helpers:
-                h.wait(timeout=10)
+                try:
+                    h.wait(timeout=5)
+                except subprocess.TimeoutExpired:     # (a reader still draining a backlog)
+                    h.kill()
+                    h.wait()
         log.seek(0)
         errors = log.read()
     lines = plant.stdout.splitlines()
