@@ -149,10 +149,16 @@ class Plain:
         x, xd, R = self.tool()
         F = np.array(self.contact(x, xd, t)[:3])
         phi = w.plane.phi(t)
-        r_f, r_p = w.plane.task_coordinates(x, t)
+        d = x - w.plane.c
+
+        def dot(a, b) -> float:            # a . b (3,) summed in index order (the World's order)
+            return float(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+
+        n_hat, t_hat = w.plane.normal(phi), w.plane.tangent(phi)
+        assert abs(dot(n_hat, d) - w.plane.task_coordinates(x, t)[0]) < 1e-15    # the same r_f, to rounding
         return {'q': [s[0] for s in states], 'qd': w.noise.qd(np.array([s[1] for s in states])).tolist(),
-                'force': w.noise.force(R.T @ F).tolist(), 'x': x.tolist(),
-                'truth': [r_f, r_p, float(w.plane.normal(phi) @ F), float(w.plane.tangent(phi) @ F), float(phi)]}
+                'force': w.noise.force(np.array([dot(R[:, i], F) for i in range(3)])).tolist(), 'x': x.tolist(),
+                'truth': [dot(n_hat, d), dot(t_hat, d), dot(n_hat, F), dot(t_hat, F), float(phi)]}
 
 
 def fields(o) -> dict[str, list]:

@@ -174,13 +174,22 @@ class FastStep:
         if q is None or qd is None or f_n is None or beta_hat is None:
             self.fallbacks += 1
             return None
-        t = float(meas.t)
+        out = np.empty(self.n_out)
+        return out if self.step_into(gains, q, qd, f_n, float(meas.t), beta_hat, bool(freeze_adaptation), out) \
+            else None
+
+    def step_into(self, gains: Gains, q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float,
+                  beta_hat: np.ndarray, freeze: bool, out: np.ndarray) -> bool:
+        """``step`` for arrays already checked (C-contiguous float64 of sizes n, n, m, k) into
+        ``out`` (n_out,): True when the kernel answered, False on a fault (``out`` is then
+        incomplete and the reference path must answer). The ROS-free runner's loop writes
+        each step into its row of one preallocated table this way."""
         x3, J6, dJ6 = self.pinocchio_terms(q, qd)
         geo = self._no_geo
         if self.surface_kind == K.SURFACE_GIVEN:
             x, J, _, _ = self.ctrl.model.kinematics(q, qd)
             geo = pack_geometry(self.ctrl.surface.evaluate(x, J @ qd, t))
-        return self.compiled_step(x3, J6, dJ6, geo, gains, q, qd, f_n, t, beta_hat, bool(freeze_adaptation))
+        return self.kernel_into(x3, J6, dJ6, geo, gains, q, qd, f_n, t, beta_hat, freeze, out)
 
     def compiled_step(self, x3: np.ndarray, J6: np.ndarray, dJ6: np.ndarray, geo: np.ndarray, gains: Gains,
                       q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float, beta_hat: np.ndarray,
@@ -188,14 +197,20 @@ class FastStep:
         """The kernel on pinocchio_terms' results (geo: pack_geometry for SURFACE_GIVEN,
         else empty); the vector of ``step``, or None on a fault."""
         out = np.empty(self.n_out)
+        return out if self.kernel_into(x3, J6, dJ6, geo, gains, q, qd, f_n, t, beta_hat, freeze, out) else None
+
+    def kernel_into(self, x3: np.ndarray, J6: np.ndarray, dJ6: np.ndarray, geo: np.ndarray, gains: Gains,
+                    q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float, beta_hat: np.ndarray,
+                    freeze: bool, out: np.ndarray) -> bool:
+        """compiled_step into ``out``: True when the kernel answered, False on a fault."""
         status = K.vsa_step(self._M_raw, self._C_raw, self._G_raw, self.s_coef, self.rho_coef, J6, dJ6, x3,
                             self.perm, self.rows, self.surface_kind, self.surface_par, geo, self.traj_p,
                             self.traj_f, self.basis, self.K_f0, self._packed(gains), self.ctrl.T,
                             self.effort_limits, q, qd, f_n, t, beta_hat, freeze, out)
         if status != K.STATUS_OK:
             self.fallbacks += 1
-            return None
-        return out
+            return False
+        return True
 
     # -- the node's other per-period calls ----------------------------------------------
     def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray | None:

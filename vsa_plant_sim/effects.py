@@ -10,6 +10,8 @@ repeatable. Pure numpy.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .config import NoiseConfig, WorldConfig
@@ -38,8 +40,11 @@ class JointDisturbance:
         self.active = bool(np.any(self.b) or np.any(self.c) or np.any(self.a))
 
     def __call__(self, t: float, qd: np.ndarray) -> np.ndarray:
-        """f~ (n,) [N m] at time t [s] and joint velocity qd (n,) [rad/s]."""
-        return (self.b * qd + self.c * np.tanh(qd / self.eps)
+        """f~ (n,) [N m] at time t [s] and joint velocity qd (n,) [rad/s]. The tanh is
+        math.tanh per element (numpy's array tanh may round differently, and the physics
+        steps use the scalar one)."""
+        coulomb = np.array([math.tanh(v) for v in (np.asarray(qd, dtype=float) / self.eps).ravel().tolist()])
+        return (self.b * qd + self.c * coulomb.reshape(np.shape(qd))
                 + self.a * np.sin(self._omega * t))
 
     def periodic(self, t: np.ndarray) -> np.ndarray:
@@ -50,10 +55,9 @@ class JointDisturbance:
     def subtract_from(self, tau: list[float], qd: list[float], periodic: list[float]) -> list[float]:
         """tau - f~ (n numbers) [N m] for tau, q' (n numbers each) and the row of
         :meth:`periodic` at the same t: :meth:`__call__` in plain numbers, the same
-        operations in the same order (the tanh is numpy's: on this scalar path it gives
-        what it gives an array element, and it is not always math.tanh)."""
-        tanh, eps = np.tanh, self.eps
-        return [u - ((b * v + c * float(tanh(v / eps))) + a)
+        operations in the same order."""
+        tanh, eps = math.tanh, self.eps
+        return [u - ((b * v + c * tanh(v / eps)) + a)
                 for u, b, v, c, a in zip(tau, self._b, qd, self._c, periodic)]
 
 
@@ -72,6 +76,7 @@ class SensorNoise:
         biases = np.concatenate([self.qd_bias, self.force_bias])
         self.draws = bool(np.any(self.qd_std) or np.any(self.force_std)
                           or np.any((biases == 0.0) & np.signbit(biases)))
+        self._qd_bias, self._force_bias = self.qd_bias.tolist(), self.force_bias.tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -83,6 +88,18 @@ class SensorNoise:
         if not self.draws:
             return qd_true + self.qd_bias
         return qd_true + self.qd_bias + self.qd_std * self.rng.standard_normal(qd_true.shape)
+
+    def qd_values(self, qd_true: list[float]) -> list[float]:
+        """:meth:`qd` for n plain numbers: the same sums, as plain numbers."""
+        if not self.draws:
+            return [v + b for v, b in zip(qd_true, self._qd_bias)]
+        return self.qd(np.array(qd_true)).tolist()
+
+    def force_values(self, f_true: list[float]) -> list[float]:
+        """:meth:`force` for 3 plain numbers: the same sums, as plain numbers."""
+        if not self.draws:
+            return [v + b for v, b in zip(f_true, self._force_bias)]
+        return self.force(np.array(f_true)).tolist()
 
     def force(self, f_true: np.ndarray) -> np.ndarray:
         """Measured force (3,) [N] in the sensor frame."""

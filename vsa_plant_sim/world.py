@@ -31,6 +31,7 @@ import logging
 import math
 import os
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pybullet as p
@@ -84,6 +85,22 @@ class Observation:
     force: np.ndarray
     torque: np.ndarray
     truth: Truth
+
+
+class Reading(NamedTuple):
+    """:meth:`World.read`: what :class:`Observation` holds, as plain numbers. ``t`` [s];
+    ``q``, ``qd`` (n numbers) [rad], [rad/s] as measured (qd with noise); ``force``,
+    ``torque`` (3 numbers) [N], [N m] in the tool frame, measured (force with noise);
+    ``truth`` (r_f, r_p, f_n, f_t, phi) as in :class:`Truth`; ``position`` the tool origin
+    x (3 numbers) [m]."""
+
+    t: float
+    q: list
+    qd: list
+    force: list
+    torque: list
+    truth: tuple
+    position: list
 
 
 @dataclass(frozen=True)
@@ -393,29 +410,46 @@ class World:
         F, point = self.surface.contact_on_surface(self.body, self.tool)
         return F, (np.cross(point - x, F) if F.any() else np.zeros(3))
 
-    def observe(self) -> Observation:
-        """Sensor readings and ground truth at the current time (see the module docstring)."""
+    def read(self) -> Reading:
+        """The sensor readings and ground truth at the current time as plain numbers (what
+        :meth:`observe` wraps into arrays; the fast runner and the plant node's hot path read
+        this). The tool-frame force is R^T F and the task coordinates n_hat . d, t_hat . d
+        summed term by term in index order, the same numbers every time."""
         i = self._steps
         t = i * self._h                                         # self.t
         j = i - self._terms.cover(i, 1)
         phi = self._terms.phi[j]
         states = self._joint_states()
-        q, qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        q, qd = [s[0] for s in states], [s[1] for s in states]
         s = self._link_state()
-        x_l, xd_l = self._tool_origin(s)
-        x, R = np.array(x_l), self._tool_rotation(s)
+        x, xd = self._tool_origin(s)
         if self._analytic_model:
-            F_x, F_y, F_z, _, _ = plane_contact(self._contact, phi, self._terms.phi_dot[j], x_l, xd_l)
-            F, moment = np.array([F_x, F_y, F_z]), np.zeros(3)
+            F_x, F_y, F_z, _, _ = plane_contact(self._contact, phi, self._terms.phi_dot[j], x, xd)
+            M = (0.0, 0.0, 0.0)
         else:
-            F, moment = self._contact_force_at(x, xd_l)
-        sin_phi, cos_phi = np.sin(phi), np.cos(phi)
-        n_hat, t_hat = np.array([-sin_phi, cos_phi, 0.0]), np.array([cos_phi, sin_phi, 0.0])
-        d = x - self._c3
-        truth = Truth(r_f=float(n_hat @ d), r_p=float(t_hat @ d), f_n=float(n_hat @ F),
-                      f_t=float(t_hat @ F), phi=float(phi), position=x, spatial=self.spatial)
-        return Observation(t=t, q=q, qd=self.noise.qd(qd), force=self.noise.force(R.T @ F),
-                           torque=R.T @ moment, truth=truth)
+            F_a, M_a = self._contact_force_at(np.array(x), xd)
+            (F_x, F_y, F_z), M = F_a.tolist(), M_a.tolist()
+        R = p.getMatrixFromQuaternion(s[1]) if self._tool_is_com_frame else self._tool_rotation(s).ravel().tolist()
+        # R^T v for a row-major R: column i of R dotted with v
+        force = [R[i] * F_x + R[3 + i] * F_y + R[6 + i] * F_z for i in range(3)]
+        torque = [R[i] * M[0] + R[3 + i] * M[1] + R[6 + i] * M[2] for i in range(3)]
+        sin_phi, cos_phi = math.sin(phi), math.cos(phi)
+        c = self._c3
+        d0, d1, d2 = x[0] - c[0], x[1] - c[1], x[2] - c[2]
+        # n_hat = (-sin phi, cos phi, 0), t_hat = (cos phi, sin phi, 0)
+        truth = (-sin_phi * d0 + cos_phi * d1 + 0.0 * d2, cos_phi * d0 + sin_phi * d1 + 0.0 * d2,
+                 -sin_phi * F_x + cos_phi * F_y + 0.0 * F_z, cos_phi * F_x + sin_phi * F_y + 0.0 * F_z, phi)
+        return Reading(t, q, self.noise.qd_values(qd), self.noise.force_values(force), torque, truth, x)
+
+    def observe(self) -> Observation:
+        """Sensor readings and ground truth at the current time (see the module docstring):
+        :meth:`read` as arrays and a :class:`Truth`."""
+        r = self.read()
+        r_f, r_p, f_n, f_t, phi = r.truth
+        truth = Truth(r_f=r_f, r_p=r_p, f_n=f_n, f_t=f_t, phi=phi, position=np.array(r.position),
+                      spatial=self.spatial)
+        return Observation(t=r.t, q=np.array(r.q), qd=np.array(r.qd), force=np.array(r.force),
+                           torque=np.array(r.torque), truth=truth)
 
     # --- lifetime --------------------------------------------------------------------
     def close(self) -> None:

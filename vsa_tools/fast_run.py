@@ -34,6 +34,7 @@ from vsa_controller.supervisor import supervise as supervise_step
 from vsa_plant_sim.config import WorldConfig
 from vsa_plant_sim.world import World
 
+from .fast_loop import fast_step_of, run_rows
 from .params_file import CONTROLLER, PLANT, load_params
 from .recording import Recording, RecordingBuilder
 
@@ -67,7 +68,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                  overrides: Mapping[str, Mapping[str, Any]] | None = None,
                  progress: Progress | None = None, name: str | None = None,
                  command_delay: int | Sequence[int] = 0, supervise: bool = False,
-                 delay_known: bool = False) -> Recording:
+                 delay_known: bool = False, general_loop: bool = False) -> Recording:
     """Run one scenario for ``duration`` [s] and return its Recording (one row per step).
 
     Rows k = 0 .. N-1, N = round(duration / T), T the plant's control period: the
@@ -92,6 +93,9 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     are computed unpredicted.
     The controller parameter ``law`` picks the law (vsa_controller.laws; default 'vsa', the
     paper's); prediction, supervisor and safe hold use the VSA configuration's model.
+    The paper's law on the controller's fast path, without loop_delay and supervisor, runs
+    in :mod:`vsa_tools.fast_loop` (the same calls, one table row per step; general_loop=True
+    runs the general loop instead, which gives the same Recording).
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
@@ -126,6 +130,13 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     try:
         idx = joint_order(world.joint_names, ctrl_joints)
         same_order = bool(np.array_equal(idx, np.arange(world.n)))   # then obs.q is q (a fresh array)
+        fast = None if general_loop or not same_order else fast_step_of(law, loop_delay, supervise)
+        if fast is not None:
+            series = run_rows(world, law, fast, steps, stamp_time, arrival_k, stale_after, delayed,
+                              _applied_command, progress)
+            out = Recording(series, dict(rec.meta))
+            out.check()
+            return out
         state = law.initial_state()
         tau_world, zero_world = np.zeros(world.n), np.zeros(world.n)
         commands: list[np.ndarray] = []                 # tau_k of every step so far

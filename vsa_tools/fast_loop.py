@@ -1,0 +1,103 @@
+"""The ROS-free runner's loop for the paper's law on its compiled path, one table row per step.
+
+Yao, Chan and Wang, Automatica 30(9), 1994, Section 4. :func:`vsa_tools.fast_run.run_scenario`
+steps a world and a law the way the two nodes do in lockstep. For the paper's law ('vsa',
+'vsc') on the controller's fast path, with no delay compensation and no supervisor (the paper
+case, a sweep), this loop makes the very same calls with less around them:
+
+    1. ``World.read`` at t_k: q, q', the tool-frame force and the truth, as plain numbers;
+    2. f_n from the wrench, (9): the controller's ``force_from_wrench``;
+    3. the step (10)-(25): ``FastStep.step_into`` writes tau_k, the next beta_hat and the
+       diagnostics straight into row k of one preallocated table (the kernel's output
+       layout), so no Measurement, StepResult or Diagnostics objects are made per step;
+    4. ``World.step`` holds the command of period k (tau_k, or with a command delay the one
+       ``fast_run._applied_command`` picks) to t_k+1.
+
+A step the kernel does not answer (a fault: singular J_q, non-finite torque) is answered by
+``VSAController.step_reference`` and written into its row the same way, as ``ctrl.step``
+does. The Recording is built from the table's columns: it equals the general loop's
+(``run_scenario(..., general_loop=True)``) number for number, which the tests check.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from vsa_controller.controller import ControllerState, Measurement, VSAController
+from vsa_controller.laws import VSALaw
+from vsa_plant_sim.world import World
+
+
+def fast_step_of(law: Any, loop_delay: int, supervise: bool):
+    """The controller's FastStep when this loop can run ``law`` (the paper's law on its
+    fast path, no delay compensation, no supervisor), else None."""
+    if type(law) is not VSALaw or loop_delay or supervise:
+        return None
+    return law.ctrl.fast_path()
+
+
+def _write_result(layout: dict[str, slice], n_out: int, res, out: np.ndarray) -> None:
+    """A StepResult of the reference path into a kernel-layout row ``out`` (n_out,)."""
+    d = res.diagnostics
+    out[layout['tau']] = res.tau
+    out[layout['beta_hat']] = res.state.beta_hat
+    for name in ('e_p', 'e_f', 's', 'z', 'z_1_dot', 'delta_r', 'r', 'r_dot', 'T_r', 'tau_raw'):
+        out[layout[name]] = getattr(d, name)
+    out[layout['K_f_hat']] = np.ravel(d.K_f_hat)
+    out[n_out - 3:] = (float(d.saturated), float(d.contact_lost), float(d.sigma_min))
+
+
+def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[float], float],
+             arrival: Sequence[int], stale_after: int, delayed: bool,
+             applied_command: Callable[[int, Sequence[int], int], int | None],
+             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """``steps`` control steps of ``law`` on ``world`` (joints in the same order); the
+    series of the general loop's Recording (same names, same order, same numbers)."""
+    ctrl: VSAController = law.ctrl
+    gains, L, n_out = law.gains, fast.layout, fast.n_out
+    n, m, k_dim = ctrl.dims.n, ctrl.dims.m, ctrl.dims.k
+    table = np.empty((steps, n_out))
+    betas = np.empty((steps, k_dim))
+    q_rows, qd_rows, f_rows = np.empty((steps, n)), np.empty((steps, n)), np.empty((steps, m))
+    t_col: list[float] = []
+    truth: list[tuple] = []
+    zero = np.zeros(n)
+    cmd_delay: list[int] = []
+    beta = np.ascontiguousarray(law.initial_state().beta_hat, dtype=float)
+    s_tau, s_beta = L['tau'], L['beta_hat']
+    read, advance, step_into = world.read, world.step, fast.step_into
+    force_fast = fast.force_from_wrench
+    for k in range(steps):
+        r = read()
+        t = stamp_time(r.t)
+        q, qd = np.array(r.q), np.array(r.qd)
+        f_n = force_fast(q, np.array(r.force), t)
+        if f_n is None:                                  # a surface the kernel does not know
+            f_n = ctrl.force_from_wrench_reference(q, np.array(r.force), t)
+        out = table[k]
+        if not step_into(gains, q, qd, f_n, t, beta, False, out):
+            _write_result(L, n_out, ctrl.step_reference(gains, ControllerState(beta_hat=beta),
+                                                        Measurement(t, q, qd, f_n)), out)
+        betas[k] = beta
+        q_rows[k], qd_rows[k], f_rows[k] = q, qd, f_n
+        t_col.append(t)
+        truth.append(r.truth)
+        beta = out[s_beta]
+        if delayed:
+            applied = applied_command(k, arrival, stale_after)
+            cmd_delay.append(-1 if applied is None else k - applied)
+            advance(zero if applied is None else table[applied, s_tau])
+        else:
+            advance(out[s_tau])
+        if progress is not None:
+            progress(k + 1, steps)
+    tr = np.array(truth, dtype=float).reshape(steps, 5)
+    series = {'t': np.array(t_col, dtype=float), 'q': q_rows, 'qd': qd_rows, 'f_n': f_rows,
+              'tau': table[:, s_tau], 'e_p': table[:, L['e_p']], 'e_f': table[:, L['e_f']], 's': table[:, L['s']],
+              'delta_r': table[:, L['delta_r']], 'beta_hat': betas, 'saturated': table[:, n_out - 3],
+              'contact_lost': table[:, n_out - 2], 'truth_r_f': tr[:, 0], 'truth_r_p': tr[:, 1],
+              'truth_f_n': tr[:, 2], 'truth_f_t': tr[:, 3], 'truth_phi': tr[:, 4]}
+    if delayed:
+        series['cmd_delay'] = np.array(cmd_delay, dtype=float)
+    return series
