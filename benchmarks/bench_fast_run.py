@@ -33,7 +33,7 @@ from vsa_plant_sim.world import World  # noqa: E402
 from vsa_tools import fast_run  # noqa: E402
 from vsa_tools.params_file import PLANT, load_params  # noqa: E402
 
-PARTS = ((World, 'step'), (World, 'read'), (FastStep, 'force_from_wrench'), (FastStep, 'pinocchio_terms'),
+PARTS = ((World, 'step'), (World, 'read'), (FastStep, 'pinocchio_terms'), (FastStep, 'force_at_last_placement'),
          (FastStep, 'kernel_into'))
 #: the parts timed inside World.step and World.read (the rest of the list is the controller)
 WORLD_PARTS = 2
@@ -140,7 +140,6 @@ def main() -> None:
         print(f'{"  in step + read: pybullet." + name:44s}{v / steps * 1e6:10.1f}{v / wrapped:7.1%}')
     for k in names[WORLD_PARTS:]:
         print(f'{k:44s}{acc[k] / steps * 1e6:10.1f}{acc[k] / wrapped:7.1%}')
-    # pinocchio_terms runs inside kernel_into's caller, not inside kernel_into: no double count
     rest = wrapped - sum(v for k, v in acc.items() if not k.startswith('pybullet.'))
     print(f'{"rest of the loop (reads, rows, setup)":44s}{rest / steps * 1e6:10.1f}{rest / wrapped:7.1%}')
     print(f'{"total (wrapped run)":44s}{wrapped / steps * 1e6:10.1f}')

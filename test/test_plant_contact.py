@@ -127,7 +127,7 @@ def test_sliding_along_rp_meets_friction_mu_fn_against_the_motion(model):
 
 
 def test_surface_follows_phi_of_t_and_the_contact_sees_it():
-    cfg = WorldConfig()
+    cfg = WorldConfig(surface_body=True)
     arm = PinocchioArm(TWO_LINK, g=cfg.gravity)
     pl = plane()
     with World(cfg) as w:

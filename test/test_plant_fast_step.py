@@ -9,6 +9,8 @@ in lockstep stay step-for-step equal to recordings made before. No ROS.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -82,7 +84,8 @@ def test_disturbance_in_plain_numbers_equals_the_array_form() -> None:
     for _ in range(500):
         t, qd, tau = rng.uniform(0.0, 100.0), rng.normal(0.0, 0.05, 2), rng.uniform(-50.0, 50.0, 2)
         periodic = dist.periodic(np.array([t]))[0].tolist()
-        assert dist.subtract_from(tau.tolist(), qd.tolist(), periodic) == (tau - dist(t, qd)).tolist()
+        states = tuple((0.0, v, (0.0,) * 6, 0.0) for v in qd.tolist())       # getJointStates' layout
+        assert dist.subtract_from_states(tau.tolist(), states, periodic) == (tau - dist(t, qd)).tolist()
 
 
 def test_sensor_noise_without_white_noise_is_true_plus_bias_and_with_it_still_draws() -> None:
@@ -141,7 +144,8 @@ class Plain:
             p.stepSimulation(physicsClientId=c)
             w._steps += 1
             w._version += 1                       # the World's own readings are stale now
-        w.surface.move_to(w.t)
+        if w.surface is not None:
+            w.surface.move_to(w.t)
 
     def observe(self) -> dict[str, list]:
         w, t = self.w, self.w.t
@@ -224,3 +228,21 @@ def test_a_reset_or_a_stiffness_jump_is_seen_by_the_next_reading() -> None:
         f_soft = w.observe().truth.f_n
         w.set_surface_stiffness(2.0 * cfg.surface.k_e)
         assert w.observe().truth.f_n == pytest.approx(2.0 * f_soft, rel=1e-12)
+
+
+def test_the_analytic_arm_moves_the_same_with_and_without_the_surface_body() -> None:
+    """surface_body: the body is drawn and stepped, never touched by the arm in the analytic
+    model, so the arm's readings are the same to the bit without it (and stepping is cheaper)."""
+    cfg = WorldConfig.from_dict({**EFFECTS, **NOISE})
+    arm = PinocchioArm(TWO_LINK)
+    with World(cfg) as bare, World(dataclasses.replace(cfg, surface_body=True)) as drawn:
+        assert bare.surface is None and drawn.surface is not None
+        touching = 0
+        for k in range(PERIODS):
+            a, b = bare.observe(), drawn.observe()
+            assert fields(a) == fields(b), k
+            tau = press_and_slide(arm, a, k)
+            bare.step(tau)
+            drawn.step(tau)
+            touching += a.truth.f_n < 0.0
+    assert touching > PERIODS // 2

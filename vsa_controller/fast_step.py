@@ -120,6 +120,7 @@ class FastStep:
         self.basis = np.ascontiguousarray(P.basis, dtype=float)
         self.K_f0 = np.ascontiguousarray(P.K_f0, dtype=float)
         self._no_geo = np.zeros(0)
+        self._placement = None                   # the tool's placement of the last pinocchio_terms
         self._gains: Gains | None = None
         self._g = np.zeros(0)
         # out: tau, next beta_hat, then the Diagnostics arrays in their field order, then 3 scalars
@@ -159,7 +160,8 @@ class FastStep:
         kin, kd = self._kin, self._kin_data
         pin.computeJointJacobiansTimeVariation(kin, kd, qp, vp)    # also the Jacobians and placements
         # (C order, as the kernel was compiled for: a copy only if Pinocchio ever changes it)
-        x3 = np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).translation)
+        self._placement = placement = pin.updateFramePlacement(kin, kd, self.tool)
+        x3 = np.ascontiguousarray(placement.translation)
         J6 = np.ascontiguousarray(pin.getFrameJacobian(kin, kd, self.tool, _LWA))
         dJ6 = np.ascontiguousarray(pin.getFrameJacobianTimeVariation(kin, kd, self.tool, _LWA))
         return x3, J6, dJ6
@@ -225,6 +227,20 @@ class FastStep:
         R = np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).rotation)
         out = np.empty(self.m)
         K.normal_force(R, F, self.rows, self.surface_kind, self.surface_par, self.m, float(t), out)
+        return out
+
+    def force_at_last_placement(self, force_tool: np.ndarray, t: float) -> np.ndarray | None:
+        """force_from_wrench at the q of the last pinocchio_terms call, from the tool
+        placement that call computed (the same joint placements as forwardKinematics, so the
+        same f_n; the tests hold it equal): one kinematics pass per step for both. None as
+        force_from_wrench."""
+        F = _vector(force_tool, 3)
+        if F is None or self.surface_kind == K.SURFACE_GIVEN:
+            self.fallbacks += 1
+            return None
+        out = np.empty(self.m)
+        K.normal_force(np.ascontiguousarray(self._placement.rotation), F, self.rows, self.surface_kind,
+                       self.surface_par, self.m, float(t), out)
         return out
 
     def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray | None:

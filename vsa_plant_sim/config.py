@@ -161,7 +161,10 @@ class WorldConfig:
     kept); ``joint_viscous_friction``
     [N m s/rad], ``joint_coulomb_friction`` [N m] with tanh(qd / joint_friction_velocity_eps)
     regularisation [rad/s]; ``contact_model`` 'analytic' (the law (8), (35)) or
-    'pybullet' (Bullet's soft contact on a box).
+    'pybullet' (Bullet's soft contact on a box). The surface is a PyBullet body (turned to
+    phi(t) before every physics step) when the pybullet contact or the GUI needs it, or when
+    ``surface_body`` asks for it; otherwise the analytic model has no body to step (the arm's
+    motion is the same to the bit: the surface body never touches the arm there).
     """
 
     robot_description_file: str = DEFAULT_URDF
@@ -171,6 +174,7 @@ class WorldConfig:
     gravity: tuple[float, ...] = (0.0, 0.0, -9.81)
     gui: bool = False
     contact_model: str = 'analytic'
+    surface_body: bool = False
     inertia_scale: tuple[float, ...] = (1.0,)
     joint_viscous_friction: tuple[float, ...] = (0.0,)
     joint_coulomb_friction: tuple[float, ...] = (0.0,)
@@ -189,8 +193,9 @@ class WorldConfig:
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise ValueError(f'physics_steps_per_control must be an integer >= 1, got {k!r}')
         _set(self, 'gravity', _vector('gravity', self.gravity, length=3))
-        if not isinstance(self.gui, bool):
-            raise ValueError(f'gui must be true or false, got {self.gui!r}')
+        for n in ('gui', 'surface_body'):
+            if not isinstance(getattr(self, n), bool):
+                raise ValueError(f'{n} must be true or false, got {getattr(self, n)!r}')
         if self.contact_model not in CONTACT_MODELS:
             raise ValueError(f'contact_model must be one of {CONTACT_MODELS}, got {self.contact_model!r}')
         _set(self, 'inertia_scale', _vector('inertia_scale', self.inertia_scale, low=0.0, strict=True))

@@ -52,13 +52,13 @@ class JointDisturbance:
         f~, per row the same products as :meth:`__call__` makes for one t."""
         return self.a * np.sin(np.multiply.outer(np.asarray(t, dtype=float), self._omega))
 
-    def subtract_from(self, tau: list[float], qd: list[float], periodic: list[float]) -> list[float]:
-        """tau - f~ (n numbers) [N m] for tau, q' (n numbers each) and the row of
-        :meth:`periodic` at the same t: :meth:`__call__` in plain numbers, the same
-        operations in the same order."""
+    def subtract_from_states(self, tau: list[float], states: tuple, periodic: list[float]) -> list[float]:
+        """tau - f~ (n numbers) [N m] for tau (n numbers), q' the second entry of each of
+        PyBullet's joint ``states`` (getJointStates) and the row of :meth:`periodic` at the
+        same t: :meth:`__call__` in plain numbers, the same operations in the same order."""
         tanh, eps = math.tanh, self.eps
-        return [u - ((b * v + c * tanh(v / eps)) + a)
-                for u, b, v, c, a in zip(tau, self._b, qd, self._c, periodic)]
+        return [u - ((b * s[1] + c * tanh(s[1] / eps)) + a)
+                for u, b, s, c, a in zip(tau, self._b, states, self._c, periodic)]
 
 
 class SensorNoise:

@@ -39,6 +39,8 @@ _WORLD_DOCS: dict[str, tuple[str, bool]] = {
     'gravity': ('gravity (3,) [m/s^2] in the world frame', True),
     'gui': ('show the PyBullet GUI (when a display exists)', False),
     'contact_model': ("'analytic' (law (8), (35)) or 'pybullet' (Bullet soft contact)", False),
+    'surface_body': ('the surface as a PyBullet body in the analytic model too (it always is with the '
+                     "pybullet contact or the GUI; the arm's motion is the same either way)", False),
     'inertia_scale': ('mass and inertia factor > 0, one or one per URDF link', True),
     'joint_viscous_friction': ('b >= 0 [N m s/rad], one or one per joint', True),
     'joint_coulomb_friction': ('c >= 0 [N m], one or one per joint', True),

@@ -200,7 +200,11 @@ class World:
         self.plane = RotatingPlane.from_config(cfg.surface)
         collide = cfg.contact_model == 'pybullet'
         radius = self._setup_tool_collision(collide)
-        self.surface = SurfaceBody(c, cfg.surface, self.plane, collide=collide, face_offset=radius)
+        # the surface body: for Bullet's contact, to be seen, or on request (the analytic
+        # contact never touches it, and stepping it costs about as much as stepping the arm)
+        self.surface: SurfaceBody | None = (SurfaceBody(c, cfg.surface, self.plane, collide=collide,
+                                                        face_offset=radius)
+                                            if collide or cfg.gui or cfg.surface_body else None)
         self.disturbance = JointDisturbance(cfg, n)
         self.noise = SensorNoise(cfg.noise, n)
         self.spatial = self._is_spatial()
@@ -333,7 +337,8 @@ class World:
         self.x0 = self.plane.point(init.r_f, init.r_p, 0.0, init.z)
         self.q0 = solve_position_ik(self._fk, self.tool_jacobian, self.x0, np.array(init.q_guess))
         self._set_q(self.q0)
-        self.surface.move_to(0.0)
+        if self.surface is not None:
+            self.surface.move_to(0.0)
         self.noise.reset()
         self.tau = np.zeros(self.n)
 
@@ -358,27 +363,32 @@ class World:
         K, i0 = self._K, self._steps
         j0 = i0 - self._terms.cover(i0, K + 1)                 # physics step i0 + k is at j0 + k
         phis, rates, periodic = self._terms.phi, self._terms.phi_dot, self._terms.periodic
-        forces, subtract, origin = applied_l, disturbance.subtract_from, self._tool_origin
+        forces, subtract, origin = applied_l, disturbance.subtract_from_states, self._tool_origin
         # PyBullet's functions looked up once per period, physicsClientId passed positionally
         get_joints, get_link, set_effort = p.getJointStates, p.getLinkState, p.setJointMotorControlArray
         push, integrate, torque_control, world_frame = p.applyExternalForce, p.stepSimulation, p.TORQUE_CONTROL, \
             p.WORLD_FRAME
+        # the state at the period's start may have been read already (observe, read)
+        states = self._joint_states() if disturbed else ()
+        link = self._link_state() if analytic else ()
         for j in range(j0, j0 + K):
-            if not analytic:
+            if not analytic:                                    # (the pybullet model has the body)
                 self.surface.set_angle(phis[j], rates[j])
             if disturbed:
-                states = self._joint_states() if j == j0 else get_joints(body, idx, c)  # the first may be read
-                forces = subtract(applied_l, [s[1] for s in states], periodic[j])
+                if j != j0:
+                    states = get_joints(body, idx, c)
+                forces = subtract(applied_l, states, periodic[j])
             set_effort(body, idx, torque_control, forces=forces, physicsClientId=c)
             if analytic:
-                x, xd = origin(self._link_state() if j == j0 else get_link(body, tool, 1, 1, c))
+                x, xd = origin(link if j == j0 else get_link(body, tool, 1, 1, c))
                 F_x, F_y, F_z, _, _ = plane_contact(contact, phis[j], rates[j], x, xd)
                 if F_x or F_y or F_z:
                     push(body, tool, [-F_x, -F_y, -F_z], x, world_frame, c)
             integrate(c)
-            self._steps += 1
-            self._version += 1
-        self.surface.set_angle(phis[j0 + K], rates[j0 + K])
+        self._steps += K
+        self._version += K                                     # the readings above are stale now
+        if self.surface is not None:
+            self.surface.set_angle(phis[j0 + K], rates[j0 + K])
         return StepInfo(tau_applied=applied, saturated=saturated)
 
     def set_surface_stiffness(self, k_e: float) -> None:

@@ -6,10 +6,12 @@ steps a world and a law the way the two nodes do in lockstep. For the paper's la
 case, a sweep), this loop makes the very same calls with less around them:
 
     1. ``World.read`` at t_k: q, q', the tool-frame force and the truth, as plain numbers;
-    2. f_n from the wrench, (9): the controller's ``force_from_wrench``;
-    3. the step (10)-(25): ``FastStep.step_into`` writes tau_k, the next beta_hat and the
-       diagnostics straight into row k of one preallocated table (the kernel's output
-       layout), so no Measurement, StepResult or Diagnostics objects are made per step;
+    2. the step's kinematics and dynamics terms (``FastStep.pinocchio_terms``), then f_n
+       from the wrench, (9), with the tool rotation of that same pass (what the
+       controller's ``force_from_wrench`` computes with a pass of its own);
+    3. the step (10)-(25): the kernel writes tau_k, the next beta_hat and the diagnostics
+       straight into row k of one preallocated table (its output layout), so no
+       Measurement, StepResult or Diagnostics objects are made per step;
     4. ``World.step`` holds the command of period k (tau_k, or with a command delay the one
        ``fast_run._applied_command`` picks) to t_k+1.
 
@@ -25,6 +27,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from vsa_controller.controller import ControllerState, Measurement, VSAController
+from vsa_controller.fast_kernel import SURFACE_GIVEN
 from vsa_controller.laws import VSALaw
 from vsa_plant_sim.world import World
 
@@ -59,28 +62,38 @@ def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[
     n, m, k_dim = ctrl.dims.n, ctrl.dims.m, ctrl.dims.k
     table = np.empty((steps, n_out))
     betas = np.empty((steps, k_dim))
-    q_rows, qd_rows, f_rows = np.empty((steps, n)), np.empty((steps, n)), np.empty((steps, m))
+    q_rows: list[list[float]] = []
+    qd_rows: list[list[float]] = []
+    f_rows = np.empty((steps, m))
     t_col: list[float] = []
     truth: list[tuple] = []
     zero = np.zeros(n)
     cmd_delay: list[int] = []
     beta = np.ascontiguousarray(law.initial_state().beta_hat, dtype=float)
     s_tau, s_beta = L['tau'], L['beta_hat']
-    read, advance, step_into = world.read, world.step, fast.step_into
-    force_fast = fast.force_from_wrench
+    no_geo = np.zeros(0)
+    read, advance = world.read, world.step
+    kinematics, force_at, kernel_into = fast.pinocchio_terms, fast.force_at_last_placement, fast.kernel_into
+    given = fast.surface_kind == SURFACE_GIVEN
     for k in range(steps):
         r = read()
         t = stamp_time(r.t)
-        q, qd = np.array(r.q), np.array(r.qd)
-        f_n = force_fast(q, np.array(r.force), t)
-        if f_n is None:                                  # a surface the kernel does not know
-            f_n = ctrl.force_from_wrench_reference(q, np.array(r.force), t)
+        q, qd, F = np.array(r.q), np.array(r.qd), np.array(r.force)
         out = table[k]
-        if not step_into(gains, q, qd, f_n, t, beta, False, out):
+        if given:                       # a surface the kernel does not know: its evaluate per step
+            f_n = ctrl.force_from_wrench(q, F, t)
+            answered = fast.step_into(gains, q, qd, f_n, t, beta, False, out)
+        else:                           # (9) from the placement of the step's own kinematics pass
+            x3, J6, dJ6 = kinematics(q, qd)
+            f_n = force_at(F, t)
+            answered = kernel_into(x3, J6, dJ6, no_geo, gains, q, qd, f_n, t, beta, False, out)
+        if not answered:
             _write_result(L, n_out, ctrl.step_reference(gains, ControllerState(beta_hat=beta),
                                                         Measurement(t, q, qd, f_n)), out)
         betas[k] = beta
-        q_rows[k], qd_rows[k], f_rows[k] = q, qd, f_n
+        q_rows.append(r.q)
+        qd_rows.append(r.qd)
+        f_rows[k] = f_n
         t_col.append(t)
         truth.append(r.truth)
         beta = out[s_beta]
@@ -93,7 +106,8 @@ def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[
         if progress is not None:
             progress(k + 1, steps)
     tr = np.array(truth, dtype=float).reshape(steps, 5)
-    series = {'t': np.array(t_col, dtype=float), 'q': q_rows, 'qd': qd_rows, 'f_n': f_rows,
+    series = {'t': np.array(t_col, dtype=float), 'q': np.array(q_rows, dtype=float).reshape(steps, n),
+              'qd': np.array(qd_rows, dtype=float).reshape(steps, n), 'f_n': f_rows,
               'tau': table[:, s_tau], 'e_p': table[:, L['e_p']], 'e_f': table[:, L['e_f']], 's': table[:, L['s']],
               'delta_r': table[:, L['delta_r']], 'beta_hat': betas, 'saturated': table[:, n_out - 3],
               'contact_lost': table[:, n_out - 2], 'truth_r_f': tr[:, 0], 'truth_r_p': tr[:, 1],
