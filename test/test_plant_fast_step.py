@@ -246,3 +246,33 @@ def test_the_analytic_arm_moves_the_same_with_and_without_the_surface_body() -> 
             drawn.step(tau)
             touching += a.truth.f_n < 0.0
     assert touching > PERIODS // 2
+
+
+@pytest.mark.parametrize('model', ['analytic', 'pybullet'])
+def test_a_reused_headless_client_steps_as_a_fresh_one(model, monkeypatch) -> None:
+    """World.close keeps its emptied DIRECT client for the process's next World: a World on a
+    reused client reads exactly what one on a fresh client reads (Bullet's contact too)."""
+    from vsa_plant_sim import world as world_module
+    cfg = WorldConfig.from_dict({**EFFECTS, 'contact_model': model})
+    arm = PinocchioArm(TWO_LINK)
+
+    def readings() -> tuple[int, list]:
+        out = []
+        with World(cfg) as w:
+            client = w.client
+            for k in range(PERIODS):
+                o = w.observe()
+                out.append(fields(o))
+                w.step(press_and_slide(arm, o, k))
+        return client, out
+
+    monkeypatch.setattr(world_module, '_idle_clients', [])
+    first_client, first = readings()
+    again_client, again = readings()
+    assert again_client == first_client                     # the same client, emptied and reused
+    monkeypatch.setattr(world_module, 'IDLE_CLIENTS_MAX', 0)
+    monkeypatch.setattr(world_module, '_idle_clients', [])
+    fresh_client, fresh = readings()
+    assert fresh_client != first_client
+    assert first == again == fresh
+    assert any(r['truth'][2] < 0.0 for r in first)          # it pressed on the surface

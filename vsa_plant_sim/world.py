@@ -112,7 +112,30 @@ class StepInfo:
     saturated: np.ndarray
 
 
+IDLE_CLIENTS_MAX = 4
+"""Headless PyBullet clients a process keeps for its next Worlds (connecting costs about
+12 ms, about as much as 100 control periods of the paper case)."""
+_idle_clients: list[tuple[int, int]] = []              # (process id, client) of closed Worlds
+
+
+def _release(client: int) -> None:
+    """Disconnect a closed World's headless client, or empty it (resetSimulation: no bodies,
+    the engine's defaults) and keep it for the next World of this process."""
+    if len(_idle_clients) < IDLE_CLIENTS_MAX and p.getConnectionInfo(client)['connectionMethod'] == p.DIRECT:
+        p.resetSimulation(physicsClientId=client)
+        _idle_clients.append((os.getpid(), client))
+    else:
+        p.disconnect(physicsClientId=client)
+
+
 def _connect(gui: bool) -> int:
+    """A PyBullet client: the GUI when asked for and a display exists, else headless
+    (DIRECT), an idle one of this process when there is one (a forked child never takes
+    its parent's)."""
+    while not gui and _idle_clients:
+        pid, client = _idle_clients.pop()
+        if pid == os.getpid() and p.isConnected(client):
+            return client
     if gui and (os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
         client = p.connect(p.GUI)
         p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
@@ -463,9 +486,10 @@ class World:
 
     # --- lifetime --------------------------------------------------------------------
     def close(self) -> None:
-        """Disconnect the PyBullet client (idempotent)."""
+        """Release the PyBullet client (idempotent): a GUI client is disconnected, a headless
+        one emptied and kept for the process's next World (:data:`IDLE_CLIENTS_MAX`)."""
         if self.client >= 0:
-            p.disconnect(physicsClientId=self.client)
+            _release(self.client)
             self.client = -1
 
     def __enter__(self) -> World:

@@ -99,10 +99,13 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
     """
     params = load_params(params_file_or_dict, overrides)
     cfg, unused = world_config(params[PLANT])
-    core = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
-    ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})   # the VSA configuration
     law_name = str(params[CONTROLLER].get('law', DEFAULT_LAW))
     law = build_law(law_name, params[CONTROLLER])
+    if law_name == 'vsa':                     # the paper's law is the VSA configuration itself
+        ctrl, gains = law.ctrl, law.gains
+    else:
+        core = set(STRUCTURAL_DEFAULTS) | set(GAIN_NAMES)
+        ctrl, gains = build({k: v for k, v in params[CONTROLLER].items() if k in core})   # the VSA configuration
     node_only = sorted(set(params[CONTROLLER]) - parameter_names(law_name))
     ctrl_joints = list(params[CONTROLLER].get('joints', STRUCTURAL_DEFAULTS['joints']))
     if not np.isclose(cfg.control_period, ctrl.T, rtol=0, atol=1e-12):
