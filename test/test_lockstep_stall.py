@@ -44,6 +44,14 @@ class ClockProbe:
             self.ex.spin_once(timeout_sec=0.01)
         return self.seen >= t
 
+    def drain(self, seconds: float) -> float:
+        """Spin for ``seconds`` of wall time (the /clock messages queued so far are taken);
+        the newest sim time heard."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+        return self.seen
+
     def close(self) -> None:
         import rclpy
         self.ex.shutdown()
@@ -51,6 +59,10 @@ class ClockProbe:
         rclpy.try_shutdown(context=self.ctx)
 
 
+PERIOD = 0.0025
+"""[s] the control period of paper_case1."""
+DRAIN = 0.2
+"""[s] wall: the probe takes its queued /clock messages this long after the stop."""
 ATTEMPTS = 3
 """Launches tried until the stop lands inside the loop: on a loaded machine the /clock probe
 can hear 0.1 s so late that the plant has already reached the end (then the run is done
@@ -69,8 +81,13 @@ def _stalled_run(tmp_path):
         ctrl, plant = launch.procs['vsa_controller'], launch.procs['vsa_plant_sim']
         assert probe.wait_for(0.1), 'the loop did not start'
         os.kill(ctrl.pid, signal.SIGSTOP)
-        inside = plant.poll() is None and 'reached' not in launch.log('vsa_plant_sim')
-        time.sleep(STALL)
+        # Where the plant is: with the controller stopped it can advance one period at most,
+        # and a probe that heard 0.1 s late has the rest of /clock queued. Inside the loop
+        # means the plant is still short of its end, so it is waiting for the stopped
+        # controller (not a log line the plant may not have written out yet).
+        heard = probe.drain(DRAIN)
+        inside = plant.poll() is None and heard < DURATION - 2 * PERIOD
+        time.sleep(STALL - DRAIN)
         os.kill(ctrl.pid, signal.SIGCONT)
         end = time.monotonic() + 120.0
         while plant.poll() is None and time.monotonic() < end:
