@@ -263,13 +263,22 @@ def rotating_plane(par, x, x_dot, t):
     ddphi = -a * w * w * np.cos(w * t)
     c, s = np.cos(phi), np.sin(phi)
     p0, p1 = x[0] - par[3], x[1] - par[4]
-    J_r = np.array([[-s, c], [c, s]])
-    r = np.array([-s * p0 + c * p1, c * p0 + s * p1])
-    v_t = dphi * np.array([-r[1], r[0]])
-    r_dot = mv(J_r, x_dot) + v_t
-    v_t_dot = ddphi * np.array([-r[1], r[0]]) + dphi * np.array([-r_dot[1], r_dot[0]])
-    J_r_dot = dphi * np.array([[-c, -s], [-s, c]])
-    N = np.array([[-s], [c]])
+    # (element by element: the same products and sums as the 2-vector forms)
+    J_r = np.empty((2, 2))
+    J_r[0, 0], J_r[0, 1], J_r[1, 0], J_r[1, 1] = -s, c, c, s
+    r = np.empty(2)
+    r[0], r[1] = -s * p0 + c * p1, c * p0 + s * p1
+    v_t = np.empty(2)
+    v_t[0], v_t[1] = dphi * -r[1], dphi * r[0]
+    r_dot_0 = -s * x_dot[0] + c * x_dot[1] + v_t[0]          # r' = J_r x' + v_t
+    r_dot_1 = c * x_dot[0] + s * x_dot[1] + v_t[1]
+    v_t_dot = np.empty(2)
+    v_t_dot[0] = ddphi * -r[1] + dphi * -r_dot_1
+    v_t_dot[1] = ddphi * r[0] + dphi * r_dot_0
+    J_r_dot = np.empty((2, 2))
+    J_r_dot[0, 0], J_r_dot[0, 1], J_r_dot[1, 0], J_r_dot[1, 1] = dphi * -c, dphi * -s, dphi * -s, dphi * c
+    N = np.empty((2, 1))
+    N[0, 0], N[1, 0] = -s, c
     return r, J_r, v_t, J_r_dot, v_t_dot, N
 
 
@@ -303,10 +312,18 @@ def given_geometry(geo, n, m):
 
 @jit
 def trajectory(tr, t):
-    """trajectories.CosineTrajectory at t: tr (4, p) = offset, amplitude, omega, phase rows."""
-    arg = tr[2] * t + tr[3]
-    c, s = np.cos(arg), np.sin(arg)
-    return tr[0] + tr[1] * c, -tr[1] * tr[2] * s, -tr[1] * tr[2] ** 2 * c
+    """trajectories.CosineTrajectory at t: tr (4, p) = offset, amplitude, omega, phase rows;
+    the position, velocity and acceleration (p,) each, element by element (the same
+    products as the array forms, without their temporaries)."""
+    p = tr.shape[1]
+    pos, vel, acc = np.empty(p), np.empty(p), np.empty(p)
+    for i in range(p):
+        arg = tr[2, i] * t + tr[3, i]
+        c, s = np.cos(arg), np.sin(arg)
+        pos[i] = tr[0, i] + tr[1, i] * c
+        vel[i] = -tr[1, i] * tr[2, i] * s
+        acc[i] = -tr[1, i] * tr[2, i] ** 2 * c
+    return pos, vel, acc
 
 
 # -- the gains ----------------------------------------------------------------------------
@@ -382,7 +399,15 @@ def vsa_step(M_raw, C_raw, G_raw, s_coef, rho_coef, J6, dJ6, x3, perm, rows,
 
     # (5): J_q = J_r J and J_q' = J_r' J + J_r J'; singular J_q -> fault
     J_q = mm(J_r, J)
-    J_q_dot = mm(J_r_dot, J) + mm(J_r, J_dot)
+    J_q_dot = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            a = 0.0
+            b = 0.0
+            for l_ in range(n):
+                a += J_r_dot[i, l_] * J[l_, j]
+                b += J_r[i, l_] * J_dot[l_, j]
+            J_q_dot[i, j] = a + b
     sv_min = sigma_min(J_q)
     if not (np.isfinite(sv_min) and sv_min >= SIGMA_MIN_SINGULAR):
         return STATUS_SINGULAR
@@ -393,16 +418,36 @@ def vsa_step(M_raw, C_raw, G_raw, s_coef, rho_coef, J6, dJ6, x3, perm, rows,
     H = mm(mm(Jit, M), J_q_inv)
     C_r = mm(mm(Jit, C), J_q_inv) - mm(mm(H, J_q_dot), J_q_inv)
     G_r = mv(Jit, G)
-    F_t = -mv(H, v_t_dot) - mv(C_r, v_t)
-    r_dot = mv(J_q, qd) + v_t
+    F_t = np.empty(n)
+    r_dot = np.empty(n)
+    for i in range(n):
+        h = 0.0
+        c_ = 0.0
+        v = 0.0
+        for j in range(n):
+            h += H[i, j] * v_t_dot[j]
+            c_ += C_r[i, j] * v_t[j]
+            v += J_q[i, j] * qd[j]
+        F_t[i] = -h - c_
+        r_dot[i] = v + v_t[i]
 
     # (10): the bounds in task space
     aJit, aJi = np.abs(Jit), np.abs(J_q_inv)
     delta_H = mm(mm(aJit, dM), aJi)
     delta_C = mm(mm(aJit, dCq), aJi) + mm(mm(aJit, dM), np.abs(mm(mm(J_q_inv, J_q_dot), J_q_inv)))
     delta_G = mv(aJit, dGq)
-    delta_Ft = mv(delta_H, np.abs(v_t_dot)) + mv(delta_C, np.abs(v_t))
-    delta_Ftilde = mv(aJit, b_v * np.abs(qd) + b_c + b_d)
+    delta_Ft = np.empty(n)
+    delta_Ftilde = np.empty(n)
+    for i in range(n):
+        h = 0.0
+        c_ = 0.0
+        f = 0.0
+        for j in range(n):
+            h += delta_H[i, j] * abs(v_t_dot[j])
+            c_ += delta_C[i, j] * abs(v_t[j])
+            f += aJit[i, j] * (b_v[j] * abs(qd[j]) + b_c[j] + b_d[j])
+        delta_Ft[i] = h + c_
+        delta_Ftilde[i] = f
 
     # (9): ^L_r = J_r^-T N and delta_Lr from the tangent projectors P_i
     J_r_inv = inv(J_r)
@@ -458,10 +503,26 @@ def vsa_step(M_raw, C_raw, G_raw, s_coef, rho_coef, J6, dJ6, x3, perm, rows,
         beta = beta_0
 
     # (16): z = [Y_1 beta_hat + Y_2 - D_f e_f; r_pd' - D_p e_p]; (11): s = r' - z
+    # (the matrix-vector products written as loops into the results: the same sums in the
+    # same order as mv, without a temporary per product)
+    p_dim = n - m
     z = np.empty(n)
-    z[:m] = mv(Y_1, beta) + Y_2 - mv(D_f, e_f)
-    z[m:] = r_pd_dot - mv(D_p, e_p)
-    s = r_dot - z
+    s = np.empty(n)
+    for i in range(m):
+        y = 0.0
+        for l_ in range(k):
+            y += Y_1[i, l_] * beta[l_]
+        d = 0.0
+        for j in range(m):
+            d += D_f[i, j] * e_f[j]
+        z[i] = y + Y_2[i] - d
+    for i in range(p_dim):
+        d = 0.0
+        for j in range(p_dim):
+            d += D_p[i, j] * e_p[j]
+        z[m + i] = r_pd_dot[i] - d
+    for i in range(n):
+        s[i] = r_dot[i] - z[i]
 
     # (15): K_f_hat; (21): ^K_e constant or ^K_f^-1
     K_f_hat = K_f0.copy()
@@ -471,28 +532,74 @@ def vsa_step(M_raw, C_raw, G_raw, s_coef, rho_coef, J6, dJ6, x3, perm, rows,
     if from_K_f and is_positive_definite(K_f_hat):
         K_e_hat = inv(K_f_hat)
 
-    # (21): z_1'
-    r_f_dot = r_dot[:m]
+    # (21): z_1' = [Y_1 beta_hat' + Y_1(f'') beta_hat + Y_2(f'') - D_f (^K_e r_f' - f_nd'); r_pd'' - D_p e_p']
     z_1_dot = np.empty(n)
-    z_1_dot[:m] = (mv(Y_1, rate) + mv(Y_1_dd, beta) + Y_2_dd
-                   - mv(D_f, mv(K_e_hat, r_f_dot) - f_nd_dot))
-    z_1_dot[m:] = r_pd_ddot - mv(D_p, e_p_dot)
+    u = np.empty(m)                       # ^K_e r_f' - f_nd'
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += K_e_hat[i, j] * r_dot[j]
+        u[i] = acc - f_nd_dot[i]
+    for i in range(m):
+        a1 = 0.0
+        for l_ in range(k):
+            a1 += Y_1[i, l_] * rate[l_]
+        a2 = 0.0
+        for l_ in range(k):
+            a2 += Y_1_dd[i, l_] * beta[l_]
+        d = 0.0
+        for j in range(m):
+            d += D_f[i, j] * u[j]
+        z_1_dot[i] = a1 + a2 + Y_2_dd[i] - d
+    for i in range(p_dim):
+        d = 0.0
+        for j in range(p_dim):
+            d += D_p[i, j] * e_p_dot[j]
+        z_1_dot[m + i] = r_pd_ddot[i] - d
 
     # (22): delta_z2 = [|D_f| delta_Ke |r_f'|; 0]
     dz2 = np.zeros(n)
-    dz2[:m] = mv(mm(np.abs(D_f), delta_Ke), np.abs(r_f_dot))
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            e = 0.0
+            for l_ in range(m):
+                e += abs(D_f[i, l_]) * delta_Ke[l_, j]
+            acc += e * abs(r_dot[j])
+        dz2[i] = acc
 
-    # (25): delta_r
-    delta_r = (mv(delta_H, np.abs(z_1_dot)) + mv(np.abs(H) + delta_H, dz2) + mv(delta_C, np.abs(z))
-               + delta_G + delta_Ft + delta_Ftilde + mv(delta_Lr, np.abs(f_n)))
-
-    # (23)-(24): T_r with sgn(s) or sat(s / Delta) (Remark 2)
-    if sat:
-        w = np.minimum(np.maximum(s / Delta, -1.0), 1.0)
-    else:
-        w = np.sign(s)
-    T_r = (mv(H, z_1_dot) + mv(C_r, z) + G_r + F_t + mv(L_r, f_n)
-           - delta_r * w - mv(K_s, s) - epsilon * w)
+    # (25): delta_r = delta_H |z_1'| + (|H| + delta_H) delta_z2 + delta_C |z| + delta_G
+    #       + delta_Ft + delta_Ftilde + delta_Lr |f_n|
+    # (23)-(24): T_r = H z_1' + C_r z + G_r + F_t + L_r f_n - (delta_r + epsilon) w - K_s s,
+    #       w = sgn(s) or sat(s / Delta) (Remark 2)
+    delta_r = np.empty(n)
+    T_r = np.empty(n)
+    for i in range(n):
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        a7 = 0.0
+        h1 = 0.0
+        h2 = 0.0
+        h5 = 0.0
+        ks = 0.0
+        for j in range(n):
+            a1 += delta_H[i, j] * abs(z_1_dot[j])
+            a2 += (abs(H[i, j]) + delta_H[i, j]) * dz2[j]
+            a3 += delta_C[i, j] * abs(z[j])
+            h1 += H[i, j] * z_1_dot[j]
+            h2 += C_r[i, j] * z[j]
+            ks += K_s[i, j] * s[j]
+        for j in range(m):
+            a7 += delta_Lr[i, j] * abs(f_n[j])
+            h5 += L_r[i, j] * f_n[j]
+        delta_r[i] = a1 + a2 + a3 + delta_G[i] + delta_Ft[i] + delta_Ftilde[i] + a7
+        if sat:                                  # (numpy's min/max: a nan stays a nan)
+            w_i = np.minimum(np.maximum(s[i] / Delta[i], -1.0), 1.0)
+        else:
+            w_i = np.sign(s[i])
+        T_r[i] = (h1 + h2 + G_r[i] + F_t[i] + h5
+                  - delta_r[i] * w_i - ks - epsilon[i] * w_i)
 
     # tau = J_q^T T_r, saturated at the effort limits
     tau_raw = mv(transpose(J_q), T_r)
