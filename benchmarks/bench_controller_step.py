@@ -13,13 +13,17 @@ numba's on-disk cache) is timed apart. No asserts: the machines are shared and n
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from vsa_controller.config import build
-from vsa_controller.controller import Measurement
-from vsa_controller.task_space import ModelErrorBounds, task_space
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))    # this checkout's code, not an installed copy
+
+from vsa_controller.config import build  # noqa: E402
+from vsa_controller.controller import Measurement  # noqa: E402
+from vsa_controller.task_space import ModelErrorBounds, task_space  # noqa: E402
 
 
 def timeit(fn, steps: int) -> np.ndarray:
