@@ -46,8 +46,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f'run {i}: {a.duration:g} s sim in {float(m.group(1)):.2f} s wall = {float(m.group(2)):.2f}x real time'
               + (f'; controller compute median {ctrl.group(1)} ms, answer median {ctrl.group(2)} ms, '
                  f'p99 {ctrl.group(3)} ms' if ctrl else ''), flush=True)
+    params = f'package://vsa_control/config/{a.params}.yaml'
+    run_scenario(params, 0.05)         # warm-up: numba's on-disk cache, PyBullet, imports (the nodes did theirs)
     t0 = time.perf_counter()
-    run_scenario(f'package://vsa_control/config/{a.params}.yaml', a.duration)
+    run_scenario(params, a.duration)
     fast = a.duration / (time.perf_counter() - t0)
     if speeds:
         print(f'lockstep through both nodes: median {np.median(speeds):.2f}x real time over {len(speeds)} runs; '
