@@ -1,0 +1,150 @@
+"""Reading the two sensor messages of a control loop straight from their serialized bytes.
+
+A node that takes its inputs as Python messages pays, for each one, the middleware's
+conversion into a C message and rclpy's conversion of that into Python objects (a
+``sensor_msgs/JointState`` about 10 us in a tight loop, two to three times that in a
+control loop whose caches went cold between periods). A subscription created with
+``raw=True`` hands over the serialized bytes instead; ``joint_state`` and ``wrench`` read
+the few fields a controller needs from them with ``struct`` and return light views with
+the messages' attribute names (``header.stamp.sec``, ``name``, ``position``, ...).
+
+The encoding is the one every ROS 2 middleware writes for these types: the 4-byte
+encapsulation header (plain CDR, little-endian: ``00 01``), then the fields in order,
+each primitive aligned to its size (at most 8) counted from the end of that header;
+a string is a uint32 length (with the terminating NUL) and its bytes; a sequence a
+uint32 count and its elements. Anything else (another encapsulation, a big-endian
+writer, bytes that do not add up) returns None, and the caller falls back to the
+typesupport (``rclpy.serialization.deserialize_message``), so a reader gets what it would
+have got either way. Tests compare both on random messages.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Any, NamedTuple
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+_CDR_LE = b'\x00\x01'
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_XYZ2 = struct.Struct('<6d')
+
+
+class Stamp(NamedTuple):
+    sec: int
+    nanosec: int
+
+
+class Header(NamedTuple):
+    stamp: Stamp
+    frame_id: str
+
+
+class JointStateView(NamedTuple):
+    """The fields of a sensor_msgs/JointState (position, velocity, effort as float64 arrays)."""
+
+    header: Header
+    name: list[str]
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+class Vector3View(NamedTuple):
+    x: float
+    y: float
+    z: float
+
+
+class WrenchView(NamedTuple):
+    force: Vector3View
+    torque: Vector3View
+
+
+class WrenchStampedView(NamedTuple):
+    """The fields of a geometry_msgs/WrenchStamped."""
+
+    header: Header
+    wrench: WrenchView
+
+
+def _string(data: bytes, at: int) -> tuple[str, int]:
+    """The string at ``at`` (aligned to 4 first) and the offset after it."""
+    at += -(at - 4) % 4
+    size = _U32.unpack_from(data, at)[0]
+    at += 4
+    end = at + size
+    if size == 0 or end > len(data) or data[end - 1] != 0:
+        raise ValueError('not a string')
+    return data[at:end - 1].decode(), end
+
+
+def _header(data: bytes) -> tuple[Header, int]:
+    if len(data) < 16 or data[:2] != _CDR_LE:
+        raise ValueError('not little-endian CDR')
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    frame_id, at = _string(data, 12)
+    return Header(Stamp(sec, nanosec), frame_id), at
+
+
+def _doubles(data: bytes, at: int) -> tuple[np.ndarray, int]:
+    """A float64 sequence at ``at`` (its count aligned to 4, its elements to 8)."""
+    at += -(at - 4) % 4
+    count = _U32.unpack_from(data, at)[0]
+    at += 4
+    if count:
+        at += -(at - 4) % 8
+    end = at + 8 * count
+    if end > len(data):
+        raise ValueError('sequence past the end')
+    return np.frombuffer(data, dtype='<f8', count=count, offset=at).astype(np.float64), end
+
+
+def joint_state(data: bytes) -> JointStateView | None:
+    """A serialized sensor_msgs/JointState as a JointStateView (None: see the module docstring)."""
+    try:
+        header, at = _header(data)
+        at += -(at - 4) % 4
+        count = _U32.unpack_from(data, at)[0]
+        at += 4
+        if count > len(data):
+            raise ValueError('too many names')
+        names = []
+        for _ in range(count):
+            name, at = _string(data, at)
+            names.append(name)
+        position, at = _doubles(data, at)
+        velocity, at = _doubles(data, at)
+        effort, at = _doubles(data, at)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    return JointStateView(header, names, position, velocity, effort)
+
+
+def wrench_stamped(data: bytes) -> WrenchStampedView | None:
+    """A serialized geometry_msgs/WrenchStamped as a WrenchStampedView (None: see the module
+    docstring)."""
+    try:
+        header, at = _header(data)
+        at += -(at - 4) % 8
+        fx, fy, fz, tx, ty, tz = _XYZ2.unpack_from(data, at)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    return WrenchStampedView(header, WrenchView(Vector3View(fx, fy, fz), Vector3View(tx, ty, tz)))
+
+
+def read(data: bytes, msg_type: type) -> Any:
+    """``data`` (serialized ``msg_type``) as a view for JointState and WrenchStamped or,
+    when it does not read as one (or for any other type), the message the typesupport
+    deserializes."""
+    reader = _READERS.get(msg_type)
+    view = reader(data) if reader is not None else None
+    return view if view is not None else deserialize_message(data, msg_type)
+
+
+_READERS: dict[type, Any] = {JointState: joint_state, WrenchStamped: wrench_stamped}
+
+__all__ = ['JointStateView', 'WrenchStampedView', 'joint_state', 'read', 'wrench_stamped']
