@@ -102,6 +102,7 @@ from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
 from .smallvec import all_finite
 from .surfaces import RotatingPlane, StaticPlanes
+from .trajectories import CosineTrajectory
 
 #: Parameters of the controller node for the delay compensation: default, meaning, lower bound.
 DELAY_PARAMS: dict[str, tuple[Any, str, int]] = {
@@ -236,27 +237,42 @@ class DelayCompensator:
         of the 'upper' inertia). d = 0 returns meas. A malformed or non-finite measurement is
         passed on unpredicted at t + d T (the step then faults on it as usual).
         """
+        d = self._check_sent(sent, d)
+        if d == 0:
+            return meas
+        if not self._well_formed(meas):              # passed on: the step faults on it as usual
+            return Measurement(t=float(meas.t) + d * self.ctrl.T, q=meas.q, qd=meas.qd, f_n=meas.f_n)
+        return self._predict(gains, meas, sent, d, f_n_prev, state, w_hat, *self._at(meas))
+
+    def _check_sent(self, sent: Sequence[np.ndarray], d: int) -> int:
         d = check_loop_delay(d)
         if len(sent) != d:
             raise ValueError(f'sent: {len(sent)} commands given, loop delay d = {d} needs the last {d}')
-        if d == 0:
-            return meas
-        n, T = self.ctrl.dims.n, self.ctrl.T
+        n = self.ctrl.dims.n
         for tau in sent:
             if np.shape(tau) != (n,):
                 raise ValueError(f'sent: commands must be {n} values each, got shape {np.shape(tau)}')
-        if not self._well_formed(meas):              # passed on: the step faults on it as usual
-            return Measurement(t=float(meas.t) + d * T, q=meas.q, qd=meas.qd, f_n=meas.f_n)
+        return d
+
+    def _at(self, meas: Measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q, q' (Pinocchio order, fresh arrays), the tool Jacobian J6 (6, n) and the tool
+        position x (d,) at a well-formed measurement: the kinematics observe and predict share."""
+        q = self._pin(np.array(meas.q, dtype=float))
+        qd = self._pin(np.array(meas.qd, dtype=float))
+        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return q, qd, J6, self._data.oMf[self._tool].translation[self._rows]
+
+    def _predict(self, gains: Gains, meas: Measurement, sent: Sequence[np.ndarray], d: int,
+                 f_n_prev: np.ndarray | None, state: ControllerState | None, w_hat: np.ndarray | None,
+                 q: np.ndarray, qd: np.ndarray, J6: np.ndarray, x: np.ndarray) -> Measurement:
+        """predict on a well-formed measurement whose kinematics (``_at``) are given."""
+        n, T = self.ctrl.dims.n, self.ctrl.T
         if f_n_prev is not None and not (np.shape(f_n_prev) == np.shape(meas.f_n) and all_finite(f_n_prev)):
             f_n_prev = None                                  # a bad previous sample: no trend from it
         if w_hat is not None and not (np.shape(w_hat) == (n,) and all_finite(w_hat)):
             w_hat = None
         f_n = np.asarray(meas.f_n, dtype=float)
         f_rate = self.force_rate(gains, meas, f_n_prev, state)
-        q = self._pin(np.array(meas.q, dtype=float))
-        qd = self._pin(np.array(meas.qd, dtype=float))
-        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        x = self._data.oMf[self._tool].translation[self._rows]
         # the normals at mid-horizon: N turns with phi(t) (33), by under 0.01 rad over 5 ms
         N = self._normals(x, float(meas.t) + 0.5 * d * T)
         B = J6[self._rows].T @ N
@@ -299,15 +315,23 @@ class DelayCompensator:
         belief; a wrong one under jitter is filtered like any other disturbance);
         f_n_prev: the previous f_n (m,) [N]. Non-finite results keep the old estimate.
         """
-        if self.disturbance_gain == 0.0 or qd_prev is None or tau_prev is None or not self._well_formed(meas) \
-                or np.shape(qd_prev) != (self.ctrl.dims.n,) or np.shape(tau_prev) != (self.ctrl.dims.n,):
+        if not self._observable(qd_prev, tau_prev) or not self._well_formed(meas):
             return w_hat
+        return self._observe(meas, qd_prev, tau_prev, f_n_prev, w_hat, *self._at(meas))
+
+    def _observable(self, qd_prev: np.ndarray | None, tau_prev: np.ndarray | None) -> bool:
+        n = self.ctrl.dims.n
+        return (self.disturbance_gain != 0.0 and qd_prev is not None and tau_prev is not None
+                and np.shape(qd_prev) == (n,) and np.shape(tau_prev) == (n,))
+
+    def _observe(self, meas: Measurement, qd_prev: np.ndarray, tau_prev: np.ndarray, f_n_prev: np.ndarray | None,
+                 w_hat: np.ndarray | None, q: np.ndarray, qd: np.ndarray, J6: np.ndarray,
+                 x: np.ndarray) -> np.ndarray | None:
+        """observe on a well-formed measurement whose kinematics (``_at``) are given (q, qd
+        are not changed)."""
         f_n = np.asarray(meas.f_n, dtype=float)
         f_bar = f_n if f_n_prev is None else 0.5 * (f_n + np.asarray(f_n_prev, dtype=float))
-        q = self._pin(np.array(meas.q, dtype=float))
-        qd = self._pin(np.array(meas.qd, dtype=float))
-        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        N = self._normals(self._data.oMf[self._tool].translation[self._rows], float(meas.t) - 0.5 * self.ctrl.T)
+        N = self._normals(x, float(meas.t) - 0.5 * self.ctrl.T)
         B = J6[self._rows].T @ N
         qdd_bar = (qd - self._pin(np.asarray(qd_prev, dtype=float))) / self.ctrl.T
         w = self._pin(np.asarray(tau_prev, dtype=float)) - B @ f_bar - pin.rnea(self._model, self._data, q, qd,
@@ -317,6 +341,31 @@ class DelayCompensator:
         if not all_finite(w):
             return w_hat
         return w if w_hat is None else w_hat + self.disturbance_gain * (w - w_hat)
+
+    def observe_and_predict(self, gains: Gains, meas: Measurement, qd_prev: np.ndarray | None,
+                            tau_prev: np.ndarray | None, sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None,
+                            w_hat: np.ndarray | None, state: ControllerState | None = None
+                            ) -> tuple[Measurement, np.ndarray | None, np.ndarray | None]:
+        """``observe`` and then ``predict`` with its estimate, on one kinematics pass at the
+        measurement (what a control step does; the same numbers as the two calls):
+
+            w_hat+ = observe(meas, qd_prev, tau_prev, f_n_prev, w_hat)
+            pred = predict(gains, meas, sent, len(sent), f_n_prev, state, w_hat+)
+
+        Returns (pred, w_hat+, x): x (d,) [m] the tool position at the measurement (for the
+        errors there, ``errors_at``), None when the measurement is malformed (then pred is
+        passed on as ``predict`` does and w_hat unchanged).
+        """
+        d = self._check_sent(sent, len(sent))
+        if not self._well_formed(meas):
+            return (meas if d == 0 else Measurement(t=float(meas.t) + d * self.ctrl.T, q=meas.q, qd=meas.qd,
+                                                    f_n=meas.f_n)), w_hat, None
+        q, qd, J6, x = self._at(meas)
+        if self._observable(qd_prev, tau_prev):
+            w_hat = self._observe(meas, qd_prev, tau_prev, f_n_prev, w_hat, q, qd, J6, x)
+        if d == 0:
+            return meas, w_hat, x
+        return self._predict(gains, meas, sent, d, f_n_prev, state, w_hat, q, qd, J6, x), w_hat, x
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
              f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,
@@ -334,3 +383,26 @@ def measured_errors(ctrl: VSAController, meas: Measurement) -> tuple[np.ndarray,
     r = ctrl.surface.evaluate(x, np.zeros(ctrl.model.d), float(meas.t)).r
     t = float(meas.t)
     return r[m:] - ctrl.r_pd(t)[0], np.asarray(meas.f_n, dtype=float) - ctrl.f_nd(t)[0]
+
+
+def trajectory_value(trajectory: CosineTrajectory, t: float) -> np.ndarray:
+    """y(t) (p,) of a CosineTrajectory alone (its first output, without the derivatives)."""
+    return trajectory.offset + trajectory.amplitude * np.cos(trajectory.omega * t + trajectory.phase)
+
+
+def errors_at(ctrl: VSAController, x: np.ndarray, t: float, f_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """measured_errors from the tool position x (d,) [m] at the measurement (e.g. the one
+    ``DelayCompensator.observe_and_predict`` returns) and its f_n (m,) [N] at t [s]:
+    e_p = r_p(x, t) - r_pd(t) (34) (n-m,) [m], e_f = f_n - f_nd(t) (m,) [N]; closed forms of
+    r_p for the shipped surfaces, the surface's own evaluate otherwise."""
+    m, surf = ctrl.dims.m, ctrl.surface
+    t = float(t)
+    if type(surf) is RotatingPlane:
+        phi = surf.phi_mean + surf.phi_amplitude * np.cos(surf.phi_omega * t)
+        p = np.asarray(x, dtype=float) - surf.center
+        r_p = np.array([np.cos(phi) * p[0] + np.sin(phi) * p[1]])      # second row of J_r (34)
+    elif type(surf) is StaticPlanes:
+        r_p = surf.J_r[m:] @ (np.asarray(x, dtype=float) - surf.origin)
+    else:
+        r_p = surf.evaluate(x, np.zeros(ctrl.model.d), t).r[m:]
+    return r_p - trajectory_value(ctrl.r_pd, t), np.asarray(f_n, dtype=float) - trajectory_value(ctrl.f_nd, t)
