@@ -96,6 +96,10 @@ class GateLimits:
         for spec in GATE_TABLE:
             field = spec.name[len(PREFIX):]
             object.__setattr__(self, field, check_value(spec, getattr(self, field)))
+        # the bounds of check_joint_state as Python floats, for its fast accept path
+        object.__setattr__(self, '_q_lo', (self.q_min - self.position_margin).tolist())
+        object.__setattr__(self, '_q_hi', (self.q_max + self.position_margin).tolist())
+        object.__setattr__(self, '_qd_max', (self.velocity_factor * self.qd_max).tolist())
 
 
 def urdf_joint_limits(urdf_path: str, joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,6 +151,15 @@ def _vector(label: str, v: Any, size: int) -> tuple[np.ndarray | None, str | Non
     return a, None
 
 
+def _floats(v: Any, size: int) -> list[float] | None:
+    """The entries of a float64 ndarray of shape (size,) as Python floats (None: any other v)."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (size,):
+        return v.tolist()
+    if type(v) is list and len(v) == size and all(type(x) is float for x in v):
+        return v
+    return None
+
+
 def check_joint_state(limits: GateLimits, q: Any, qd: Any) -> str | None:
     """None if the joint state is plausible, else why not.
 
@@ -154,6 +167,11 @@ def check_joint_state(limits: GateLimits, q: Any, qd: Any) -> str | None:
     with |q'_i| <= velocity_factor qd_max_i; both finite.
     """
     n = len(limits.joints)
+    ql, qdl = _floats(q, n), _floats(qd, n)
+    if ql is not None and qdl is not None and all(map(math.isfinite, ql)) and all(map(math.isfinite, qdl)) \
+            and all(lo <= x <= hi for x, lo, hi in zip(ql, limits._q_lo, limits._q_hi)) \
+            and all(abs(x) <= v for x, v in zip(qdl, limits._qd_max)):
+        return None                 # (the common case in Python floats; a reason from the checks below)
     q, why = _vector('q', q, n)
     if why:
         return why
@@ -176,6 +194,10 @@ def check_joint_state(limits: GateLimits, q: Any, qd: Any) -> str | None:
 def check_wrench(limits: GateLimits, force: Any, torque: Any) -> str | None:
     """None if the wrench is plausible: force (3,) [N] with every |F_i| <= force_range and
     torque (3,) [N m] with every |M_i| <= torque_range, all finite; else why not."""
+    fl, tl = _floats(force, 3), _floats(torque, 3)
+    if fl is not None and tl is not None and all(map(math.isfinite, fl)) and all(map(math.isfinite, tl)) \
+            and all(abs(x) <= limits.force_range for x in fl) and all(abs(x) <= limits.torque_range for x in tl):
+        return None                 # (the common case in Python floats; a reason from the checks below)
     for label, v, bound, unit, name in (('force', force, limits.force_range, 'N', 'gate.force_range'),
                                         ('torque', torque, limits.torque_range, 'N m', 'gate.torque_range')):
         a, why = _vector(label, v, 3)
@@ -230,6 +252,10 @@ def adaptation_veto(limits: GateLimits, wrench_reason: str | None, t_wrench: flo
     if t_wrench is None:
         return 'no wrench'
     age = t_state - t_wrench
+    fl = _floats(f_n, np.size(f_n)) if type(f_n) is np.ndarray and f_n.ndim == 1 else None
+    if fl and math.isfinite(age) and -STAMP_TOL <= age <= limits.wrench_max_age + STAMP_TOL \
+            and all(map(math.isfinite, fl)) and all(x <= -contact_threshold for x in fl):
+        return None                 # (the common case in Python floats; a reason from the checks below)
     if not (math.isfinite(age) and -STAMP_TOL <= age <= limits.wrench_max_age + STAMP_TOL):
         return f'wrench of {t_wrench:.9g} s is not fresh for the state of {t_state:.9g} s (gate.wrench_max_age)'
     f = np.atleast_1d(np.asarray(f_n, dtype=float))

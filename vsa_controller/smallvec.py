@@ -14,6 +14,8 @@ import numpy as np
 
 
 def _floats(v: Any) -> list[float]:
+    if type(v) is np.ndarray and v.ndim == 1 and v.dtype == np.float64:
+        return v.tolist()                   # (the common case: no conversion, no copy)
     return np.asarray(v, dtype=float).ravel().tolist()
 
 
@@ -28,4 +30,7 @@ def max_abs(v: Any) -> float:
     return max((abs(x) for x in _floats(v) if x == x), default=0.0)
 
 
-__all__ = ['all_finite', 'max_abs']
+floats = _floats
+"""The entries of any array-like of numbers as Python floats (ravelled)."""
+
+__all__ = ['all_finite', 'floats', 'max_abs']

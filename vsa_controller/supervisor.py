@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .controller import VSAController
-from .smallvec import max_abs
+from .smallvec import floats, max_abs
 
 PREFIX = 'supervisor.'
 """ROS parameter names are ``supervisor.<name>``."""
@@ -197,11 +197,16 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     if e_f > limits.max_e_f:
         return trip(f'force error |e_f| = {e_f:.4g} N > max_e_f = {limits.max_e_f:g} N')
 
-    s = np.asarray(inp.s, dtype=float).ravel().tolist()
-    bound = [limits.max_s] * len(s) if inp.Delta is None else np.broadcast_to(
-        np.asarray(inp.Delta, dtype=float), (len(s),)).tolist()
+    s = floats(inp.s)
+    Delta = inp.Delta
+    if Delta is None:
+        bound = [limits.max_s] * len(s)
+    elif type(Delta) is np.ndarray and Delta.shape == (len(s),) and Delta.dtype == np.float64:
+        bound = Delta.tolist()
+    else:
+        bound = np.broadcast_to(np.asarray(Delta, dtype=float), (len(s),)).tolist()
     outside = any(abs(si) > bi for si, bi in zip(s, bound))      # (NaN: not outside, as np.any(|s| > b))
-    wants_contact = any(f < 0 for f in np.asarray(inp.f_nd, dtype=float).ravel().tolist())
+    wants_contact = any(f < 0 for f in floats(inp.f_nd))
     holding = (outside, bool(inp.contact_lost), bool(inp.saturated), bool(inp.wrench_stale) and wants_contact,
                bool(inp.fault))
     times = (limits.sliding_time, limits.contact_lost_time, limits.saturation_time, limits.wrench_stale_time,
