@@ -60,12 +60,12 @@ from vsa_tools.params_file import CONTROLLER, PLANT, load_params  # noqa: E402
 
 CONFIGS = ('paper_case1', 'realtime_case1')
 COMMAND_PUBLISHERS = ('_pub_cmd_scheduled', '_pub_cmd_stamped', '_pub_cmd')
-NODE_METHODS = ('_parse_joint_state', '_clock_now', '_delay_for', '_supervise', '_publish_diagnostics',
-                '_check_sign', '_acting')
+NODE_METHODS = ('_on_wrench', '_on_joint_state', '_answer', '_law', '_parse_joint_state', '_clock_now',
+                '_delay_for', '_supervise', '_publish_diagnostics', '_check_sign', '_acting', '_arrived')
 """Node methods timed as parts where the node has them (instance attributes shadow them)."""
-MODULE_FUNCTIONS = ('measured_errors', 'adaptation_allowed', 'input_from_step', 'supervise', 'safe_torque')
+MODULE_FUNCTIONS = ('read_message', 'measured_errors', 'errors_at', 'trajectory_value', 'adaptation_allowed',
+                    'input_from_step', 'supervise', 'safe_torque')
 """Functions the node module calls by name, timed where it has them."""
-PART_GROUPS = {'gate': ('joint_state', 'wrench')}
 
 
 class Timer:
@@ -100,6 +100,7 @@ class Timer:
 def instrument(node: VSAControllerNode, timer: Timer) -> list[Callable[[], None]]:
     """Wrap the node's parts by name; returns the undo actions."""
     undo: list[Callable[[], None]] = []
+    # (a part's figure is its own time: what the parts it calls took is theirs)
 
     def patch(obj: Any, attr: str, label: str) -> None:
         if obj is None or not hasattr(obj, attr):
@@ -121,7 +122,7 @@ def instrument(node: VSAControllerNode, timer: Timer) -> list[Callable[[], None]
     patch(node._input_gate, 'joint_state', 'gate joint_state')
     patch(node._input_gate, 'wrench', 'gate wrench')
     comp = getattr(node, '_comp', None)
-    for attr in ('observe', 'predict'):
+    for attr in ('observe', 'predict', 'observe_and_predict'):
         patch(comp, attr, f'delay {attr}')
     return undo
 
@@ -147,6 +148,9 @@ class Loop:
         idx = [self.joints.index(j) for j in self.node.joints]
         self.to_world = np.argsort(idx)
         self.frame = self.node.wrench_frame
+        subs = {sub.topic_name.rsplit('/', 1)[-1]: sub for sub in self.node.hot_subscriptions}
+        self.subs = subs['joint_states'], subs['wrench']
+        self.take_js, self.take_w = take(self.subs[0]), take(self.subs[1])
         self.k = 0
         self.commands = hashlib.sha256()
         self.delays: dict[int, int] = defaultdict(int)
@@ -174,21 +178,21 @@ class Loop:
         steps = node._steps
         if self.realtime:                # the wrench in its own wake, before the joint state
             t0 = time.perf_counter()
-            node._on_wrench(deserialize_message(b_w, WrenchStamped))
+            self.take_w(b_w, None)
             spans['wrench wake (realtime, apart)'].append(time.perf_counter() - t0)
         sent.clear()
         if start is not None:
             start()
         t0_ns = time.time_ns()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         if not self.realtime:
-            node._on_wrench(deserialize_message(b_w, WrenchStamped))
-        msg = deserialize_message(b_js, JointState)
-        node._on_joint_state(msg, {'source_timestamp': t0_ns, 'received_timestamp': t0_ns})
+            self.take_w(b_w, None)
+        self.take_js(b_js, {'source_timestamp': t0_ns, 'received_timestamp': t0_ns})
         t1 = time.perf_counter()
         if node._steps != steps + 1:
             raise RuntimeError(f'state {self.k} was not answered (counters {node.counters})')
-        spans['answer (take to commands out)'].append(max(sent) - t0)
+        spans['answer (take to commands out)'].append(max(sent[0::2]) - t0)
+        spans['answer, thread CPU time'].append(max(sent[1::2]) - c0)
         spans['whole callback'].append(t1 - t0)
         i, d, tau = node._history[-1]
         self.delays[d] += 1
@@ -201,6 +205,22 @@ class Loop:
         self.world.close()
         self.readers.destroy_node()
         self.node.destroy_node()
+
+
+def take(sub: Any, timer: Timer | None = None) -> Callable[[bytes, dict | None], None]:
+    """What the node's loop does with a queued message of ``sub`` (vsa_shared.ros_loop's
+    take): the serialized bytes to a raw subscription's callback, else the deserialized
+    message; with the message info when the callback takes one. With ``timer`` the
+    deserialization is a part of its own ('take: deserialize')."""
+    deserialize = deserialize_message if timer is None else timer.wrap('take: deserialize', deserialize_message)
+
+    def handle(data: bytes, info: dict | None) -> None:
+        msg = data if sub.raw else deserialize(data, sub.msg_type)
+        if sub._callback_type is sub.CallbackType.MessageOnly:
+            sub.callback(msg)
+        else:
+            sub.callback(msg, info or {})
+    return handle
 
 
 def stats(values: list[float]) -> tuple[float, float, float]:
@@ -219,7 +239,7 @@ def mark_commands(node: VSAControllerNode, sent: list[float]) -> list[Callable[[
 
         def publish(msg: Any, _old: Callable = old) -> None:
             _old(msg)
-            sent.append(time.perf_counter())
+            sent.extend((time.perf_counter(), time.thread_time()))
         pub.publish = publish
         undo.append(lambda p=pub: delattr(p, 'publish'))
     return undo
@@ -249,16 +269,10 @@ def run(config: str, context: rclpy.Context, steps: int, repeats: int, warm: int
             gc.collect(0)
         timer = Timer()
         undo_parts = instrument(node, timer)
+        loop.take_js, loop.take_w = take(loop.subs[0], timer), take(loop.subs[1], timer)
         parts_spans: dict[str, list[float]] = defaultdict(list)
-        takes: list[float] = []
-        orig = loop.period
-
         for i in range(steps):
-            b_js = loop.messages()[0]
-            t_take = time.perf_counter()
-            deserialize_message(b_js, JointState)    # a take of its own, for the breakdown
-            takes.append(time.perf_counter() - t_take)
-            orig(parts_spans, sent, start=timer.step.clear)
+            loop.period(parts_spans, sent, start=timer.step.clear)
             timer.end_step()
             if i % 50 == 49:
                 gc.collect(0)
@@ -280,7 +294,6 @@ def run(config: str, context: rclpy.Context, steps: int, repeats: int, warm: int
         print(f'  {label:40s} {med:11.1f} {p99:8.1f} {mx:8.1f}   {every}')
     names = sorted({k for row in timer.rows for k in row})
     med_parts = {k: float(np.median([row.get(k, 0.0) for row in timer.rows])) * 1e6 for k in names}
-    med_parts['take (deserialize the joint state)'] = float(np.median(takes)) * 1e6
     whole = stats(parts_spans['whole callback'])[0]
     accounted = sum(med_parts.values())
     med_parts['rest of the callbacks (unwrapped Python)'] = whole - accounted

@@ -40,6 +40,7 @@ adaptation frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import OrderedDict, deque
@@ -62,8 +63,9 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
+from vsa_shared.cdr_read import read as read_message
 from vsa_shared.param_check import ParamSpec
 from vsa_shared.ros_loop import LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
@@ -72,15 +74,16 @@ from vsa_shared.throttle import Throttle, log_throttled
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
-from .delay import DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
+from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, errors_at, measured_errors,
+                    trajectory_value)
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
 from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law, check_own_gains, law_of_parameter
 from .robust_gains import PREFIX as ROBUST_PREFIX
 from .robust_gains import ROBUST_TABLE
+from .node_messages import EffortArray, ScheduledEffort, StampedValues
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
 from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits
-from .smallvec import all_finite
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
                          make_limits, safe_torque, supervise)
 
@@ -258,6 +261,8 @@ class VSAControllerNode(LifecycleNode):
         self._frozen = True
         self._clock_seen = False
         self._pending: _Pending | None = None
+        self._js_names: list[str] | None = None     # the last joint names accepted, and the indices of
+        self._js_idx: list[int] | None = None       # our joints in them (None: the same order)
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
@@ -367,27 +372,28 @@ class VSAControllerNode(LifecycleNode):
             return
         self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
         self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
-        self._msg_cmd = JointState(name=list(self.joints))
+        self._msg_cmd = StampedValues(self.joints, 'effort')     # (serialized once, numbers patched in)
         # realtime: the same command with the delay it was computed for (a plant with
         # command_input 'scheduled' applies it from t_k + d T on, never earlier)
         self._pub_cmd_scheduled = (self.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled', QOS)
                                    if self.mode == 'realtime' else None)
-        self._msg_point = JointTrajectoryPoint()
-        self._msg_scheduled = JointTrajectory(joint_names=list(self.joints), points=[self._msg_point])
-        self._msg_array = Float64MultiArray()
-        self._msg_errors = JointState(name=self._names_errors)
-        self._msg_state = JointState(name=self._names_state)
+        self._msg_scheduled = ScheduledEffort(self.joints)
+        self._msg_array = EffortArray(len(self.joints))
+        self._msg_errors = StampedValues(self._names_errors, 'position')
+        self._msg_state = StampedValues(self._names_state, 'position')
         # the clock first (the stamp gate compares with it), then the wrench: a pair that arrived
         # together is matched in one turn of the loop. (rclpy's sim-time subscription is private:
         # without it the executor's turns serve /clock, tens of ms late.)
         clock_sub = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
         if clock_sub is not None:
             self.hot_subscriptions.append(clock_sub)
-        self._wrench_sub = self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench,
-                                                    self._wrench_qos)
+        # (both taken as their serialized bytes and read by vsa_shared.cdr_read: no message conversion)
+        self._wrench_sub = self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench_bytes,
+                                                    self._wrench_qos, raw=True)
         self.hot_subscriptions += [
             self._wrench_sub,
-            self.create_subscription(JointState, 'joint_states', self._on_joint_state, self._sensor_qos)]
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state_bytes, self._sensor_qos,
+                                     raw=True)]
         self._passive_clock = [clock_sub] if clock_sub is not None else []
         self._passive_both = self._passive_clock + [self._wrench_sub]
         self.get_logger().info(f'{READY}: {self.mode}, joints {self.joints}, n={self.dims.n} m={self.dims.m} '
@@ -564,27 +570,43 @@ class VSAControllerNode(LifecycleNode):
         caller's frame on every call, suppressed or not)."""
         log_throttled(self.get_logger(), self._throttler, level, key, text, time.monotonic())
 
-    def _parse_joint_state(self, msg: JointState) -> _Pending | None:
-        names = list(msg.name)
-        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+    def _parse_joint_state(self, msg: Any) -> _Pending | None:
+        names, position, velocity = msg.name, msg.position, msg.velocity
+        if len(position) != len(names) or len(velocity) != len(names):
             self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, '
-                      f'{len(msg.position)} positions, '
-                                    f'{len(msg.velocity)} velocities')
+                      f'{len(position)} positions, {len(velocity)} velocities')
             return None
-        bad = [j for j in self.joints if names.count(j) != 1]
-        if bad:
-            self._log('error', 'js_names', f'joint state rejected: joints {bad} missing or repeated in {names}')
-            return None
-        idx = [names.index(j) for j in self.joints]
-        q = np.array([msg.position[i] for i in idx], dtype=float)
-        qd = np.array([msg.velocity[i] for i in idx], dtype=float)
-        if not all_finite(q, qd):
+        if names != self._js_names:       # checked once per list of names (a driver sends the same each time)
+            names = list(names)
+            bad = [j for j in self.joints if names.count(j) != 1]
+            if bad:
+                self._log('error', 'js_names', f'joint state rejected: joints {bad} missing or repeated in {names}')
+                return None
+            idx = [names.index(j) for j in self.joints]
+            self._js_names, self._js_idx = names, (None if idx == list(range(len(names))) else idx)
+        idx = self._js_idx
+        if idx is None:                   # exactly our joints, in our order
+            q, qd = np.array(position, dtype=float), np.array(velocity, dtype=float)
+        else:
+            q = np.array([position[i] for i in idx], dtype=float)
+            qd = np.array([velocity[i] for i in idx], dtype=float)
+        if not (all(map(math.isfinite, q.tolist())) and all(map(math.isfinite, qd.tolist()))):
             self._log('error', 'js_nonfinite', f'joint state rejected: non-finite q {q.tolist()} / qd {qd.tolist()}')
             return None
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        return _Pending(stamp_key(msg.header.stamp), t, q, qd, msg.header.stamp)
+        stamp = msg.header.stamp
+        sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+        return _Pending((sec, nanosec), sec + 1e-9 * nanosec, q, qd, stamp)
 
-    def _on_joint_state(self, msg: JointState, info: dict[str, int]) -> None:
+    def _on_joint_state_bytes(self, data: bytes, info: dict[str, int]) -> None:
+        """A serialized joint state (the subscription is raw), read as a view."""
+        self._on_joint_state(read_message(data, JointState), info)
+
+    def _on_wrench_bytes(self, data: bytes) -> None:
+        """A serialized wrench (the subscription is raw), read as a view."""
+        self._on_wrench(read_message(data, WrenchStamped))
+
+    def _on_joint_state(self, msg: Any, info: dict[str, int]) -> None:
+        """A joint state (a JointState or a vsa_shared.cdr_read view of one)."""
         self._arrived()
         new = self._parse_joint_state(msg)
         if new is None:
@@ -681,18 +703,19 @@ class VSAControllerNode(LifecycleNode):
         self._wait_timer.timer_period_ns = int(self._value('wrench_wait') * 1e9)
         self._wait_timer.reset()
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, msg: Any) -> None:
+        """A wrench (a WrenchStamped or a vsa_shared.cdr_read view of one)."""
         f, tq = msg.wrench.force, msg.wrench.torque
-        force = np.array([f.x, f.y, f.z], dtype=float)
+        force_xyz = [f.x, f.y, f.z]
         t_w = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        reason = self._input_gate.wrench(t_w, force, [tq.x, tq.y, tq.z], self._clock_now(),
+        reason = self._input_gate.wrench(t_w, force_xyz, [tq.x, tq.y, tq.z], self._clock_now(),
                                          frame_ok=msg.header.frame_id == self.wrench_frame)
         if reason is not None:          # never used: the stale path takes the last trusted one
             self._count_rejections()
             self._log('error', 'wrench_rejected', f'wrench at t = {t_w:.4f} s in frame {msg.header.frame_id!r} '
                       f'(need {self.wrench_frame!r}) rejected: {reason}')
             return
-        force = self._wrench_sign * force
+        force = self._wrench_sign * np.array(force_xyz, dtype=float)
         key = stamp_key(msg.header.stamp)
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
         while len(self._wrenches) > STAMP_BUFFER:
@@ -778,15 +801,15 @@ class VSAControllerNode(LifecycleNode):
             self._comp = DelayCompensator(self._ctrl)
         prev = self._prev if self._prev is not None and self._prev[0] == k - 1 else None
         f_prev = prev[1] if prev is not None else None
-        if prev is not None:
-            self._w_hat = self._comp.observe(meas, prev[2], self._acting(k - 1), f_prev, self._w_hat)
         sent = [self._acting(j) for j in range(k, k + L)]
-        if law is None:
-            res = self._comp.step(self._gains, self._state, meas, sent, f_prev, self._w_hat, freeze_adaptation=stale)
-        else:
-            pred = self._comp.predict(self._gains, meas, sent, L, f_prev, None, self._w_hat)
-            res = law.step(self._state, pred, freeze_adaptation=stale)
-        e_p, e_f = measured_errors(self._ctrl, meas)
+        # the disturbance estimate from the last period, then the prediction, on one kinematics pass
+        pred, self._w_hat, x = self._comp.observe_and_predict(
+            self._gains, meas, prev[2] if prev is not None else None,
+            self._acting(k - 1) if prev is not None else None, sent, f_prev, self._w_hat,
+            self._state if law is None else None)
+        res = (self._ctrl.step(self._gains, self._state, pred, freeze_adaptation=stale) if law is None
+               else law.step(self._state, pred, freeze_adaptation=stale))
+        e_p, e_f = errors_at(self._ctrl, x, p.t, f_n) if x is not None else measured_errors(self._ctrl, meas)
         return res, e_p, e_f
 
     def _answer(self, force: np.ndarray | None, stale: bool, t_wrench: float | None = None) -> None:
@@ -799,13 +822,14 @@ class VSAControllerNode(LifecycleNode):
         k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
         e = None
         self._frozen = True
+        f_nd = trajectory_value(self._ctrl.f_nd, p.t)      # f_nd(t) (m,) [N], once per step
         if force is None or not self._active:     # (not active: the lifecycle's safe hold)
             tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, float(self._value('hold_damping'))), None, None
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
                 force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
             f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
-            self._check_sign(p.t, f_n)
+            self._check_sign(f_n, f_nd)
             # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
             # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
             frozen = stale or not adaptation_allowed(self._input_gate.limits, None,
@@ -815,28 +839,23 @@ class VSAControllerNode(LifecycleNode):
             res, e_p, e_f = self._law(p, k, f_n, frozen)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
-        tau = self._supervise(p, tau, diag, f_n, e, stale)
+        tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)
         compute = time.perf_counter() - c0
         tau_list = tau.tolist()
         d = self._step_d if diag is not None else self.loop_delay
         if self._pub_cmd_scheduled is not None:     # realtime: first, the one a scheduling plant reads
-            sched, point = self._msg_scheduled, self._msg_point
-            sched.header.stamp = p.stamp
-            point.effort = tau_list
-            point.time_from_start.sec, point.time_from_start.nanosec = divmod(d * self._T_ns, 1_000_000_000)
-            self._pub_cmd_scheduled.publish(sched)
-        cmd = self._msg_cmd
-        cmd.header.stamp = p.stamp
-        cmd.effort = tau_list
-        self._pub_cmd_stamped.publish(cmd)
-        if self._decided_ns:        # how long from deciding d to the command out
-            self._leads.append(time.time_ns() - self._decided_ns)
+            self._pub_cmd_scheduled.publish(self._msg_scheduled.fill(
+                p.key, divmod(d * self._T_ns, 1_000_000_000), tau_list))
+        self._pub_cmd_stamped.publish(self._msg_cmd.fill(p.key, tau_list))
+        out_ns = time.time_ns() if self._decided_ns else 0     # (the lead: deciding d to the command out)
+        self._pub_cmd.publish(self._msg_array.fill(tau_list))
+        now_ns = time.time_ns()
+        # the commands are out: the rest is bookkeeping and diagnostics
+        if out_ns:
+            self._leads.append(out_ns - self._decided_ns)
             self._lead_ns = sorted(self._leads)[(9 * len(self._leads)) // 10]
             self._decided_ns = 0
-        self._msg_array.data = tau_list
-        self._pub_cmd.publish(self._msg_array)
         self._history.append((k, d, tau))
-        now_ns = time.time_ns()
         self._age_ns = now_ns - p.sent_ns if p.sent_ns else 0   # the state's age when the answer left
         self.step_times.append(compute)
         self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
@@ -844,11 +863,11 @@ class VSAControllerNode(LifecycleNode):
         self.counters['steps'] = self._steps
         self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
 
-    def _check_sign(self, t: float, f_n: np.ndarray) -> None:
-        """Once, after SIGN_CHECK_STEPS steps that want contact: a normal force that is
-        mostly positive (pulling) means the wrench's sign convention is wrong, which turns
-        the force loop into positive feedback; say so (wrench_convention)."""
-        if len(self._sign_check) > SIGN_CHECK_STEPS or not np.any(self._ctrl.f_nd(t)[0] < 0):
+    def _check_sign(self, f_n: np.ndarray, f_nd: np.ndarray) -> None:
+        """Once, after SIGN_CHECK_STEPS steps that want contact (f_nd (m,) [N] < 0): a normal
+        force f_n (m,) [N] that is mostly positive (pulling) means the wrench's sign convention
+        is wrong, which turns the force loop into positive feedback; say so (wrench_convention)."""
+        if len(self._sign_check) > SIGN_CHECK_STEPS or not any(v < 0 for v in f_nd.tolist()):
             return
         self._sign_check.append(float(np.max(f_n)))
         if len(self._sign_check) == SIGN_CHECK_STEPS + 1:
@@ -860,10 +879,9 @@ class VSAControllerNode(LifecycleNode):
                     f'({"force_on_environment" if self._wrench_sign > 0 else "force_on_sensor"})?')
 
     def _supervise(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
-                   e: tuple[np.ndarray, np.ndarray] | None, stale: bool) -> np.ndarray:
+                   e: tuple[np.ndarray, np.ndarray] | None, stale: bool, f_nd: np.ndarray) -> np.ndarray:
         """The supervisor's verdict on this step (vsa_controller.supervisor): the law's tau,
-        or, once tripped (latched until ~/reset_supervisor), its safe hold."""
-        f_nd = self._ctrl.f_nd(p.t)[0]
+        or, once tripped (latched until ~/reset_supervisor), its safe hold. f_nd (m,) [N]: f_nd(t)."""
         Delta = self._gains.Delta if self._gains.switching == 'sat' else None
         if diag is not None:
             inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1])
@@ -923,19 +941,13 @@ class VSAControllerNode(LifecycleNode):
         f = f_n if f_n is not None else np.full(m, np.nan)
         flags = [d.saturated, d.contact_lost] if d is not None else [False, False]
         flags += [stale, d is None, bool(d.fault) if d is not None else False]
-        err = self._msg_errors            # built once (names set once), refilled each step
-        err.header.stamp = p.stamp
-        err.position = np.concatenate(law[:2]).tolist()
-        self._pub_err.publish(err)
+        self._pub_err.publish(self._msg_errors.fill(p.key, np.concatenate(law[:2]).tolist()))
         if self._steps % max(1, int(self._value('state_decimation'))) == 0:
             values = np.concatenate([p.q, p.qd, f, *law, tau, beta, np.array(flags, dtype=float), [compute],
                                      [self.counters['dropped_states'], self.delay_estimate(),
                                       float(self._sup.tripped), float(self._frozen),
                                       self.counters['rejected_joint_states'] + self.counters['rejected_wrenches']]])
-            state = self._msg_state
-            state.header.stamp = p.stamp
-            state.position = values.tolist()
-            self._pub_state.publish(state)
+            self._pub_state.publish(self._msg_state.fill(p.key, values.tolist()))
         if d is not None and d.fault:
             self._log('error', 'fault', f'fault at t = {p.t:.4f} s: {d.fault_reason} (holding against gravity)')
         if d is not None and d.contact_lost:
