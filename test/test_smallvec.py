@@ -31,3 +31,10 @@ def test_a_few_cases():
     assert not all_finite([1.0], [np.nan]) and not all_finite([np.inf])
     assert max_abs([np.nan, -3.0, 2.0]) == 3.0 and max_abs([np.nan]) == 0.0 and max_abs([]) == 0.0
     assert max_abs([-np.inf, 1.0]) == np.inf
+
+
+@given(vectors)
+def test_float64_vectors_take_the_short_way_to_the_same_answers(v):
+    a = np.asarray(v, dtype=float)
+    assert all_finite(a) is all_finite(v)
+    assert max_abs(a) == max_abs(v)
