@@ -187,7 +187,7 @@ class DelayCompensator:
         """N (d, m), the unit normals at (x, t); closed forms for the shipped surfaces (cheap)."""
         surf = self.ctrl.surface
         if isinstance(surf, RotatingPlane):
-            phi = surf.phi(t)[0]
+            phi = surf.phi_mean + surf.phi_amplitude * np.cos(surf.phi_omega * t)     # phi(t) (33)
             return np.array([[-np.sin(phi)], [np.cos(phi)]])      # row r_f of J_r (34)
         if isinstance(surf, StaticPlanes):
             return self._static_N

@@ -261,6 +261,7 @@ class VSAControllerNode(LifecycleNode):
         self._frozen = True
         self._clock_seen = False
         self._pending: _Pending | None = None
+        self._wait_armed = False        # the wrench_wait timer runs (armed for a pending joint state)
         self._js_names: list[str] | None = None     # the last joint names accepted, and the indices of
         self._js_idx: list[int] | None = None       # our joints in them (None: the same order)
         self._grace = False
@@ -700,6 +701,7 @@ class VSAControllerNode(LifecycleNode):
 
     def _arm_wait(self) -> None:
         self._grace = False
+        self._wait_armed = True
         self._wait_timer.timer_period_ns = int(self._value('wrench_wait') * 1e9)
         self._wait_timer.reset()
 
@@ -736,6 +738,7 @@ class VSAControllerNode(LifecycleNode):
             self._wait_timer.reset()
             return
         self._wait_timer.cancel()
+        self._wait_armed = False
         if self._pending is not None:
             self._answer_stale()
 
@@ -816,7 +819,9 @@ class VSAControllerNode(LifecycleNode):
         """One control step for the pending joint state; ``force`` None = hold; ``t_wrench``
         [s] the stamp of the wrench ``force`` came from (None: the joint state's own)."""
         p, self._pending = self._pending, None
-        self._wait_timer.cancel()
+        if self._wait_armed:
+            self._wait_timer.cancel()
+            self._wait_armed = False
         c0 = time.perf_counter()
         beta_used = self._state.beta_hat
         k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns

@@ -21,7 +21,12 @@ def _floats(v: Any) -> list[float]:
 
 def all_finite(*arrays: Any) -> bool:
     """Whether every entry of every array is finite (np.all(np.isfinite(.)) of each)."""
-    return all(all(map(math.isfinite, _floats(a))) for a in arrays)
+    isfinite = math.isfinite
+    for a in arrays:
+        for x in _floats(a):
+            if not isfinite(x):
+                return False
+    return True
 
 
 def max_abs(v: Any) -> float:
