@@ -223,6 +223,21 @@ def take(sub: Any, timer: Timer | None = None) -> Callable[[bytes, dict | None],
     return handle
 
 
+def core_step_time(node: VSAControllerNode, calls: int = 2000) -> float:
+    """Median wall time [us] of the core step alone, called back to back on one measurement
+    near the paper's task: how fast this host runs right now (not part of the answer)."""
+    from vsa_controller.controller import Measurement
+    ctrl, gains = node._ctrl, node._gains
+    meas = Measurement(0.5, np.array([0.67, -2.1]), np.array([0.1, -0.2]), np.array([-10.0]))
+    state = ctrl.initial_state(gains)
+    times = np.empty(calls)
+    for i in range(calls):
+        t0 = time.perf_counter()
+        ctrl.step(gains, state, meas)
+        times[i] = time.perf_counter() - t0
+    return float(np.median(times)) * 1e6
+
+
 def stats(values: list[float]) -> tuple[float, float, float]:
     us = 1e6 * np.asarray(values)
     return float(np.median(us)), float(np.percentile(us, 99)), float(us.max())
@@ -282,10 +297,13 @@ def run(config: str, context: rclpy.Context, steps: int, repeats: int, warm: int
         gc.enable()
         for u in undo:
             u()
+    host = core_step_time(node)
     mode = 'realtime' if loop.realtime else 'lockstep'
     print(f'\n{config} ({mode}, law {node.law_name}, loop_delay {node.loop_delay}): {repeats} x {steps} steps '
           f'after {warm} warm-up; d of the answers {dict(sorted(loop.delays.items()))}; commands digest '
           f'{loop.commands.hexdigest()[:16]}; supervisor trips {len(node.trips)}; counters {node.counters}')
+    print(f'  host speed: VSAController.step alone in a tight loop {host:.1f} us median (the README\'s '
+          'quiet-host figure: about 29 us); parts below scale with it')
     best = min(range(repeats), key=lambda r: np.median(chunks[r]['answer (take to commands out)']))
     print(f'  {"[us]":40s} {"best median":>11s} {"p99":>8s} {"max":>8s}   medians of every chunk')
     for label in chunks[0]:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from geometry_msgs.msg import WrenchStamped
@@ -46,7 +45,7 @@ def test_a_joint_state_reads_as_the_typesupport_deserializes_it(msg):
     assert view.name == list(ref.name)
     for field in ('position', 'velocity', 'effort'):
         got = getattr(view, field)
-        assert got.dtype == np.float64 and same_floats(got, getattr(ref, field)), field
+        assert got.typecode == 'd' and same_floats(got, getattr(ref, field)), field
     assert isinstance(read(data, JointState), JointStateView)
 
 
@@ -85,4 +84,4 @@ def test_bytes_that_do_not_read_give_none_and_read_falls_back():
     back = read(big, JointState)
     assert isinstance(back, JointState) and (back.header.stamp.sec, back.header.stamp.nanosec) == (1, 2)
     js = read(data, JointState)
-    assert isinstance(js, JointStateView) and js.position.tolist() == [0.1, 0.2] and js.name == ['joint1', 'joint2']
+    assert isinstance(js, JointStateView) and list(js.position) == [0.1, 0.2] and js.name == ['joint1', 'joint2']

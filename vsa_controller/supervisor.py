@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -133,12 +133,12 @@ def make_limits(values: Mapping[str, Any] | None = None) -> SupervisorLimits:
     return SupervisorLimits(**out)
 
 
-@dataclass(frozen=True)
-class SupervisorInput:
+class SupervisorInput(NamedTuple):
     """What one control step reports at t [s] (the answered state's time, sim time).
 
     e_p (n-m,) [m], e_f (m,) [N], f_n, f_nd (m,) [N], s (n,) [m/s], Delta (n,) [m/s] or
     None (switching 'sgn'); saturated, contact_lost, wrench_stale, fault: the step's flags.
+    (An immutable record built once per control step: a NamedTuple, the cheapest to build.)
     """
 
     t: float

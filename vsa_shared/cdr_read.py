@@ -20,14 +20,17 @@ have got either way. Tests compare both on random messages.
 from __future__ import annotations
 
 import struct
+import sys
+from array import array
 from typing import Any, NamedTuple
 
-import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 _CDR_LE = b'\x00\x01'
+_LITTLE = sys.byteorder == 'little'
+"""array('d') reads native order: on a big-endian host every message goes to the typesupport."""
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _XYZ2 = struct.Struct('<6d')
@@ -44,13 +47,14 @@ class Header(NamedTuple):
 
 
 class JointStateView(NamedTuple):
-    """The fields of a sensor_msgs/JointState (position, velocity, effort as float64 arrays)."""
+    """The fields of a sensor_msgs/JointState (position, velocity, effort as array('d'), the
+    type rclpy's own message holds them in)."""
 
     header: Header
     name: list[str]
-    position: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
+    position: array
+    velocity: array
+    effort: array
 
 
 class Vector3View(NamedTuple):
@@ -83,14 +87,14 @@ def _string(data: bytes, at: int) -> tuple[str, int]:
 
 
 def _header(data: bytes) -> tuple[Header, int]:
-    if len(data) < 16 or data[:2] != _CDR_LE:
+    if len(data) < 16 or data[:2] != _CDR_LE or not _LITTLE:
         raise ValueError('not little-endian CDR')
     sec, nanosec = _STAMP.unpack_from(data, 4)
     frame_id, at = _string(data, 12)
     return Header(Stamp(sec, nanosec), frame_id), at
 
 
-def _doubles(data: bytes, at: int) -> tuple[np.ndarray, int]:
+def _doubles(data: bytes, at: int) -> tuple[array, int]:
     """A float64 sequence at ``at`` (its count aligned to 4, its elements to 8)."""
     at += -(at - 4) % 4
     count = _U32.unpack_from(data, at)[0]
@@ -100,7 +104,7 @@ def _doubles(data: bytes, at: int) -> tuple[np.ndarray, int]:
     end = at + 8 * count
     if end > len(data):
         raise ValueError('sequence past the end')
-    return np.frombuffer(data, dtype='<f8', count=count, offset=at).astype(np.float64), end
+    return array('d', data[at:end]), end          # (native order: little-endian, _header checked)
 
 
 def joint_state(data: bytes) -> JointStateView | None:
