@@ -223,13 +223,15 @@ def take(sub: Any, timer: Timer | None = None) -> Callable[[bytes, dict | None],
     return handle
 
 
-def core_step_time(node: VSAControllerNode, calls: int = 2000) -> float:
-    """Median wall time [us] of the core step alone, called back to back on one measurement
-    near the paper's task: how fast this host runs right now (not part of the answer)."""
+def core_step_time(loop: Loop, calls: int = 2000) -> float:
+    """Median wall time [us] of the core step alone, called back to back on the world's last
+    state: how fast this host runs right now (not part of the answer)."""
     from vsa_controller.controller import Measurement
-    ctrl, gains = node._ctrl, node._gains
-    meas = Measurement(0.5, np.array([0.67, -2.1]), np.array([0.1, -0.2]), np.array([-10.0]))
-    state = ctrl.initial_state(gains)
+    ctrl, gains = loop.node._ctrl, loop.node._gains
+    obs = loop.world.observe()
+    meas = Measurement(obs.t, obs.q[loop.to_world.argsort()], obs.qd[loop.to_world.argsort()],
+                       np.full(ctrl.dims.m, -10.0))
+    state = loop.node._state
     times = np.empty(calls)
     for i in range(calls):
         t0 = time.perf_counter()
@@ -297,7 +299,7 @@ def run(config: str, context: rclpy.Context, steps: int, repeats: int, warm: int
         gc.enable()
         for u in undo:
             u()
-    host = core_step_time(node)
+    host = core_step_time(loop)
     mode = 'realtime' if loop.realtime else 'lockstep'
     print(f'\n{config} ({mode}, law {node.law_name}, loop_delay {node.loop_delay}): {repeats} x {steps} steps '
           f'after {warm} warm-up; d of the answers {dict(sorted(loop.delays.items()))}; commands digest '
