@@ -456,3 +456,20 @@ def test_realtime_a_late_wake_that_finds_the_deadline_and_the_wrench_together_us
         assert rig.node.counters['stale_wrench_steps'] == 0
     finally:
         rig.close()
+
+
+def test_the_kept_sim_time_reading_is_the_clocks_own(clocked_rig):
+    """The node keeps its reading of sim time until the next /clock message is taken
+    (_clock_now): at every point it reads what the clock itself says, and once sim time is
+    off it follows the system clock again."""
+    from rclpy.parameter import Parameter
+    node = clocked_rig.node
+    assert node._clock_now() is None, 'no /clock yet'
+    for t in (0.5, 0.5025, 0.505, 0.2):           # (0.2: a plant reset takes sim time back)
+        clocked_rig.clock(t)
+        for _ in range(3):
+            assert node._clock_now() == 1e-9 * node.get_clock().now().nanoseconds == pytest.approx(t, abs=1e-12)
+    assert node.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
+    first = node._clock_now()
+    time.sleep(0.002)
+    assert node._clock_now() > first > 1e9, 'the system clock, read at every call'

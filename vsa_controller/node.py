@@ -260,6 +260,8 @@ class VSAControllerNode(LifecycleNode):
         self._silent = False
         self._frozen = True
         self._clock_seen = False
+        self._clock_ns: int | None = None          # the last reading of sim time (_clock_now)
+        self._watched_clock_sub: Any = None
         self._pending: _Pending | None = None
         self._wait_armed = False        # the wrench_wait timer runs (armed for a pending joint state)
         self._js_names: list[str] | None = None     # the last joint names accepted, and the indices of
@@ -388,6 +390,15 @@ class VSAControllerNode(LifecycleNode):
         clock_sub = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
         if clock_sub is not None:
             self.hot_subscriptions.append(clock_sub)
+            # sim time changes only when a /clock message is taken: the node's reading of it is
+            # kept until the next one (_clock_now)
+            on_clock = clock_sub.callback
+
+            def clock_callback(msg: Any) -> None:
+                on_clock(msg)
+                self._clock_ns = None
+            clock_sub.callback = clock_callback
+            self._watched_clock_sub = clock_sub
         # (both taken as their serialized bytes and read by vsa_shared.cdr_read: no message conversion)
         self._wrench_sub = self.create_subscription(WrenchStamped, 'ft_sensor/wrench', self._on_wrench_bytes,
                                                     self._wrench_qos, raw=True)
@@ -658,8 +669,16 @@ class VSAControllerNode(LifecycleNode):
         return self._passive_both
 
     def _clock_now(self) -> float | None:
-        """The node's clock [s] for the stamp window (sim time from /clock; None before it runs)."""
-        ns = self.get_clock().now().nanoseconds
+        """The node's clock [s] for the stamp window (sim time from /clock; None before it runs).
+        With sim time from the /clock subscription _listen watches, the reading is kept until
+        that subscription takes the next message (nothing else moves sim time)."""
+        ns = self._clock_ns
+        source = getattr(self, '_time_source', None)
+        watched = (source is not None and source.ros_time_is_active and self._watched_clock_sub is not None
+                   and source._clock_sub is self._watched_clock_sub)
+        if ns is None or not watched:
+            ns = self.get_clock().now().nanoseconds
+            self._clock_ns = ns if watched else None
         self._clock_seen = self._clock_seen or ns > 0     # (a plant reset takes sim time back to 0)
         return 1e-9 * ns if self._clock_seen else None
 
