@@ -132,3 +132,24 @@ def test_trajectory_value_is_the_trajectorys_own_first_output():
     for t in np.random.default_rng(3).uniform(0.0, 10.0, 50):
         assert np.array_equal(trajectory_value(ctrl.f_nd, t), ctrl.f_nd(t)[0])
         assert np.array_equal(trajectory_value(ctrl.r_pd, t), ctrl.r_pd(t)[0])
+
+
+@pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
+@pytest.mark.parametrize('substeps', [1, 2, 3])
+def test_the_compiled_sub_steps_equal_the_numpy_reference(make, substeps):
+    """DelayCompensator(fast=True) integrates with delay_kernel; fast=False is the reference."""
+    ctrl, gains = make()
+    n, m = ctrl.dims.n, ctrl.dims.m
+    rng = np.random.default_rng(10 + substeps)
+    fast, ref = DelayCompensator(ctrl, substeps=substeps), DelayCompensator(ctrl, substeps=substeps, fast=False)
+    for i in range(STEPS):
+        meas = random_measurement(rng, ctrl)
+        if i % 6 == 0:          # out of contact: f_n + tau f_n' crosses zero within the horizon
+            meas = Measurement(meas.t, meas.q, meas.qd, np.abs(meas.f_n) * (rng.random(m) - 0.5))
+        d = 1 + i % 3
+        sent = [3.0 * rng.standard_normal(n) for _ in range(d)]
+        f_prev = meas.f_n + 3.0 * rng.standard_normal(m)
+        w = None if i % 4 == 0 else 0.5 * rng.standard_normal(n)
+        got = fast.predict(gains, meas, sent, d, f_prev, None, w)
+        assert_same_measurement(got, ref.predict(gains, meas, sent, d, f_prev, None, w))
+        assert not np.array_equal(got.q, meas.q), 'predicted ahead'

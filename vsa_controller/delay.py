@@ -98,6 +98,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controller import ControllerState, Measurement, StepResult, VSAController
+from .delay_kernel import advance, force_input
 from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
 from .smallvec import all_finite
@@ -150,11 +151,13 @@ class DelayCompensator:
     """Predicts the measurement d periods ahead with the controller's estimated model.
 
     ctrl: the controller whose model (^M, ^C, ^G, kinematics), surface and sample time T
-    are used. substeps: constant-acceleration sub-steps per period (>= 1).
+    are used. substeps: constant-acceleration sub-steps per period (>= 1). fast: the
+    arithmetic of each sub-step compiled (vsa_controller.delay_kernel; False: numpy, the
+    reference, ``integrate_reference``).
     """
 
     def __init__(self, ctrl: VSAController, substeps: int = 2, inertia: str = 'upper',
-                 disturbance_gain: float = DISTURBANCE_GAIN):
+                 disturbance_gain: float = DISTURBANCE_GAIN, fast: bool = True):
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f'substeps: {substeps!r} must be a whole number >= 1')
         if inertia not in ('upper', 'estimate'):
@@ -165,6 +168,7 @@ class DelayCompensator:
         self.substeps = int(substeps)
         self.inertia = inertia
         self.disturbance_gain = float(disturbance_gain)
+        self.fast = bool(fast)
         s, rho = ctrl.model.s, ctrl.model.rho
         self._model, self._perm, self._tool = estimated_pinocchio_model(ctrl.model, s + rho if inertia == 'upper'
                                                                        else s)
@@ -277,22 +281,51 @@ class DelayCompensator:
         N = self._normals(x, float(meas.t) + 0.5 * d * T)
         B = J6[self._rows].T @ N
         w = self._pin(np.asarray(w_hat, dtype=float)) if w_hat is not None else self._gravity_correction(q)
-        h = T / self.substeps
+        integrate = self._integrate_fast if self.fast else self.integrate_reference
+        q, qd = integrate(q, qd, B, N, [self._pin(np.asarray(tau, dtype=float).reshape(n)) - w for tau in sent],
+                          f_n, f_rate)
+        if not self._identity:
+            q, qd = q[self._perm], qd[self._perm]
+        return Measurement(t=float(meas.t) + d * T, q=q, qd=qd, f_n=np.minimum(f_n + d * T * f_rate, 0.0))
+
+    def integrate_reference(self, q: np.ndarray, qd: np.ndarray, B: np.ndarray, N: np.ndarray,
+                            tau_p: Sequence[np.ndarray], f_n: np.ndarray, f_rate: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """q, q' (n,) (Pinocchio order) after the d periods of ``predict``: each period's
+        torque tau_p (n,) [N m] (the command less w) held, ``substeps`` constant-acceleration
+        sub-steps each, the force f = min(f_n + tau f_n', 0) at mid-sub-step through
+        B = J^T N (B (n, m) given at q, recomputed at each later sub-step; N (d, m))."""
+        h = self.ctrl.T / self.substeps
         tau_i = 0.0
-        for tau in sent:
-            tau_p = self._pin(np.asarray(tau, dtype=float).reshape(n)) - w
+        for tau in tau_p:
             for i in range(self.substeps):
                 if i or tau_i:
                     B = self._force_map(q, N)
                 f = np.minimum(f_n + (tau_i + 0.5 * h) * f_rate, 0.0)   # mid-sub-step; contact only pushes (8)
-                u = tau_p - B @ f                               # (1): M q'' + C q' + G = tau - J^T F - w
+                u = tau - B @ f                                 # (1): M q'' + C q' + G = tau - J^T F - w
                 qdd = pin.aba(self._model, self._data, q, qd, u)
                 q = q + h * qd + (0.5 * h * h) * qdd
                 qd = qd + h * qdd
                 tau_i += h
-        if not self._identity:
-            q, qd = q[self._perm], qd[self._perm]
-        return Measurement(t=float(meas.t) + d * T, q=q, qd=qd, f_n=np.minimum(f_n + d * T * f_rate, 0.0))
+        return q, qd
+
+    def _integrate_fast(self, q: np.ndarray, qd: np.ndarray, B: np.ndarray, N: np.ndarray,
+                        tau_p: Sequence[np.ndarray], f_n: np.ndarray, f_rate: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """integrate_reference with each sub-step's arithmetic compiled (delay_kernel)."""
+        h = self.ctrl.T / self.substeps
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)      # (advanced in place)
+        f_n, f_rate = np.asarray(f_n, dtype=float), np.asarray(f_rate, dtype=float)
+        u = np.empty_like(q)
+        tau_i = 0.0
+        for tau in tau_p:
+            for i in range(self.substeps):
+                if i or tau_i:
+                    B = self._force_map(q, N)
+                force_input(tau, B, f_n, f_rate, tau_i + 0.5 * h, u)
+                advance(q, qd, pin.aba(self._model, self._data, q, qd, u), h)
+                tau_i += h
+        return q, qd
 
     def _gravity_correction(self, q_pin: np.ndarray) -> np.ndarray:
         """w = ^G - G_u (Pinocchio order): with tau - w on the right, the 'upper' model's
