@@ -69,13 +69,25 @@ def test_effort_array_reads_back_as_the_message(values):
     assert same_floats(EffortArray(2, raw=False).fill(values).data, values)
 
 
-def test_the_patched_bytes_are_the_typesupports_own_layout():
-    """Apart from padding, the template's bytes are what the typesupport writes for the same message."""
+def test_the_bytes_end_where_the_message_does_and_strict_readers_take_them():
+    """serialize_message leaves a few bytes of its size estimate after the message; the
+    middleware sends only the content, and rosbags (the recorder's reader) refuses anything
+    longer. Each template is exactly as long as rosbags' own serialization of the message."""
+    from vsa_tools.bag import TYPESTORE
+    cases = [
+        (StampedValues(NAMES[:2], 'effort').fill((12, 345), [1.5, -2.25]), 'sensor_msgs/msg/JointState'),
+        (StampedValues([f's{i}' for i in range(35)], 'position').fill((1, 2), [0.5] * 35),
+         'sensor_msgs/msg/JointState'),
+        (ScheduledEffort(NAMES[:2]).fill((3, 4), (0, 2_500_000), [1.0, -1.0]), 'trajectory_msgs/msg/JointTrajectory'),
+        (EffortArray(2).fill([1.0, -1.0]), 'std_msgs/msg/Float64MultiArray'),
+    ]
+    for data, msgtype in cases:
+        msg = TYPESTORE.deserialize_cdr(data, msgtype)        # (raises on a size mismatch)
+        assert len(TYPESTORE.serialize_cdr(msg, msgtype)) == len(data), msgtype
     msg = JointState(name=NAMES[:2], effort=[1.5, -2.25])
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
-    data = StampedValues(NAMES[:2], 'effort').fill((12, 345), [1.5, -2.25])
-    assert len(data) == len(serialize_message(msg))
-    assert deserialize_message(data, JointState) == msg
+    assert deserialize_message(cases[0][0], JointState) == msg
+    assert len(cases[0][0]) < len(serialize_message(msg)), 'serialize_message does leave bytes after the message'
 
 
 def test_a_slot_that_cannot_be_placed_is_refused():

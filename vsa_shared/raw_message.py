@@ -12,7 +12,9 @@ message (``Publisher.publish``). The layout is not written by hand: it is the
 typesupport's own, and the template is checked at construction by deserializing patched
 bytes and comparing every slot (``ValueError`` if the message does not fit: a caller
 falls back to publishing the message itself). Lengths of sequences and strings must not
-change between publishes (that is what "template" means here).
+change between publishes (that is what "template" means here). The bytes end where the
+message does, as on the wire (``serialize_message`` leaves a few bytes of its size
+estimate after it, which strict readers such as rosbags refuse).
 
 Slots: ``times`` are builtin_interfaces Time or Duration fields (int32 sec, uint32
 nanosec), ``doubles`` are float64 sequences of a fixed length (or float64 fields of
@@ -86,8 +88,24 @@ class RawTemplate:
             if data[at:at + len(packed)] != packed:
                 raise ValueError(f'{name}: its {size} values are not one contiguous run')
             self._doubles[name] = (at, struct.Struct(f'<{size}d'))
-        self._buf = bytearray(data)
+        self._buf = bytearray(data[:self._content_end(data)])
         self._check(prototype, times, doubles)
+
+    def _content_end(self, data: bytes) -> int:
+        """Where the message's content ends: ``serialize_message`` returns a buffer longer than
+        the message (the typesupport's size estimate; the middleware itself sends only the
+        content), and strict readers (rosbags) refuse the rest. The shortest prefix that still
+        reads back as the same message."""
+        whole = deserialize_message(data, self.msg_type)
+        end = len(data)
+        while end > 4:
+            try:
+                if deserialize_message(data[:end - 1], self.msg_type) != whole:
+                    break
+            except Exception:       # (the typesupport's own error for a buffer cut short)
+                break
+            end -= 1
+        return end
 
     def _check(self, prototype: Any, times: Mapping[str, tuple[TimeSetter, TimeGetter]],
                doubles: Mapping[str, tuple[DoublesSetter, DoublesGetter, int]]) -> None:
