@@ -1,7 +1,9 @@
 """Cost of the delay compensation (vsa_controller.delay) per control step, side by side.
 
 Prints the median and p99 wall time of ``DelayCompensator.predict`` for d = 1, 2 (two
-sub-steps per period, the default, and one), of ``observe`` (the lumped unmodelled torque)
+sub-steps per period, the default, and one; compiled sub-steps and the numpy reference),
+of ``observe`` (the lumped unmodelled torque), of what the controller node does per step
+with d = 1 (``observe_and_predict`` and ``errors_at``, beside the three calls it replaces)
 and of the safe hold ``supervisor.safe_torque``, over random states near the paper task,
 each as a share of the paper's 2.5 ms sample. No asserts: the machines are shared and noisy.
 
@@ -16,7 +18,7 @@ import numpy as np
 
 from vsa_controller.config import build
 from vsa_controller.controller import Measurement
-from vsa_controller.delay import DelayCompensator
+from vsa_controller.delay import DelayCompensator, errors_at, measured_errors
 from vsa_controller.supervisor import make_limits, safe_torque
 
 
@@ -48,7 +50,23 @@ def main() -> None:
             rows.append((f'predict d = {d}, {substeps} sub-step(s) per period',
                          timeit(lambda i, c=comp, d=d: c.predict(gains, meas[i], list(taus[i:i + d]), d, f_prev,
                                                                  w_hat=taus[i + 2]), args.steps)))
+    ref = DelayCompensator(ctrl, fast=False)
+    rows.append(('predict d = 1, 2 sub-steps, numpy reference',
+                 timeit(lambda i: ref.predict(gains, meas[i], [taus[i]], 1, f_prev, w_hat=taus[i + 2]), args.steps)))
     comp = DelayCompensator(ctrl)
+    state = ctrl.initial_state(gains)
+
+    def node_step(i: int) -> None:
+        pred, w, x = comp.observe_and_predict(gains, meas[i], qds[i - 1], taus[i], [taus[i + 1]], f_prev, taus[i + 2],
+                                              state)
+        errors_at(ctrl, x, meas[i].t, meas[i].f_n)
+
+    def three_calls(i: int) -> None:
+        w = comp.observe(meas[i], qds[i - 1], taus[i], f_prev, taus[i + 2])
+        comp.predict(gains, meas[i], [taus[i + 1]], 1, f_prev, state, w)
+        measured_errors(ctrl, meas[i])
+    rows.append(('node, d = 1: observe_and_predict + errors_at', timeit(node_step, args.steps)))
+    rows.append(('the same as observe, predict, measured_errors', timeit(three_calls, args.steps)))
     rows.append(('observe (lumped unmodelled torque)',
                  timeit(lambda i: comp.observe(meas[i], qds[i - 1], taus[i], f_prev, taus[i + 1]), args.steps)))
     rows.append(('supervisor.safe_torque', timeit(lambda i: safe_torque(ctrl, qs[i], qds[i], 0.001 * i, limits),

@@ -72,9 +72,13 @@ Either error reaches s through z_f (16) as D_f |f_n^ - f_n| and T_r through ^L_r
 Integration: the zero-order-held torque of each period, ``substeps`` constant-acceleration
 sub-steps per period (q+ = q + h q' + h^2/2 q'', q'+ = q' + h q''; forward dynamics by
 Pinocchio's ABA on one Pinocchio model of the prediction inertia, the force term
-J^T N f_n re-evaluated per sub-step). Cost, measured on the paper's arm
-(benchmarks/bench_delay_prediction.py): about 27 us per predict for d = 1 and 2
-sub-steps, 19 us with one, plus about 15 us for ``observe``.
+J^T N f_n re-evaluated per sub-step; the arithmetic between the Pinocchio calls compiled,
+vsa_controller.delay_kernel, ``fast=False`` for the numpy reference). Cost, measured on
+the paper's arm (benchmarks/bench_delay_prediction.py, a tight loop): about 25 us per
+predict for d = 1 and 2 sub-steps (30 us for the reference), 21 us with one, plus about
+15 us for ``observe``; what the node does per step, ``observe_and_predict`` (one
+kinematics pass for both) and ``errors_at``, about 42 us against 67 us for the three
+separate calls. In a control loop whose caches went cold between periods, about twice that.
 
 Measured limits (vsa_tools.fast_run, case 1, 4 s): any constant delay d = 1, 2, 3 with
 loop_delay = d tracks as without delay; a delay jittering between 1 and 2 periods holds
