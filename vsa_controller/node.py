@@ -37,6 +37,16 @@ nothing. A wrench must be finite and in ``tool_frame``. Without a matching wrenc
 uses the last wrench if it is at most ``wrench_timeout`` sim seconds old, with the
 adaptation frozen, else ``hold_torque``; both are flagged ``wrench_stale`` in ``~/state``.
 ``main`` spins the two sensor subscriptions with :class:`vsa_shared.ros_loop.LeanLoop`.
+
+The answer's cost (benchmarks/bench_node_answer.py). The joint state and the wrench are
+taken as their serialized bytes and read by :mod:`vsa_shared.cdr_read` (no message
+conversion; anything it does not read goes to the typesupport); the joint names are
+checked once per list of names; the commands, ``~/errors`` and ``~/state`` go out as
+serialized bytes with the numbers patched in (:mod:`vsa_controller.node_messages`); the
+delay prediction and the errors at the measurement share one kinematics pass
+(``DelayCompensator.observe_and_predict``, ``delay.errors_at``); f_nd(t) is evaluated once
+per step, sim time read once per /clock message. Diagnostics, ``~/state`` and the
+bookkeeping follow the commands.
 """
 from __future__ import annotations
 
