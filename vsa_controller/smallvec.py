@@ -32,7 +32,11 @@ def all_finite(*arrays: Any) -> bool:
 def max_abs(v: Any) -> float:
     """max |v_i| over the entries that are not NaN; 0.0 when there are none (np.nanmax of
     |v| with an empty or all-NaN v taken as 0)."""
-    return max((abs(x) for x in _floats(v) if x == x), default=0.0)
+    best = 0.0
+    for x in _floats(v):
+        if abs(x) > best:                   # (NaN never is)
+            best = abs(x)
+    return best
 
 
 floats = _floats

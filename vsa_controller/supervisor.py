@@ -311,8 +311,8 @@ def input_from_step(t: float, diagnostics: Any, f_n: np.ndarray, f_nd: np.ndarra
     variable) never meets the sliding condition's timer.
     """
     d = diagnostics
-    n, m = np.size(d.s), np.size(f_n)
-    own_Delta, f_d = reported(d, 'Delta', n), reported(d, 'f_d', m)
+    own_Delta = reported(d, 'Delta', np.size(d.s)) if getattr(d, 'Delta', None) is not None else None
+    f_d = reported(d, 'f_d', np.size(f_n)) if getattr(d, 'f_d', None) is not None else None
     if f_d is not None:
         e_f = np.asarray(f_n, dtype=float) - f_d
     return SupervisorInput(t=float(t), e_p=d.e_p if e_p is None else e_p, e_f=d.e_f if e_f is None else e_f,
