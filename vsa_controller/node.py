@@ -383,17 +383,20 @@ class VSAControllerNode(LifecycleNode):
         self._gate.cancel()
         if hasattr(self, '_pub_cmd'):
             return
-        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
-        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
-        self._msg_cmd = StampedValues(self.joints, 'effort')     # (serialized once, numbers patched in)
-        # realtime: the same command with the delay it was computed for (a plant with
-        # command_input 'scheduled' applies it from t_k + d T on, never earlier)
-        self._pub_cmd_scheduled = (self.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled', QOS)
-                                   if self.mode == 'realtime' else None)
+        # the outgoing messages (serialized once, numbers patched in) before any writer appears:
+        # a lockstep plant sends its state when it sees our command writers, and the readers
+        # below must be there by then
+        self._msg_cmd = StampedValues(self.joints, 'effort')
         self._msg_scheduled = ScheduledEffort(self.joints)
         self._msg_array = EffortArray(len(self.joints))
         self._msg_errors = StampedValues(self._names_errors, 'position')
         self._msg_state = StampedValues(self._names_state, 'position')
+        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
+        # realtime: the same command with the delay it was computed for (a plant with
+        # command_input 'scheduled' applies it from t_k + d T on, never earlier)
+        self._pub_cmd_scheduled = (self.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled', QOS)
+                                   if self.mode == 'realtime' else None)
         # the clock first (the stamp gate compares with it), then the wrench: a pair that arrived
         # together is matched in one turn of the loop. (rclpy's sim-time subscription is private:
         # without it the executor's turns serve /clock, tens of ms late.)
