@@ -643,8 +643,8 @@ class VSAControllerNode(LifecycleNode):
             self._count_rejections()
             self._log('error', 'js_implausible', f'joint state at t = {new.t:.4f} s rejected: {reason}')
             return
-        new = new._replace(sent_ns=int(info.get('source_timestamp', 0)),
-                           received_ns=int(info.get('received_timestamp', 0)))
+        new = _Pending(new.key, new.t, new.q, new.qd, new.stamp, int(info.get('source_timestamp', 0)),
+                       int(info.get('received_timestamp', 0)))
         ns = new.key[0] * 1_000_000_000 + new.key[1]
         if self.mode == 'realtime' and self._last_state_ns is not None and ns > self._last_state_ns:
             self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)

@@ -156,6 +156,9 @@ class SupervisorInput(NamedTuple):
 
 #: The timed conditions, in the order of SupervisorState._since.
 TIMED = ('sliding', 'contact_lost', 'saturation', 'wrench_stale', 'fault')
+_NAN = float('nan')
+_NAN_SINCE = (_NAN,) * len(TIMED)
+"""No timed condition holding."""
 
 
 @dataclass(frozen=True)
@@ -209,6 +212,8 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     wants_contact = any(f < 0 for f in floats(inp.f_nd))
     holding = (outside, bool(inp.contact_lost), bool(inp.saturated), bool(inp.wrench_stale) and wants_contact,
                bool(inp.fault))
+    if not any(holding):                  # (the common step: nothing holds, every timer stops)
+        return SupervisorState(False, '', _NAN, _NAN_SINCE, t)
     times = (limits.sliding_time, limits.contact_lost_time, limits.saturation_time, limits.wrench_stale_time,
              limits.fault_time)
     what = ('sliding variable outside the boundary layer' if inp.Delta is not None
