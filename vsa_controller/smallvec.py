@@ -14,18 +14,32 @@ import numpy as np
 
 
 def _floats(v: Any) -> list[float]:
+    if type(v) is np.ndarray and v.ndim == 1 and v.dtype == np.float64:
+        return v.tolist()                   # (the common case: no conversion, no copy)
     return np.asarray(v, dtype=float).ravel().tolist()
 
 
 def all_finite(*arrays: Any) -> bool:
     """Whether every entry of every array is finite (np.all(np.isfinite(.)) of each)."""
-    return all(all(map(math.isfinite, _floats(a))) for a in arrays)
+    isfinite = math.isfinite
+    for a in arrays:
+        for x in _floats(a):
+            if not isfinite(x):
+                return False
+    return True
 
 
 def max_abs(v: Any) -> float:
     """max |v_i| over the entries that are not NaN; 0.0 when there are none (np.nanmax of
     |v| with an empty or all-NaN v taken as 0)."""
-    return max((abs(x) for x in _floats(v) if x == x), default=0.0)
+    best = 0.0
+    for x in _floats(v):
+        if abs(x) > best:                   # (NaN never is)
+            best = abs(x)
+    return best
 
 
-__all__ = ['all_finite', 'max_abs']
+floats = _floats
+"""The entries of any array-like of numbers as Python floats (ravelled)."""
+
+__all__ = ['all_finite', 'floats', 'max_abs']
