@@ -120,6 +120,7 @@ class FastStep:
         self.basis = np.ascontiguousarray(P.basis, dtype=float)
         self.K_f0 = np.ascontiguousarray(P.K_f0, dtype=float)
         self._no_geo = np.zeros(0)
+        self._placement = None                   # the tool's placement of the last pinocchio_terms
         self._gains: Gains | None = None
         self._g = np.zeros(0)
         # out: tau, next beta_hat, then the Diagnostics arrays in their field order, then 3 scalars
@@ -159,7 +160,8 @@ class FastStep:
         kin, kd = self._kin, self._kin_data
         pin.computeJointJacobiansTimeVariation(kin, kd, qp, vp)    # also the Jacobians and placements
         # (C order, as the kernel was compiled for: a copy only if Pinocchio ever changes it)
-        x3 = np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).translation)
+        self._placement = placement = pin.updateFramePlacement(kin, kd, self.tool)
+        x3 = np.ascontiguousarray(placement.translation)
         J6 = np.ascontiguousarray(pin.getFrameJacobian(kin, kd, self.tool, _LWA))
         dJ6 = np.ascontiguousarray(pin.getFrameJacobianTimeVariation(kin, kd, self.tool, _LWA))
         return x3, J6, dJ6
@@ -174,13 +176,22 @@ class FastStep:
         if q is None or qd is None or f_n is None or beta_hat is None:
             self.fallbacks += 1
             return None
-        t = float(meas.t)
+        out = np.empty(self.n_out)
+        return out if self.step_into(gains, q, qd, f_n, float(meas.t), beta_hat, bool(freeze_adaptation), out) \
+            else None
+
+    def step_into(self, gains: Gains, q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float,
+                  beta_hat: np.ndarray, freeze: bool, out: np.ndarray) -> bool:
+        """``step`` for arrays already checked (C-contiguous float64 of sizes n, n, m, k) into
+        ``out`` (n_out,): True when the kernel answered, False on a fault (``out`` is then
+        incomplete and the reference path must answer). The ROS-free runner's loop writes
+        each step into its row of one preallocated table this way."""
         x3, J6, dJ6 = self.pinocchio_terms(q, qd)
         geo = self._no_geo
         if self.surface_kind == K.SURFACE_GIVEN:
             x, J, _, _ = self.ctrl.model.kinematics(q, qd)
             geo = pack_geometry(self.ctrl.surface.evaluate(x, J @ qd, t))
-        return self.compiled_step(x3, J6, dJ6, geo, gains, q, qd, f_n, t, beta_hat, bool(freeze_adaptation))
+        return self.kernel_into(x3, J6, dJ6, geo, gains, q, qd, f_n, t, beta_hat, freeze, out)
 
     def compiled_step(self, x3: np.ndarray, J6: np.ndarray, dJ6: np.ndarray, geo: np.ndarray, gains: Gains,
                       q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float, beta_hat: np.ndarray,
@@ -188,14 +199,20 @@ class FastStep:
         """The kernel on pinocchio_terms' results (geo: pack_geometry for SURFACE_GIVEN,
         else empty); the vector of ``step``, or None on a fault."""
         out = np.empty(self.n_out)
+        return out if self.kernel_into(x3, J6, dJ6, geo, gains, q, qd, f_n, t, beta_hat, freeze, out) else None
+
+    def kernel_into(self, x3: np.ndarray, J6: np.ndarray, dJ6: np.ndarray, geo: np.ndarray, gains: Gains,
+                    q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float, beta_hat: np.ndarray,
+                    freeze: bool, out: np.ndarray) -> bool:
+        """compiled_step into ``out``: True when the kernel answered, False on a fault."""
         status = K.vsa_step(self._M_raw, self._C_raw, self._G_raw, self.s_coef, self.rho_coef, J6, dJ6, x3,
                             self.perm, self.rows, self.surface_kind, self.surface_par, geo, self.traj_p,
                             self.traj_f, self.basis, self.K_f0, self._packed(gains), self.ctrl.T,
                             self.effort_limits, q, qd, f_n, t, beta_hat, freeze, out)
         if status != K.STATUS_OK:
             self.fallbacks += 1
-            return None
-        return out
+            return False
+        return True
 
     # -- the node's other per-period calls ----------------------------------------------
     def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray | None:
@@ -210,6 +227,20 @@ class FastStep:
         R = np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).rotation)
         out = np.empty(self.m)
         K.normal_force(R, F, self.rows, self.surface_kind, self.surface_par, self.m, float(t), out)
+        return out
+
+    def force_at_last_placement(self, force_tool: np.ndarray, t: float) -> np.ndarray | None:
+        """force_from_wrench at the q of the last pinocchio_terms call, from the tool
+        placement that call computed (the same joint placements as forwardKinematics, so the
+        same f_n; the tests hold it equal): one kinematics pass per step for both. None as
+        force_from_wrench."""
+        F = _vector(force_tool, 3)
+        if F is None or self.surface_kind == K.SURFACE_GIVEN:
+            self.fallbacks += 1
+            return None
+        out = np.empty(self.m)
+        K.normal_force(np.ascontiguousarray(self._placement.rotation), F, self.rows, self.surface_kind,
+                       self.surface_par, self.m, float(t), out)
         return out
 
     def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray | None:

@@ -31,12 +31,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .controller import VSAController
-from .smallvec import max_abs
+from .smallvec import floats, max_abs
 
 PREFIX = 'supervisor.'
 """ROS parameter names are ``supervisor.<name>``."""
@@ -133,12 +133,12 @@ def make_limits(values: Mapping[str, Any] | None = None) -> SupervisorLimits:
     return SupervisorLimits(**out)
 
 
-@dataclass(frozen=True)
-class SupervisorInput:
+class SupervisorInput(NamedTuple):
     """What one control step reports at t [s] (the answered state's time, sim time).
 
     e_p (n-m,) [m], e_f (m,) [N], f_n, f_nd (m,) [N], s (n,) [m/s], Delta (n,) [m/s] or
     None (switching 'sgn'); saturated, contact_lost, wrench_stale, fault: the step's flags.
+    (An immutable record built once per control step: a NamedTuple, the cheapest to build.)
     """
 
     t: float
@@ -156,6 +156,9 @@ class SupervisorInput:
 
 #: The timed conditions, in the order of SupervisorState._since.
 TIMED = ('sliding', 'contact_lost', 'saturation', 'wrench_stale', 'fault')
+_NAN = float('nan')
+_NAN_SINCE = (_NAN,) * len(TIMED)
+"""No timed condition holding."""
 
 
 @dataclass(frozen=True)
@@ -197,13 +200,20 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     if e_f > limits.max_e_f:
         return trip(f'force error |e_f| = {e_f:.4g} N > max_e_f = {limits.max_e_f:g} N')
 
-    s = np.asarray(inp.s, dtype=float).ravel().tolist()
-    bound = [limits.max_s] * len(s) if inp.Delta is None else np.broadcast_to(
-        np.asarray(inp.Delta, dtype=float), (len(s),)).tolist()
+    s = floats(inp.s)
+    Delta = inp.Delta
+    if Delta is None:
+        bound = [limits.max_s] * len(s)
+    elif type(Delta) is np.ndarray and Delta.shape == (len(s),) and Delta.dtype == np.float64:
+        bound = Delta.tolist()
+    else:
+        bound = np.broadcast_to(np.asarray(Delta, dtype=float), (len(s),)).tolist()
     outside = any(abs(si) > bi for si, bi in zip(s, bound))      # (NaN: not outside, as np.any(|s| > b))
-    wants_contact = any(f < 0 for f in np.asarray(inp.f_nd, dtype=float).ravel().tolist())
+    wants_contact = any(f < 0 for f in floats(inp.f_nd))
     holding = (outside, bool(inp.contact_lost), bool(inp.saturated), bool(inp.wrench_stale) and wants_contact,
                bool(inp.fault))
+    if not any(holding):                  # (the common step: nothing holds, every timer stops)
+        return SupervisorState(False, '', _NAN, _NAN_SINCE, t)
     times = (limits.sliding_time, limits.contact_lost_time, limits.saturation_time, limits.wrench_stale_time,
              limits.fault_time)
     what = ('sliding variable outside the boundary layer' if inp.Delta is not None
@@ -306,8 +316,8 @@ def input_from_step(t: float, diagnostics: Any, f_n: np.ndarray, f_nd: np.ndarra
     variable) never meets the sliding condition's timer.
     """
     d = diagnostics
-    n, m = np.size(d.s), np.size(f_n)
-    own_Delta, f_d = reported(d, 'Delta', n), reported(d, 'f_d', m)
+    own_Delta = reported(d, 'Delta', np.size(d.s)) if getattr(d, 'Delta', None) is not None else None
+    f_d = reported(d, 'f_d', np.size(f_n)) if getattr(d, 'f_d', None) is not None else None
     if f_d is not None:
         e_f = np.asarray(f_n, dtype=float) - f_d
     return SupervisorInput(t=float(t), e_p=d.e_p if e_p is None else e_p, e_f=d.e_f if e_f is None else e_f,

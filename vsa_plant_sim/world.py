@@ -31,6 +31,7 @@ import logging
 import math
 import os
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pybullet as p
@@ -86,6 +87,22 @@ class Observation:
     truth: Truth
 
 
+class Reading(NamedTuple):
+    """:meth:`World.read`: what :class:`Observation` holds, as plain numbers. ``t`` [s];
+    ``q``, ``qd`` (n numbers) [rad], [rad/s] as measured (qd with noise); ``force``,
+    ``torque`` (3 numbers) [N], [N m] in the tool frame, measured (force with noise);
+    ``truth`` (r_f, r_p, f_n, f_t, phi) as in :class:`Truth`; ``position`` the tool origin
+    x (3 numbers) [m]."""
+
+    t: float
+    q: list
+    qd: list
+    force: list
+    torque: list
+    truth: tuple
+    position: list
+
+
 @dataclass(frozen=True)
 class StepInfo:
     """``tau_applied`` (n,) [N m]: the effort held over the step after the limits;
@@ -95,7 +112,30 @@ class StepInfo:
     saturated: np.ndarray
 
 
+IDLE_CLIENTS_MAX = 4
+"""Headless PyBullet clients a process keeps for its next Worlds (connecting costs about
+12 ms, about as much as 100 control periods of the paper case)."""
+_idle_clients: list[tuple[int, int]] = []              # (process id, client) of closed Worlds
+
+
+def _release(client: int) -> None:
+    """Disconnect a closed World's headless client, or empty it (resetSimulation: no bodies,
+    the engine's defaults) and keep it for the next World of this process."""
+    if len(_idle_clients) < IDLE_CLIENTS_MAX and p.getConnectionInfo(client)['connectionMethod'] == p.DIRECT:
+        p.resetSimulation(physicsClientId=client)
+        _idle_clients.append((os.getpid(), client))
+    else:
+        p.disconnect(physicsClientId=client)
+
+
 def _connect(gui: bool) -> int:
+    """A PyBullet client: the GUI when asked for and a display exists, else headless
+    (DIRECT), an idle one of this process when there is one (a forked child never takes
+    its parent's)."""
+    while not gui and _idle_clients:
+        pid, client = _idle_clients.pop()
+        if pid == os.getpid() and p.isConnected(client):
+            return client
     if gui and (os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
         client = p.connect(p.GUI)
         p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
@@ -183,7 +223,11 @@ class World:
         self.plane = RotatingPlane.from_config(cfg.surface)
         collide = cfg.contact_model == 'pybullet'
         radius = self._setup_tool_collision(collide)
-        self.surface = SurfaceBody(c, cfg.surface, self.plane, collide=collide, face_offset=radius)
+        # the surface body: for Bullet's contact, to be seen, or on request (the analytic
+        # contact never touches it, and stepping it costs about as much as stepping the arm)
+        self.surface: SurfaceBody | None = (SurfaceBody(c, cfg.surface, self.plane, collide=collide,
+                                                        face_offset=radius)
+                                            if collide or cfg.gui or cfg.surface_body else None)
         self.disturbance = JointDisturbance(cfg, n)
         self.noise = SensorNoise(cfg.noise, n)
         self.spatial = self._is_spatial()
@@ -316,7 +360,8 @@ class World:
         self.x0 = self.plane.point(init.r_f, init.r_p, 0.0, init.z)
         self.q0 = solve_position_ik(self._fk, self.tool_jacobian, self.x0, np.array(init.q_guess))
         self._set_q(self.q0)
-        self.surface.move_to(0.0)
+        if self.surface is not None:
+            self.surface.move_to(0.0)
         self.noise.reset()
         self.tau = np.zeros(self.n)
 
@@ -341,27 +386,32 @@ class World:
         K, i0 = self._K, self._steps
         j0 = i0 - self._terms.cover(i0, K + 1)                 # physics step i0 + k is at j0 + k
         phis, rates, periodic = self._terms.phi, self._terms.phi_dot, self._terms.periodic
-        forces, subtract, origin = applied_l, disturbance.subtract_from, self._tool_origin
+        forces, subtract, origin = applied_l, disturbance.subtract_from_states, self._tool_origin
         # PyBullet's functions looked up once per period, physicsClientId passed positionally
         get_joints, get_link, set_effort = p.getJointStates, p.getLinkState, p.setJointMotorControlArray
         push, integrate, torque_control, world_frame = p.applyExternalForce, p.stepSimulation, p.TORQUE_CONTROL, \
             p.WORLD_FRAME
+        # the state at the period's start may have been read already (observe, read)
+        states = self._joint_states() if disturbed else ()
+        link = self._link_state() if analytic else ()
         for j in range(j0, j0 + K):
-            if not analytic:
+            if not analytic:                                    # (the pybullet model has the body)
                 self.surface.set_angle(phis[j], rates[j])
             if disturbed:
-                states = self._joint_states() if j == j0 else get_joints(body, idx, c)  # the first may be read
-                forces = subtract(applied_l, [s[1] for s in states], periodic[j])
+                if j != j0:
+                    states = get_joints(body, idx, c)
+                forces = subtract(applied_l, states, periodic[j])
             set_effort(body, idx, torque_control, forces=forces, physicsClientId=c)
             if analytic:
-                x, xd = origin(self._link_state() if j == j0 else get_link(body, tool, 1, 1, c))
+                x, xd = origin(link if j == j0 else get_link(body, tool, 1, 1, c))
                 F_x, F_y, F_z, _, _ = plane_contact(contact, phis[j], rates[j], x, xd)
                 if F_x or F_y or F_z:
                     push(body, tool, [-F_x, -F_y, -F_z], x, world_frame, c)
             integrate(c)
-            self._steps += 1
-            self._version += 1
-        self.surface.set_angle(phis[j0 + K], rates[j0 + K])
+        self._steps += K
+        self._version += K                                     # the readings above are stale now
+        if self.surface is not None:
+            self.surface.set_angle(phis[j0 + K], rates[j0 + K])
         return StepInfo(tau_applied=applied, saturated=saturated)
 
     def set_surface_stiffness(self, k_e: float) -> None:
@@ -393,35 +443,53 @@ class World:
         F, point = self.surface.contact_on_surface(self.body, self.tool)
         return F, (np.cross(point - x, F) if F.any() else np.zeros(3))
 
-    def observe(self) -> Observation:
-        """Sensor readings and ground truth at the current time (see the module docstring)."""
+    def read(self) -> Reading:
+        """The sensor readings and ground truth at the current time as plain numbers (what
+        :meth:`observe` wraps into arrays; the fast runner and the plant node's hot path read
+        this). The tool-frame force is R^T F and the task coordinates n_hat . d, t_hat . d
+        summed term by term in index order, the same numbers every time."""
         i = self._steps
         t = i * self._h                                         # self.t
         j = i - self._terms.cover(i, 1)
         phi = self._terms.phi[j]
         states = self._joint_states()
-        q, qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        q, qd = [s[0] for s in states], [s[1] for s in states]
         s = self._link_state()
-        x_l, xd_l = self._tool_origin(s)
-        x, R = np.array(x_l), self._tool_rotation(s)
+        x, xd = self._tool_origin(s)
         if self._analytic_model:
-            F_x, F_y, F_z, _, _ = plane_contact(self._contact, phi, self._terms.phi_dot[j], x_l, xd_l)
-            F, moment = np.array([F_x, F_y, F_z]), np.zeros(3)
+            F_x, F_y, F_z, _, _ = plane_contact(self._contact, phi, self._terms.phi_dot[j], x, xd)
+            M = (0.0, 0.0, 0.0)
         else:
-            F, moment = self._contact_force_at(x, xd_l)
-        sin_phi, cos_phi = np.sin(phi), np.cos(phi)
-        n_hat, t_hat = np.array([-sin_phi, cos_phi, 0.0]), np.array([cos_phi, sin_phi, 0.0])
-        d = x - self._c3
-        truth = Truth(r_f=float(n_hat @ d), r_p=float(t_hat @ d), f_n=float(n_hat @ F),
-                      f_t=float(t_hat @ F), phi=float(phi), position=x, spatial=self.spatial)
-        return Observation(t=t, q=q, qd=self.noise.qd(qd), force=self.noise.force(R.T @ F),
-                           torque=R.T @ moment, truth=truth)
+            F_a, M_a = self._contact_force_at(np.array(x), xd)
+            (F_x, F_y, F_z), M = F_a.tolist(), M_a.tolist()
+        R = p.getMatrixFromQuaternion(s[1]) if self._tool_is_com_frame else self._tool_rotation(s).ravel().tolist()
+        # R^T v for a row-major R: column i of R dotted with v
+        force = [R[i] * F_x + R[3 + i] * F_y + R[6 + i] * F_z for i in range(3)]
+        torque = [R[i] * M[0] + R[3 + i] * M[1] + R[6 + i] * M[2] for i in range(3)]
+        sin_phi, cos_phi = math.sin(phi), math.cos(phi)
+        c = self._c3
+        d0, d1, d2 = x[0] - c[0], x[1] - c[1], x[2] - c[2]
+        # n_hat = (-sin phi, cos phi, 0), t_hat = (cos phi, sin phi, 0)
+        truth = (-sin_phi * d0 + cos_phi * d1 + 0.0 * d2, cos_phi * d0 + sin_phi * d1 + 0.0 * d2,
+                 -sin_phi * F_x + cos_phi * F_y + 0.0 * F_z, cos_phi * F_x + sin_phi * F_y + 0.0 * F_z, phi)
+        return Reading(t, q, self.noise.qd_values(qd), self.noise.force_values(force), torque, truth, x)
+
+    def observe(self) -> Observation:
+        """Sensor readings and ground truth at the current time (see the module docstring):
+        :meth:`read` as arrays and a :class:`Truth`."""
+        r = self.read()
+        r_f, r_p, f_n, f_t, phi = r.truth
+        truth = Truth(r_f=r_f, r_p=r_p, f_n=f_n, f_t=f_t, phi=phi, position=np.array(r.position),
+                      spatial=self.spatial)
+        return Observation(t=r.t, q=np.array(r.q), qd=np.array(r.qd), force=np.array(r.force),
+                           torque=np.array(r.torque), truth=truth)
 
     # --- lifetime --------------------------------------------------------------------
     def close(self) -> None:
-        """Disconnect the PyBullet client (idempotent)."""
+        """Release the PyBullet client (idempotent): a GUI client is disconnected, a headless
+        one emptied and kept for the process's next World (:data:`IDLE_CLIENTS_MAX`)."""
         if self.client >= 0:
-            p.disconnect(physicsClientId=self.client)
+            _release(self.client)
             self.client = -1
 
     def __enter__(self) -> World:
