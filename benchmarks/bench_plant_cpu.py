@@ -266,8 +266,9 @@ def run_plant(params: Path, duration: float, profile: str, top: int) -> int:
             pstats.Stats(prof, stream=sys.stdout).sort_stats('tottime').print_stats(top)
         real_finish(self)
     cls._start_clock, cls._finish = start_clock, finish
-    args = ['--ros-args', '--params-file', str(params), '-p', f'duration:={duration}', '-p', 'start_timeout:=60.0',
-            '--log-level', 'warn']
+    args = ['--ros-args', '--params-file', str(params), '-p', f'duration:={duration}', '-p', 'start_timeout:=60.0']
+    # (the default log level, as in a launched run: the first message emitted loads the
+    # /rosout path, 8-50 ms; at 'warn' that would be the first warning, inside the loop)
     return plant_node.main(args)
 
 
