@@ -290,6 +290,16 @@ def report(result: dict, label: str) -> None:
             print(f'  {key:<36} {1e-3 * ns / n:9.1f} {1e-3 * ns / max(1, calls):8.1f} {calls / n:12.2f}')
         for key, v in result['calls'].items():
             print(f'  {key:<36} {"":9} {"":8} {v / n:12.2f}')
+        parts = result['parts']
+        for key, how in (('periods.sleep', 'time.sleep to each period boundary (clock_nanosleep)'),
+                         ('loop.wait', "the lean loop's rcl wait set on the period timer")):
+            if f'{key} (cpu)' in parts:
+                cpu, wakes = parts[f'{key} (cpu)']
+                blocked = parts[f'{key} (wall, blocked)'][0]
+                zero = result['calls'].get('wait timeout_ms<=0', 0)
+                print(f'  waits: {how}; {wakes / n:.2f} waits per period, {1e-3 * cpu / max(1, wakes):.1f} us of CPU '
+                      f'and {1e-6 * blocked / max(1, wakes):.2f} ms blocked per wait'
+                      + (f', {zero} of them with timeout 0 (polls)' if zero else ', none with timeout 0 (no polling)'))
 
 
 def main(argv: list[str] | None = None) -> int:
