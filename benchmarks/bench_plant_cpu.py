@@ -109,8 +109,9 @@ class Parts:
         self.calls: dict[str, int] = defaultdict(int)
         self.on = False
 
-    def wrap(self, key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        clock, ns, calls = time.thread_time_ns, self.ns, self.calls
+    def wrap(self, key: str, fn: Callable[..., Any],
+             clock: Callable[[], int] = time.thread_time_ns) -> Callable[..., Any]:
+        ns, calls = self.ns, self.calls
 
         def timed(*args: Any, **kwargs: Any) -> Any:
             if not self.on:
@@ -217,6 +218,9 @@ def instrument(parts: Parts) -> None:
                 parts.calls['periods.sleep (cpu)'] += 1
                 parts.calls['periods.sleep (wall, blocked)'] += 1
         periods.time = _Time()
+    if hasattr(plant_node.PlantNode, '_publish_state'):      # (its wall time: blocking shows as wall > CPU)
+        cls = plant_node.PlantNode
+        cls._publish_state = parts.wrap('node._publish_state (wall)', cls._publish_state, time.perf_counter_ns)
     real_init = plant_node.PlantNode.__init__
 
     def init(self: Any, *args: Any, **kwargs: Any) -> None:
