@@ -328,7 +328,9 @@ class PlantNode(Node):
         all of them once the realtime clock runs, since a command acts only from the period
         tick after it arrived and the tick takes every queued one first; none in lockstep
         (an answer is stepped on at once) or before the first answer starts the clock. (An
-        array command's arrival time, for command_timeout, is then the tick's.)"""
+        array command's arrival time, for command_timeout, is then the tick's.) ``main``
+        ticks a running realtime clock itself (``external_period``), which takes the queued
+        commands at each tick the same way; this serves a LeanLoop that spins the period timer."""
         if self.mode == 'realtime' and self.hot_timers and not self._first_answer:
             return self.hot_subscriptions
         return []
