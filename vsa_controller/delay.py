@@ -96,12 +96,13 @@ own last d + 1 commands tau_{k-d-1} .. tau_{k-1} (zeros before the first):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from .controller import ControllerState, Measurement, StepResult, VSAController
+from . import delay_kernel as DK
 from .delay_kernel import advance, force_input
 from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
@@ -119,6 +120,29 @@ DISTURBANCE_GAIN = 0.1
 """Per-sample gain g of the lumped-torque filter (time constant T / g = 25 ms at T = 2.5 ms)."""
 MAX_LOOP_DELAY = 20
 """Largest loop_delay accepted [periods]: 50 ms at the paper's T, far past any loop that works."""
+
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class ToolPass(NamedTuple):
+    """The kinematics at one measured q (``DelayCompensator.tool_pass``): q (n,) [rad] the
+    array it was computed for (the very object, our order), J6 (6, n) the tool Jacobian
+    (LOCAL_WORLD_ALIGNED, Pinocchio's column order), x (d,) [m] the tool position in the
+    workspace axes and R (3, 3) the tool frame's rotation (world from tool)."""
+
+    q: np.ndarray
+    J6: np.ndarray
+    x: np.ndarray
+    R: np.ndarray
+
+
+def _f64(v: Any, size: int) -> np.ndarray | None:
+    """v when it is a C-contiguous float64 (size,) ndarray (what the compiled kernels are
+    specialised for), else None."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (size,) and v.flags.c_contiguous:
+        return v
+    return None
 
 
 def check_loop_delay(value: Any) -> int:
@@ -184,6 +208,22 @@ class DelayCompensator:
         self._rows = np.array(['xyz'.index(a) for a in ctrl.model.workspace_axes])
         if isinstance(ctrl.surface, StaticPlanes):
             self._static_N = ctrl.surface.J_r[:ctrl.surface.m].T.copy()
+        # the one-pass path (``fused``): its surface closed forms and work buffers
+        d, m = ctrl.model.d, ctrl.dims.m
+        self._N = np.zeros((d, m))
+        self._B = np.zeros((ctrl.dims.n, m))
+        self._qdd = np.zeros(ctrl.dims.n)
+        self._u = np.zeros(ctrl.dims.n)
+        self._zero_m = np.zeros(m)
+        surf = ctrl.surface
+        if isinstance(surf, RotatingPlane):
+            self._kind = DK.NORMALS_ROTATING_PLANE
+            self._par = np.array([surf.phi_mean, surf.phi_amplitude, surf.phi_omega], dtype=float)
+        else:
+            self._kind, self._par = DK.NORMALS_GIVEN, np.zeros(3)
+        self._rows_c = np.ascontiguousarray(self._rows, dtype=np.int64)
+        #: observe_and_predict calls answered by the one-pass compiled path
+        self.fused_calls = 0
 
     def _well_formed(self, meas: Measurement) -> bool:
         """q, q' (n,) and f_n (m,) of the right shapes, all finite."""
@@ -381,7 +421,8 @@ class DelayCompensator:
 
     def observe_and_predict(self, gains: Gains, meas: Measurement, qd_prev: np.ndarray | None,
                             tau_prev: np.ndarray | None, sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None,
-                            w_hat: np.ndarray | None, state: ControllerState | None = None
+                            w_hat: np.ndarray | None, state: ControllerState | None = None,
+                            tool: ToolPass | None = None
                             ) -> tuple[Measurement, np.ndarray | None, np.ndarray | None]:
         """``observe`` and then ``predict`` with its estimate, on one kinematics pass at the
         measurement (what a control step does; the same numbers as the two calls):
@@ -391,9 +432,18 @@ class DelayCompensator:
 
         Returns (pred, w_hat+, x): x (d,) [m] the tool position at the measurement (for the
         errors there, ``errors_at``), None when the measurement is malformed (then pred is
-        passed on as ``predict`` does and w_hat unchanged).
+        passed on as ``predict`` does and w_hat unchanged). tool: ``tool_pass(meas.q)`` when
+        the caller made it already (it is used only when tool.q is meas.q itself).
+
+        With ``fast`` (and joints in Pinocchio's order), inputs the compiled kernels take
+        (float64 vectors of the right sizes, a finite measurement, previous force and
+        estimate) are answered by ``fused``; anything else by the calls above.
         """
         d = self._check_sent(sent, len(sent))
+        if self.fast and self._identity:
+            out = self.fused(gains, meas, qd_prev, tau_prev, sent, f_n_prev, w_hat, state, tool)
+            if out is not None:
+                return out
         if not self._well_formed(meas):
             return (meas if d == 0 else Measurement(t=float(meas.t) + d * self.ctrl.T, q=meas.q, qd=meas.qd,
                                                     f_n=meas.f_n)), w_hat, None
@@ -403,6 +453,86 @@ class DelayCompensator:
         if d == 0:
             return meas, w_hat, x
         return self._predict(gains, meas, sent, d, f_n_prev, state, w_hat, q, qd, J6, x), w_hat, x
+
+    def tool_pass(self, q: np.ndarray) -> ToolPass | None:
+        """The kinematics pass at the measured q (n,) [rad] that ``observe_and_predict`` makes
+        first, made ahead (e.g. for the normal force from the tool's rotation, ``R``), or None
+        when q is not a finite float64 (n,) vector or the joints are not in Pinocchio's order."""
+        qv = _f64(q, self.ctrl.dims.n)
+        if qv is None or not self._identity or not all_finite(qv):
+            return None
+        J6 = pin.computeFrameJacobian(self._model, self._data, qv, self._tool, _LWA)
+        M = self._data.oMf[self._tool]
+        return ToolPass(q, J6, M.translation[self._rows], M.rotation.copy())
+
+    def fused(self, gains: Gains, meas: Measurement, qd_prev: np.ndarray | None, tau_prev: np.ndarray | None,
+              sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None, w_hat: np.ndarray | None,
+              state: ControllerState | None = None, tool: ToolPass | None = None
+              ) -> tuple[Measurement, np.ndarray | None, np.ndarray] | None:
+        """``observe_and_predict`` (joints in Pinocchio's order, sent already checked) with
+        the arithmetic between its Pinocchio calls compiled (delay_kernel's observe_update,
+        predict_setup, sub_step_input, advance), or None where it must answer itself: any
+        vector not a float64 of its size, a non-finite measurement, f_n_prev or w_hat. The
+        same operations in the same order as ``_observe`` and ``_predict`` with
+        ``integrate_reference``; the tests hold the numbers to 1e-12 of them."""
+        n, m, T = self.ctrl.dims.n, self.ctrl.dims.m, self.ctrl.T
+        q, qd, f_n = _f64(meas.q, n), _f64(meas.qd, n), _f64(meas.f_n, m)
+        if q is None or qd is None or f_n is None:
+            return None
+        f_prev = None if f_n_prev is None else _f64(f_n_prev, m)
+        w_in = None if w_hat is None else _f64(w_hat, n)
+        if (f_prev is None) != (f_n_prev is None) or (w_in is None) != (w_hat is None) \
+                or not all_finite(qd, f_n, *(a for a in (f_prev, w_in) if a is not None)):
+            return None
+        if tool is None or tool.q is not meas.q:
+            tool = self.tool_pass(q)
+            if tool is None:
+                return None
+        model, data, rows, kind, par, N, B = self._model, self._data, self._rows_c, self._kind, self._par, \
+            self._N, self._B
+        J6, x, t = tool.J6, tool.x, float(meas.t)
+        has_prev = f_prev is not None
+        fp = f_prev if has_prev else self._zero_m
+        self.fused_calls += 1
+        if self._observable(qd_prev, tau_prev):
+            qdp, tp = _f64(qd_prev, n), _f64(tau_prev, n)
+            if qdp is None or tp is None:
+                qdp, tp = np.ascontiguousarray(qd_prev, dtype=float), np.ascontiguousarray(tau_prev, dtype=float)
+            t_o = t - 0.5 * T
+            N_given = N if kind == DK.NORMALS_ROTATING_PLANE else self._normals(x, t_o)
+            np.subtract(qd, qdp, out=self._qdd)
+            np.divide(self._qdd, T, out=self._qdd)
+            r = pin.rnea(model, data, q, qd, self._qdd)
+            w_new = np.empty(n)
+            if DK.observe_update(tp, J6, rows, kind, par, t_o, N_given, N, B, f_n, fp, has_prev, r,
+                                 w_in if w_in is not None else self._zero_m, w_in is not None,
+                                 self.disturbance_gain, w_new):
+                w_in = w_new
+        d = len(sent)
+        if d == 0:
+            return meas, w_in, x
+        f_rate = np.empty(m) if has_prev else np.ascontiguousarray(self.force_rate(gains, meas, None, state),
+                                                                  dtype=float)
+        f_pred = np.empty(m)
+        t_p = t + 0.5 * d * T
+        N_given = N if kind == DK.NORMALS_ROTATING_PLANE else self._normals(x, t_p)
+        DK.predict_setup(J6, rows, kind, par, t_p, N_given, N, B, f_n, fp, has_prev, T, d * T, f_rate, f_pred)
+        w = w_in if w_in is not None else self._gravity_correction(q)
+        q1, qd1, u = q.copy(), qd.copy(), self._u
+        h = T / self.substeps
+        tau_i = 0.0
+        for command in sent:
+            tau = _f64(command, n)
+            if tau is None:
+                tau = np.ascontiguousarray(command, dtype=float).reshape(n)
+            for i in range(self.substeps):
+                remap = bool(i or tau_i)
+                if remap:
+                    J6 = pin.computeFrameJacobian(model, data, q1, self._tool, _LWA)
+                DK.sub_step_input(tau, w, J6, rows, N, B, remap, f_n, f_rate, tau_i + 0.5 * h, u)
+                advance(q1, qd1, pin.aba(model, data, q1, qd1, u), h)
+                tau_i += h
+        return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w_in, x
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
              f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,

@@ -1,0 +1,116 @@
+"""The compiled one-pass delay path (``DelayCompensator.fused``) equals the numpy reference.
+
+``observe_and_predict`` with ``fast`` (answered by ``fused``: the arithmetic between the
+Pinocchio calls in delay_kernel) against ``observe`` then ``predict`` of a
+``DelayCompensator(fast=False)`` (numpy, ``integrate_reference``) on random states: delays
+0..3, one to three sub-steps, in and out of contact, with and without a previous sample and
+an estimate, the paper's rotating plane, static planes of a spatial arm and a surface the
+closed forms do not know; to 1e-12. The tool pass made ahead gives the same numbers, and
+the normal force from its rotation (``FastStep.force_from_rotation``) is
+``force_from_wrench``'s. ROS-free.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from test_delay_fused import TOL, _Plane, assert_same_measurement, paper, random_measurement, spatial
+from vsa_controller.controller import Measurement
+from vsa_controller.delay import DelayCompensator
+
+STEPS = 80
+
+
+def _inputs(rng: np.random.Generator, ctrl, i: int) -> tuple:
+    n, m = ctrl.dims.n, ctrl.dims.m
+    meas = random_measurement(rng, ctrl)
+    if i % 6 == 0:              # out of contact: f_n + tau f_n' crosses zero within the horizon
+        meas = Measurement(meas.t, meas.q, meas.qd, np.abs(meas.f_n) * (rng.random(m) - 0.5))
+    d = i % 4
+    sent = [3.0 * rng.standard_normal(n) for _ in range(d)]
+    first = i % 7 == 0
+    qd_prev = None if first else meas.qd + 0.01 * rng.standard_normal(n)
+    tau_prev = None if first else 3.0 * rng.standard_normal(n)
+    f_prev = None if i % 5 == 0 else meas.f_n + 3.0 * rng.standard_normal(m)
+    return meas, sent, qd_prev, tau_prev, f_prev
+
+
+@pytest.mark.parametrize('make, generic', [(paper, False), (spatial, False), (paper, True)],
+                         ids=['rotating_plane', 'static_planes', 'generic_surface'])
+@pytest.mark.parametrize('substeps', [1, 2, 3])
+@pytest.mark.parametrize('ahead', [False, True], ids=['own_pass', 'tool_pass_given'])
+def test_the_one_pass_path_equals_the_numpy_reference(make, generic, substeps, ahead):
+    ctrl, gains = make()
+    if generic:
+        ctrl.surface = _Plane(ctrl.surface)
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(100 + substeps)
+    fused, ref = DelayCompensator(ctrl, substeps=substeps), DelayCompensator(ctrl, substeps=substeps, fast=False)
+    w_fused = w_ref = None
+    moved = 0
+    for i in range(STEPS):
+        meas, sent, qd_prev, tau_prev, f_prev = _inputs(rng, ctrl, i)
+        tool = fused.tool_pass(meas.q) if ahead else None
+        pred, w_fused, x = fused.observe_and_predict(gains, meas, qd_prev, tau_prev, sent, f_prev, w_fused, state,
+                                                     tool)
+        w_ref = ref.observe(meas, qd_prev, tau_prev, f_prev, w_ref)
+        assert_same_measurement(pred, ref.predict(gains, meas, sent, len(sent), f_prev, state, w_ref))
+        if w_ref is None:
+            assert w_fused is None
+        else:
+            np.testing.assert_allclose(w_fused, w_ref, rtol=0, atol=TOL)
+        np.testing.assert_allclose(x, ctrl.model.tool_pose(meas.q)[0], rtol=0, atol=TOL)
+        moved += bool(sent) and not np.array_equal(pred.q, meas.q)
+    assert fused.fused_calls == STEPS, 'every call was answered by the compiled path'
+    assert w_ref is not None and moved > STEPS // 2, 'the estimate and the prediction were exercised'
+
+
+def test_inputs_the_kernels_do_not_take_are_answered_by_the_general_path():
+    """int vectors, a non-finite previous force or estimate, a malformed measurement: the
+    general path answers (the reference's own handling), with the reference's numbers."""
+    ctrl, gains = paper()
+    comp, ref = DelayCompensator(ctrl), DelayCompensator(ctrl, fast=False)
+    meas = Measurement(1.0, np.array([0.6, -2.0]), np.array([0.1, -0.3]), np.array([-8.0]))
+    cases = [
+        (Measurement(1.0, np.array([1, -2]), np.array([0, 0]), np.array([-8])), np.array([0.1, 0.2]), None),
+        (meas, np.array([0.1, np.nan]), None),                     # a non-finite estimate: not used
+        (meas, np.array([0.1, 0.2]), np.array([np.inf])),           # a non-finite previous force: no trend
+        (Measurement(1.0, np.array([np.nan, 0.0]), np.zeros(2), np.array([-5.0])), None, None),
+    ]
+    for m_i, w, f_prev in cases:
+        pred, w_out, _x = comp.observe_and_predict(gains, m_i, m_i.qd, np.ones(2), [np.ones(2)], f_prev, w)
+        w_ref = ref.observe(m_i, m_i.qd, np.ones(2), f_prev, w)
+        got, want = pred, ref.predict(gains, m_i, [np.ones(2)], 1, f_prev, None, w_ref)
+        assert got.t == want.t
+        for label in ('q', 'qd', 'f_n'):
+            np.testing.assert_allclose(getattr(got, label), getattr(want, label), rtol=0, atol=TOL, equal_nan=True)
+    assert comp.fused_calls == 0
+
+
+def test_a_tool_pass_of_another_q_is_not_used():
+    ctrl, gains = paper()
+    comp, ref = DelayCompensator(ctrl), DelayCompensator(ctrl, fast=False)
+    meas = Measurement(1.0, np.array([0.6, -2.0]), np.array([0.1, -0.3]), np.array([-8.0]))
+    other = comp.tool_pass(np.array([0.1, -1.0]))
+    pred, _w, x = comp.observe_and_predict(gains, meas, None, None, [np.ones(2)], np.array([-8.1]), None, None,
+                                           other)
+    assert_same_measurement(pred, ref.predict(gains, meas, [np.ones(2)], 1, np.array([-8.1])))
+    np.testing.assert_allclose(x, ctrl.model.tool_pose(meas.q)[0], rtol=0, atol=TOL)
+    assert comp.tool_pass(np.array([np.nan, 0.0])) is None and comp.tool_pass(np.zeros(3)) is None
+
+
+@pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
+def test_the_force_from_the_tool_pass_rotation_is_force_from_wrench(make):
+    """The delay model and the fast path's kinematics model come from the same URDF
+    kinematics (only the inertias differ): the same rotation, bit for bit, so the same f_n."""
+    ctrl, _gains = make()
+    comp, fast = DelayCompensator(ctrl), ctrl.fast_path()
+    rng = np.random.default_rng(5)
+    for _ in range(STEPS):
+        meas = random_measurement(rng, ctrl)
+        force = 20.0 * rng.standard_normal(3)
+        tool = comp.tool_pass(meas.q)
+        assert np.array_equal(tool.R, ctrl.model.tool_pose(meas.q)[1])
+        got = fast.force_from_rotation(tool.R, force, meas.t)
+        assert np.array_equal(got, ctrl.force_from_wrench(meas.q, force, meas.t))
+        np.testing.assert_allclose(got, ctrl.force_from_wrench_reference(meas.q, force, meas.t), rtol=0, atol=TOL)
