@@ -84,8 +84,8 @@ from vsa_shared.throttle import Throttle, log_throttled
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import Measurement
-from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, errors_at, measured_errors,
-                    trajectory_value)
+from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, ToolPass, check_loop_delay, errors_at,
+                    measured_errors, trajectory_value)
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
 from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law, check_own_gains, law_of_parameter
@@ -369,6 +369,10 @@ class VSAControllerNode(LifecycleNode):
             sent = [np.zeros(n)] * self.loop_delay
             w = self._comp.observe(meas, meas.qd, np.zeros(n), meas.f_n, None)
             self._comp.step(self._gains, self._state, meas, sent, meas.f_n, w)
+            tool = self._comp.tool_pass(meas.q)             # the node's one-pass path (compiled kernels)
+            self._force_from_wrench(meas.q, np.zeros(3), 0.0, tool)
+            self._comp.observe_and_predict(self._gains, meas, meas.qd, np.zeros(n), sent, meas.f_n, w, self._state,
+                                           tool)
             measured_errors(self._ctrl, meas)
         if self._lawobj is not None:
             self._lawobj.step(self._state, meas)
@@ -821,10 +825,19 @@ class VSAControllerNode(LifecycleNode):
         ahead = now + self._lead_ns + round(float(self._value('delay_margin')) * 1e9) - p.sent_ns
         return int(min(MAX_LOOP_DELAY, max(1, ahead // self._T_ns + 1)))
 
-    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool) -> tuple[Any, np.ndarray, np.ndarray]:
+    def _force_from_wrench(self, q: np.ndarray, force: np.ndarray, t: float, tool: ToolPass | None) -> np.ndarray:
+        """f_n (m,) [N] of the force on the environment ``force`` (3,) [N] in the tool frame at
+        q, t (VSAController.force_from_wrench); from the tool's rotation of ``tool`` (the delay
+        compensation's pass at this q) when given and the fast path answers."""
+        fast = self._ctrl.fast_path() if tool is not None else None
+        f_n = fast.force_from_rotation(tool.R, force, t) if fast is not None else None
+        return self._ctrl.force_from_wrench(q, force, t) if f_n is None else f_n
+
+    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool, tool: ToolPass | None = None
+             ) -> tuple[Any, np.ndarray, np.ndarray]:
         """One step of the law for the pending state k; with loop_delay L > 0 computed for the
-        measurement predicted L periods ahead (vsa_controller.delay). Returns the step result
-        and e_p, e_f at the measurement."""
+        measurement predicted L periods ahead (vsa_controller.delay; ``tool``: its kinematics
+        pass at p.q, made already). Returns the step result and e_p, e_f at the measurement."""
         meas = Measurement(p.t, p.q, p.qd, f_n)
         L = self._step_d = self._delay_for(p)
         law = self._lawobj
@@ -841,7 +854,7 @@ class VSAControllerNode(LifecycleNode):
         pred, self._w_hat, x = self._comp.observe_and_predict(
             self._gains, meas, prev[2] if prev is not None else None,
             self._acting(k - 1) if prev is not None else None, sent, f_prev, self._w_hat,
-            self._state if law is None else None)
+            self._state if law is None else None, tool)
         res = (self._ctrl.step(self._gains, self._state, pred, freeze_adaptation=stale) if law is None
                else law.step(self._state, pred, freeze_adaptation=stale))
         e_p, e_f = errors_at(self._ctrl, x, p.t, f_n) if x is not None else measured_errors(self._ctrl, meas)
@@ -865,7 +878,9 @@ class VSAControllerNode(LifecycleNode):
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
                 force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
-            f_n = self._ctrl.force_from_wrench(p.q, force, p.t)
+            # with the delay compensation its kinematics pass at q goes first: f_n from its rotation
+            tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
+            f_n = self._force_from_wrench(p.q, force, p.t, tool)
             self._check_sign(f_n, f_nd)
             # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
             # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
@@ -873,7 +888,7 @@ class VSAControllerNode(LifecycleNode):
                                                      p.t if t_wrench is None else t_wrench, p.t, f_n,
                                                      self._gains.contact_threshold)
             self._frozen = frozen
-            res, e_p, e_f = self._law(p, k, f_n, frozen)
+            res, e_p, e_f = self._law(p, k, f_n, frozen, tool)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
         tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)
