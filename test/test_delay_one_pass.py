@@ -5,9 +5,11 @@ Pinocchio calls in delay_kernel) against ``observe`` then ``predict`` of a
 ``DelayCompensator(fast=False)`` (numpy, ``integrate_reference``) on random states: delays
 0..3, one to three sub-steps, in and out of contact, with and without a previous sample and
 an estimate, the paper's rotating plane, static planes of a spatial arm and a surface the
-closed forms do not know; to 1e-12. The tool pass made ahead gives the same numbers, and
-the normal force from its rotation (``FastStep.force_from_rotation``) is
-``force_from_wrench``'s. ROS-free.
+closed forms do not know; to 1e-12. Against the split fast calls (``observe`` then
+``predict``, the path the node took before) bit for bit: the realtime node's commands
+stay the same. The tool pass made ahead gives the same numbers, the normal force from its
+rotation (``FastStep.force_from_rotation``) is ``force_from_wrench``'s and the compiled
+errors are ``errors_at``'s, bit for bit. ROS-free.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import pytest
 
 from test_delay_fused import TOL, _Plane, assert_same_measurement, paper, random_measurement, spatial
 from vsa_controller.controller import Measurement
-from vsa_controller.delay import DelayCompensator
+from vsa_controller.delay import DelayCompensator, errors_at
 
 STEPS = 80
 
@@ -65,6 +67,28 @@ def test_the_one_pass_path_equals_the_numpy_reference(make, generic, substeps, a
     assert w_ref is not None and moved > STEPS // 2, 'the estimate and the prediction were exercised'
 
 
+@pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
+@pytest.mark.parametrize('substeps', [1, 2])
+def test_the_one_pass_path_is_the_split_fast_calls_bit_for_bit(make, substeps):
+    ctrl, gains = make()
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(200 + substeps)
+    fused, split = DelayCompensator(ctrl, substeps=substeps), DelayCompensator(ctrl, substeps=substeps)
+    w = None
+    for i in range(STEPS):
+        meas, sent, qd_prev, tau_prev, f_prev = _inputs(rng, ctrl, i)
+        pred, w_fused, _x = fused.observe_and_predict(gains, meas, qd_prev, tau_prev, sent, f_prev, w, state,
+                                                      fused.tool_pass(meas.q))
+        w_split = split.observe(meas, qd_prev, tau_prev, f_prev, w)
+        ref = split.predict(gains, meas, sent, len(sent), f_prev, state, w_split)
+        assert pred.t == ref.t
+        for label in ('q', 'qd', 'f_n'):
+            assert np.array_equal(getattr(pred, label), getattr(ref, label)), (i, label)
+        assert (w_fused is None and w_split is None) or np.array_equal(w_fused, w_split), i
+        w = w_fused
+    assert fused.fused_calls == STEPS and split.fused_calls == 0
+
+
 def test_inputs_the_kernels_do_not_take_are_answered_by_the_general_path():
     """int vectors, a non-finite previous force or estimate, a malformed measurement: the
     general path answers (the reference's own handling), with the reference's numbers."""
@@ -96,7 +120,11 @@ def test_a_tool_pass_of_another_q_is_not_used():
                                            other)
     assert_same_measurement(pred, ref.predict(gains, meas, [np.ones(2)], 1, np.array([-8.1])))
     np.testing.assert_allclose(x, ctrl.model.tool_pose(meas.q)[0], rtol=0, atol=TOL)
-    assert comp.tool_pass(np.array([np.nan, 0.0])) is None and comp.tool_pass(np.zeros(3)) is None
+    assert comp.tool_pass(np.zeros(3)) is None and comp.tool_pass(np.array([1, 2])) is None
+    nan = Measurement(1.0, np.array([np.nan, 0.0]), np.zeros(2), np.array([-5.0]))
+    pred, w, x = comp.observe_and_predict(gains, nan, None, None, [np.ones(2)], None, None, None, comp.tool_pass(nan.q))
+    assert x is None and w is None and pred.q is nan.q, 'a non-finite q is passed on, tool pass or not'
+    assert comp.fused_calls == 1, 'the first call only (with its own pass)'
 
 
 @pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
@@ -114,3 +142,21 @@ def test_the_force_from_the_tool_pass_rotation_is_force_from_wrench(make):
         got = fast.force_from_rotation(tool.R, force, meas.t)
         assert np.array_equal(got, ctrl.force_from_wrench(meas.q, force, meas.t))
         np.testing.assert_allclose(got, ctrl.force_from_wrench_reference(meas.q, force, meas.t), rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize('make, generic', [(paper, False), (spatial, False), (paper, True)],
+                         ids=['rotating_plane', 'static_planes', 'generic_surface'])
+def test_the_errors_at_the_tool_pass_are_errors_at(make, generic):
+    ctrl, _gains = make()
+    if generic:
+        ctrl.surface = _Plane(ctrl.surface)
+    comp = DelayCompensator(ctrl)
+    rng = np.random.default_rng(11)
+    for _ in range(STEPS):
+        meas = random_measurement(rng, ctrl)
+        tool = comp.tool_pass(meas.q)
+        f_nd = ctrl.f_nd(meas.t)[0]
+        e_p, e_f = comp.errors(tool, meas.t, meas.f_n, f_nd)
+        ref_p, ref_f = errors_at(ctrl, ctrl.model.tool_pose(meas.q)[0], meas.t, meas.f_n)
+        assert e_p.shape == ref_p.shape and e_f.shape == ref_f.shape
+        assert np.array_equal(e_p, ref_p) and np.array_equal(e_f, ref_f)      # the same operations

@@ -128,13 +128,23 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 class ToolPass(NamedTuple):
     """The kinematics at one measured q (``DelayCompensator.tool_pass``): q (n,) [rad] the
     array it was computed for (the very object, our order), J6 (6, n) the tool Jacobian
-    (LOCAL_WORLD_ALIGNED, Pinocchio's column order), x (d,) [m] the tool position in the
-    workspace axes and R (3, 3) the tool frame's rotation (world from tool)."""
+    (LOCAL_WORLD_ALIGNED, Pinocchio's column order), H (4, 4) the tool frame's placement
+    (world from tool, homogeneous), rows (d,) the workspace axes' indices."""
 
     q: np.ndarray
     J6: np.ndarray
-    x: np.ndarray
-    R: np.ndarray
+    H: np.ndarray
+    rows: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        """(d,) [m] the tool position in the workspace axes."""
+        return self.H[self.rows, 3]
+
+    @property
+    def R(self) -> np.ndarray:
+        """(3, 3) the tool frame's rotation (world from tool)."""
+        return self.H[:3, :3]
 
 
 def _f64(v: Any, size: int) -> np.ndarray | None:
@@ -208,20 +218,16 @@ class DelayCompensator:
         self._rows = np.array(['xyz'.index(a) for a in ctrl.model.workspace_axes])
         if isinstance(ctrl.surface, StaticPlanes):
             self._static_N = ctrl.surface.J_r[:ctrl.surface.m].T.copy()
-        # the one-pass path (``fused``): its surface closed forms and work buffers
-        d, m = ctrl.model.d, ctrl.dims.m
-        self._N = np.zeros((d, m))
-        self._B = np.zeros((ctrl.dims.n, m))
-        self._qdd = np.zeros(ctrl.dims.n)
-        self._u = np.zeros(ctrl.dims.n)
-        self._zero_m = np.zeros(m)
-        surf = ctrl.surface
-        if isinstance(surf, RotatingPlane):
-            self._kind = DK.NORMALS_ROTATING_PLANE
-            self._par = np.array([surf.phi_mean, surf.phi_amplitude, surf.phi_omega], dtype=float)
-        else:
-            self._kind, self._par = DK.NORMALS_GIVEN, np.zeros(3)
+        # the one-pass path (``fused``): its work buffers and surface closed forms
+        n, m = ctrl.dims.n, ctrl.dims.m
+        self._n, self._m = n, m
+        self._qdd = np.zeros(n)
+        self._u = np.zeros(n)
+        self._f_rate = np.zeros(m)
+        self._zero_n, self._zero_m = np.zeros(n), np.zeros(m)
         self._rows_c = np.ascontiguousarray(self._rows, dtype=np.int64)
+        self._surface = None
+        self._closed_forms()
         #: observe_and_predict calls answered by the one-pass compiled path
         self.fused_calls = 0
 
@@ -454,85 +460,111 @@ class DelayCompensator:
             return meas, w_hat, x
         return self._predict(gains, meas, sent, d, f_n_prev, state, w_hat, q, qd, J6, x), w_hat, x
 
+    def _closed_forms(self) -> None:
+        """``errors``' view of the controller's surface (again whenever it is replaced): the
+        kernel's kind with its parameters (the rotating plane (33), static planes; any other
+        surface goes to errors_at)."""
+        surf = self._surface = self.ctrl.surface
+        self._e_kind, self._par, self._A_p, self._origin = 0, np.zeros(5), np.zeros((1, 1)), np.zeros(1)
+        if type(surf) is RotatingPlane:
+            self._par = np.array([surf.phi_mean, surf.phi_amplitude, surf.phi_omega, *surf.center], dtype=float)
+            self._e_kind = DK.ERRORS_ROTATING_PLANE
+        elif type(surf) is StaticPlanes:
+            self._e_kind = DK.ERRORS_STATIC_PLANES
+            self._A_p = np.ascontiguousarray(surf.J_r[surf.m:], dtype=float)
+            self._origin = np.ascontiguousarray(surf.origin, dtype=float)
+        r = self.ctrl.r_pd
+        self._traj = np.ascontiguousarray([r.offset, r.amplitude, r.omega, r.phase], dtype=float)
+
     def tool_pass(self, q: np.ndarray) -> ToolPass | None:
         """The kinematics pass at the measured q (n,) [rad] that ``observe_and_predict`` makes
-        first, made ahead (e.g. for the normal force from the tool's rotation, ``R``), or None
-        when q is not a finite float64 (n,) vector or the joints are not in Pinocchio's order."""
-        qv = _f64(q, self.ctrl.dims.n)
-        if qv is None or not self._identity or not all_finite(qv):
+        first, made ahead (e.g. for the normal force from the tool's rotation, ``R``, and the
+        errors there, ``errors``), or None when q is not a float64 (n,) vector or the joints
+        are not in Pinocchio's order. (q is not checked for finiteness: ``fused`` does.)"""
+        if _f64(q, self._n) is None or not self._identity:
             return None
-        J6 = pin.computeFrameJacobian(self._model, self._data, qv, self._tool, _LWA)
-        M = self._data.oMf[self._tool]
-        return ToolPass(q, J6, M.translation[self._rows], M.rotation.copy())
+        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, _LWA)
+        return ToolPass(q, J6, self._data.oMf[self._tool].homogeneous, self._rows_c)
+
+    def errors(self, tool: ToolPass, t: float, f_n: np.ndarray, f_nd: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """``errors_at`` at the tool pass's position: e_p (n-m,) [m], e_f = f_n - f_nd (m,) [N]
+        with f_nd (m,) [N] = f_nd(t) given; compiled for the rotating plane and static planes
+        (1e-12 of errors_at, the tests hold them), errors_at itself otherwise."""
+        if self.ctrl.surface is not self._surface:
+            self._closed_forms()
+        fn, fd = _f64(f_n, self._m), _f64(f_nd, self._m)
+        if not self._e_kind or fn is None or fd is None:
+            return errors_at(self.ctrl, tool.x, t, f_n)
+        out = np.empty(self._n)
+        DK.errors(self._e_kind, self._par, self._A_p, self._origin, tool.H, self._rows_c, self._traj, float(t),
+                  fn, fd, out)
+        p = self._n - self._m
+        return out[:p], out[p:]
 
     def fused(self, gains: Gains, meas: Measurement, qd_prev: np.ndarray | None, tau_prev: np.ndarray | None,
               sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None, w_hat: np.ndarray | None,
               state: ControllerState | None = None, tool: ToolPass | None = None
               ) -> tuple[Measurement, np.ndarray | None, np.ndarray] | None:
         """``observe_and_predict`` (joints in Pinocchio's order, sent already checked) with
-        the arithmetic between its Pinocchio calls compiled (delay_kernel's observe_update,
-        predict_setup, sub_step_input, advance), or None where it must answer itself: any
-        vector not a float64 of its size, a non-finite measurement, f_n_prev or w_hat. The
-        same operations in the same order as ``_observe`` and ``_predict`` with
+        the arithmetic between its Pinocchio calls compiled (delay_kernel's prepare,
+        observe_update, predict_setup, sub_step_input, advance), or None where it must answer
+        itself: any vector not a float64 of its size, a non-finite measurement, f_n_prev or
+        w_hat. The same operations in the same order as ``_observe`` and ``_predict`` with
         ``integrate_reference``; the tests hold the numbers to 1e-12 of them."""
-        n, m, T = self.ctrl.dims.n, self.ctrl.dims.m, self.ctrl.T
-        q, qd, f_n = _f64(meas.q, n), _f64(meas.qd, n), _f64(meas.f_n, m)
-        if q is None or qd is None or f_n is None:
+        n, m = self._n, self._m
+        q, qd, f_n = meas.q, meas.qd, meas.f_n
+        if _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None:
             return None
-        f_prev = None if f_n_prev is None else _f64(f_n_prev, m)
-        w_in = None if w_hat is None else _f64(w_hat, n)
-        if (f_prev is None) != (f_n_prev is None) or (w_in is None) != (w_hat is None) \
-                or not all_finite(qd, f_n, *(a for a in (f_prev, w_in) if a is not None)):
+        has_prev, has_w = f_n_prev is not None, w_hat is not None
+        fp = f_n_prev if has_prev else self._zero_m
+        w_in = w_hat if has_w else self._zero_n
+        observe = (self.disturbance_gain != 0.0 and qd_prev is not None and tau_prev is not None
+                   and _f64(qd_prev, n) is not None and _f64(tau_prev, n) is not None)
+        if (has_prev and _f64(fp, m) is None) or (has_w and _f64(w_in, n) is None) or (
+                not observe and self._observable(qd_prev, tau_prev)):
             return None
-        if tool is None or tool.q is not meas.q:
+        T, model, data, rows = self.ctrl.T, self._model, self._data, self._rows
+        if not DK.prepare(q, qd, f_n, fp, has_prev, w_in, has_w, qd_prev if observe else q, observe, T, self._qdd):
+            return None
+        if tool is None or tool.q is not q:
             tool = self.tool_pass(q)
-            if tool is None:
-                return None
-        model, data, rows, kind, par, N, B = self._model, self._data, self._rows_c, self._kind, self._par, \
-            self._N, self._B
         J6, x, t = tool.J6, tool.x, float(meas.t)
-        has_prev = f_prev is not None
-        fp = f_prev if has_prev else self._zero_m
         self.fused_calls += 1
-        if self._observable(qd_prev, tau_prev):
-            qdp, tp = _f64(qd_prev, n), _f64(tau_prev, n)
-            if qdp is None or tp is None:
-                qdp, tp = np.ascontiguousarray(qd_prev, dtype=float), np.ascontiguousarray(tau_prev, dtype=float)
-            t_o = t - 0.5 * T
-            N_given = N if kind == DK.NORMALS_ROTATING_PLANE else self._normals(x, t_o)
-            np.subtract(qd, qdp, out=self._qdd)
-            np.divide(self._qdd, T, out=self._qdd)
+        w_hat = w_hat if has_w else None
+        if observe:
+            B = J6[rows].T @ self._normals(x, t - 0.5 * T)
+            Bf = self._zero_n if m == 1 else B @ (0.5 * (f_n + fp) if has_prev else f_n)
             r = pin.rnea(model, data, q, qd, self._qdd)
             w_new = np.empty(n)
-            if DK.observe_update(tp, J6, rows, kind, par, t_o, N_given, N, B, f_n, fp, has_prev, r,
-                                 w_in if w_in is not None else self._zero_m, w_in is not None,
-                                 self.disturbance_gain, w_new):
-                w_in = w_new
+            if DK.observe_update(tau_prev, B, f_n, fp, has_prev, Bf, r, w_in, has_w, self.disturbance_gain, w_new):
+                w_hat = w_new
         d = len(sent)
         if d == 0:
-            return meas, w_in, x
-        f_rate = np.empty(m) if has_prev else np.ascontiguousarray(self.force_rate(gains, meas, None, state),
-                                                                  dtype=float)
-        f_pred = np.empty(m)
-        t_p = t + 0.5 * d * T
-        N_given = N if kind == DK.NORMALS_ROTATING_PLANE else self._normals(x, t_p)
-        DK.predict_setup(J6, rows, kind, par, t_p, N_given, N, B, f_n, fp, has_prev, T, d * T, f_rate, f_pred)
-        w = w_in if w_in is not None else self._gravity_correction(q)
-        q1, qd1, u = q.copy(), qd.copy(), self._u
-        h = T / self.substeps
+            return meas, w_hat, x
+        if has_prev:
+            f_rate = self._f_rate
+        else:
+            f_rate = np.ascontiguousarray(self.force_rate(gains, meas, None, state), dtype=float)
+        f_pred, q1, qd1 = np.empty(m), q.copy(), qd.copy()
+        DK.predict_setup(f_n, fp, has_prev, T, d * T, f_rate, f_pred)
+        N = self._normals(x, t + 0.5 * d * T)
+        B = J6[rows].T @ N
+        w = w_hat if w_hat is not None else self._gravity_correction(q)
+        u, S = self._u, self.substeps
+        h = T / S
         tau_i = 0.0
         for command in sent:
             tau = _f64(command, n)
             if tau is None:
                 tau = np.ascontiguousarray(command, dtype=float).reshape(n)
-            for i in range(self.substeps):
-                remap = bool(i or tau_i)
-                if remap:
-                    J6 = pin.computeFrameJacobian(model, data, q1, self._tool, _LWA)
-                DK.sub_step_input(tau, w, J6, rows, N, B, remap, f_n, f_rate, tau_i + 0.5 * h, u)
+            for i in range(S):
+                if i > 0 or tau_i > 0.0:
+                    B = self._force_map(q1, N)
+                DK.sub_step_input(tau, w, B, f_n, f_rate, tau_i + 0.5 * h, u)
                 advance(q1, qd1, pin.aba(model, data, q1, qd1, u), h)
                 tau_i += h
-        return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w_in, x
+        return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w_hat, x
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
              f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,

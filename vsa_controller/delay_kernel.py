@@ -9,10 +9,12 @@ the tests hold the two equal to 1e-12. Compiled on first use, cached on disk (th
 warms it up before its first state).
 
 The one-pass path of ``DelayCompensator.observe_and_predict`` (``fused``) goes further:
-everything between its Pinocchio calls is one of ``observe_update`` (after RNEA),
-``predict_setup`` (before the first sub-step), ``sub_step_input`` (before each ABA) and
-``advance`` (after it), with the normals N of the paper's rotating plane (33)-(34) and
-B = J^T N of (9) computed inside.
+the checks and q''_bar are ``prepare``, the rest of the arithmetic between its Pinocchio
+calls ``observe_update`` (after RNEA), ``predict_setup`` (before the first sub-step),
+``sub_step_input`` (before each ABA) and ``advance`` (after it); the matrix products
+B = J^T N of (9) stay numpy's (BLAS's sums differ from a plain loop in the last bit, and
+the path is to give the reference fast path's numbers bit for bit). ``errors`` is
+``delay.errors_at`` for the shipped surfaces.
 """
 from __future__ import annotations
 
@@ -51,61 +53,27 @@ def advance(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, h: float) -> None:
         qd[i] = qd[i] + h * qdd[i]
 
 
-NORMALS_GIVEN = 0
-"""``normals`` kind: N is given (static planes, or a surface evaluated in Python)."""
-NORMALS_ROTATING_PLANE = 1
-"""``normals`` kind: the rotating plane of (33), par = (phi_mean, phi_amplitude, phi_omega)."""
-
 
 @jit
-def normals(kind: int, par: np.ndarray, t: float, N_given: np.ndarray, N: np.ndarray) -> None:
-    """N (d, m) the unit normals at t [s] into N: the rotating plane's row r_f of J_r (34)
-    with phi(t) = phi_mean + phi_amplitude cos(phi_omega t) (33) (kind NORMALS_ROTATING_PLANE),
-    else a copy of N_given (d, m)."""
-    if kind == NORMALS_ROTATING_PLANE:
-        phi = par[0] + par[1] * np.cos(par[2] * t)
-        N[0, 0] = -np.sin(phi)
-        N[1, 0] = np.cos(phi)
-    else:
-        for k in range(N.shape[0]):
-            for j in range(N.shape[1]):
-                N[k, j] = N_given[k, j]
-
-
-@jit
-def force_map(J6: np.ndarray, rows: np.ndarray, N: np.ndarray, B: np.ndarray) -> None:
-    """B = J^T N (n, m) into B: J the rows ``rows`` (d,) of the tool Jacobian J6 (6, n)
-    (LOCAL_WORLD_ALIGNED), N (d, m) the normals; the joint torque of F = N f_n is B f_n (9)."""
-    d, m = N.shape
-    for i in range(J6.shape[1]):
-        for j in range(m):
-            acc = 0.0
-            for k in range(d):
-                acc += J6[rows[k], i] * N[k, j]
-            B[i, j] = acc
-
-
-@jit
-def observe_update(tau_prev: np.ndarray, J6: np.ndarray, rows: np.ndarray, kind: int, par: np.ndarray, t: float,
-                   N_given: np.ndarray, N: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray,
-                   has_prev: bool, rnea: np.ndarray, w_hat: np.ndarray, has_w: bool, g: float,
+def observe_update(tau_prev: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool,
+                   Bf: np.ndarray, rnea: np.ndarray, w_hat: np.ndarray, has_w: bool, g: float,
                    w_out: np.ndarray) -> bool:
     """The end of ``DelayCompensator.observe`` after the RNEA call, into w_out (n,) [N m]:
 
-        w = tau_prev - J^T N f_bar - rnea,  f_bar = (f_n + f_prev) / 2 (f_n without has_prev),
+        w = tau_prev - B f_bar - rnea,  f_bar = (f_n + f_prev) / 2 (f_n without has_prev),
         w_hat+ = w_hat + g (w - w_hat)  (w itself without has_w),
 
-    N at t [s] (``normals``), B = J^T N (``force_map``, into B); rnea (n,) [N m] the
-    model's M q''_bar + C q' + G. False (w_out incomplete) when w is not finite: the
-    estimate is then kept."""
-    normals(kind, par, t, N_given, N)
-    force_map(J6, rows, N, B)
+    B = J^T N (n, m) of (9) at the period's middle; rnea (n,) [N m] the model's
+    M q''_bar + C q' + G. B f_bar is computed here for m = 1 (one product, as numpy's);
+    for m > 1 it is given as Bf (n,) (numpy's own sum, bit for bit the reference's). False
+    (w_out incomplete) when w is not finite: the estimate is then kept."""
     n, m = B.shape
     for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            f_bar = 0.5 * (f_n[j] + f_prev[j]) if has_prev else f_n[j]
-            acc += B[i, j] * f_bar
+        if m == 1:
+            f_bar = 0.5 * (f_n[0] + f_prev[0]) if has_prev else f_n[0]
+            acc = B[i, 0] * f_bar
+        else:
+            acc = Bf[i]
         w = tau_prev[i] - acc - rnea[i]
         if not np.isfinite(w):
             return False
@@ -117,15 +85,11 @@ def observe_update(tau_prev: np.ndarray, J6: np.ndarray, rows: np.ndarray, kind:
 
 
 @jit
-def predict_setup(J6: np.ndarray, rows: np.ndarray, kind: int, par: np.ndarray, t: float, N_given: np.ndarray,
-                  N: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, T: float,
-                  dT: float, f_rate: np.ndarray, f_pred: np.ndarray) -> None:
-    """The start of ``DelayCompensator.predict``: N at t [s] (mid-horizon; ``normals``) and
-    B = J^T N at the measurement (``force_map``) into N, B; with has_prev the force trend
+def predict_setup(f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, T: float, dT: float, f_rate: np.ndarray,
+                  f_pred: np.ndarray) -> None:
+    """The start of ``DelayCompensator.predict``: with has_prev the force trend
     f_n' = (f_n - f_prev) / T into f_rate (m,) [N/s] (else f_rate is given); the predicted
     force min(f_n + dT f_n', 0) (the contact only pushes, (8)) into f_pred (m,) [N]."""
-    normals(kind, par, t, N_given, N)
-    force_map(J6, rows, N, B)
     for j in range(f_n.shape[0]):
         if has_prev:
             f_rate[j] = (f_n[j] - f_prev[j]) / T
@@ -134,14 +98,10 @@ def predict_setup(J6: np.ndarray, rows: np.ndarray, kind: int, par: np.ndarray, 
 
 
 @jit
-def sub_step_input(tau: np.ndarray, w: np.ndarray, J6: np.ndarray, rows: np.ndarray, N: np.ndarray,
-                   B: np.ndarray, remap: bool, f_n: np.ndarray, f_rate: np.ndarray, s: float,
+def sub_step_input(tau: np.ndarray, w: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_rate: np.ndarray, s: float,
                    u: np.ndarray) -> None:
-    """u = (tau - w) - B f into u (n,), ``force_input`` with the command tau (n,) [N m] and
-    the lumped torque w (n,) [N m] apart; with remap B = J^T N is first recomputed from J6
-    (6, n) at the sub-step's q (``force_map``, into B)."""
-    if remap:
-        force_map(J6, rows, N, B)
+    """u = (tau - w) - B f into u (n,): ``force_input`` with the command tau (n,) [N m] and
+    the lumped torque w (n,) [N m] apart (tau - w is the reference's tau_p)."""
     n, m = B.shape
     for i in range(n):
         acc = 0.0
@@ -150,3 +110,50 @@ def sub_step_input(tau: np.ndarray, w: np.ndarray, J6: np.ndarray, rows: np.ndar
             f = x if (x < 0.0 or x != x) else 0.0
             acc += B[i, j] * f
         u[i] = (tau[i] - w[i]) - acc
+
+@jit
+def prepare(q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, w_hat: np.ndarray,
+            has_w: bool, qd_prev: np.ndarray, observe: bool, T: float, qdd: np.ndarray) -> bool:
+    """Whether q, q' (n,), f_n (m,) and, where given, f_prev (m,) and w_hat (n,) are all
+    finite (the one-pass path takes only those); with observe, q''_bar = (q' - q'_prev) / T
+    [rad/s^2] (the mean acceleration of the last period, ``observe``) into qdd (n,)."""
+    for i in range(q.shape[0]):
+        if not (np.isfinite(q[i]) and np.isfinite(qd[i])):
+            return False
+        if has_w and not np.isfinite(w_hat[i]):
+            return False
+    for j in range(f_n.shape[0]):
+        if not np.isfinite(f_n[j]) or (has_prev and not np.isfinite(f_prev[j])):
+            return False
+    if observe:
+        for i in range(q.shape[0]):
+            qdd[i] = (qd[i] - qd_prev[i]) / T
+    return True
+
+
+ERRORS_ROTATING_PLANE = 1
+"""``errors`` kind: the rotating plane (33), par = (phi_mean, phi_amplitude, phi_omega, center x, y)."""
+ERRORS_STATIC_PLANES = 2
+"""``errors`` kind: static planes, r_p = A_p (x - origin) with the tangents A_p (p, d)."""
+
+
+@jit
+def errors(kind: int, par: np.ndarray, A_p: np.ndarray, origin: np.ndarray, H: np.ndarray, rows: np.ndarray,
+           traj: np.ndarray, t: float, f_n: np.ndarray, f_nd: np.ndarray, out: np.ndarray) -> None:
+    """e_p = r_p(x, t) - r_pd(t) (34) (p,) [m] and e_f = f_n - f_nd (m,) [N] into out (p + m,)
+    (``delay.errors_at``): x (d,) [m] the tool position, the rows ``rows`` of the last
+    column of its homogeneous placement H (4, 4); r_pd(t) = offset + amplitude
+    cos(omega t + phase) with traj (4, p) those rows; f_nd (m,) [N] = f_nd(t)."""
+    p = traj.shape[1]
+    if kind == ERRORS_ROTATING_PLANE:
+        phi = par[0] + par[1] * np.cos(par[2] * t)
+        r_p0 = np.cos(phi) * (H[rows[0], 3] - par[3]) + np.sin(phi) * (H[rows[1], 3] - par[4])
+        out[0] = r_p0 - (traj[0, 0] + traj[1, 0] * np.cos(traj[2, 0] * t + traj[3, 0]))
+    else:
+        for i in range(p):
+            acc = 0.0
+            for k in range(rows.shape[0]):
+                acc += A_p[i, k] * (H[rows[k], 3] - origin[k])
+            out[i] = acc - (traj[0, i] + traj[1, i] * np.cos(traj[2, i] * t + traj[3, i]))
+    for j in range(f_n.shape[0]):
+        out[p + j] = f_n[j] - f_nd[j]

@@ -373,6 +373,8 @@ class VSAControllerNode(LifecycleNode):
             self._force_from_wrench(meas.q, np.zeros(3), 0.0, tool)
             self._comp.observe_and_predict(self._gains, meas, meas.qd, np.zeros(n), sent, meas.f_n, w, self._state,
                                            tool)
+            if tool is not None:
+                self._comp.errors(tool, 0.0, meas.f_n, meas.f_n)
             measured_errors(self._ctrl, meas)
         if self._lawobj is not None:
             self._lawobj.step(self._state, meas)
@@ -833,11 +835,12 @@ class VSAControllerNode(LifecycleNode):
         f_n = fast.force_from_rotation(tool.R, force, t) if fast is not None else None
         return self._ctrl.force_from_wrench(q, force, t) if f_n is None else f_n
 
-    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool, tool: ToolPass | None = None
-             ) -> tuple[Any, np.ndarray, np.ndarray]:
+    def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool, tool: ToolPass | None = None,
+             f_nd: np.ndarray | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
         """One step of the law for the pending state k; with loop_delay L > 0 computed for the
         measurement predicted L periods ahead (vsa_controller.delay; ``tool``: its kinematics
-        pass at p.q, made already). Returns the step result and e_p, e_f at the measurement."""
+        pass at p.q, made already; f_nd (m,) [N]: f_nd(p.t) when known). Returns the step
+        result and e_p, e_f at the measurement."""
         meas = Measurement(p.t, p.q, p.qd, f_n)
         L = self._step_d = self._delay_for(p)
         law = self._lawobj
@@ -857,7 +860,12 @@ class VSAControllerNode(LifecycleNode):
             self._state if law is None else None, tool)
         res = (self._ctrl.step(self._gains, self._state, pred, freeze_adaptation=stale) if law is None
                else law.step(self._state, pred, freeze_adaptation=stale))
-        e_p, e_f = errors_at(self._ctrl, x, p.t, f_n) if x is not None else measured_errors(self._ctrl, meas)
+        if x is None:
+            e_p, e_f = measured_errors(self._ctrl, meas)
+        elif tool is not None and tool.q is p.q and f_nd is not None:
+            e_p, e_f = self._comp.errors(tool, p.t, f_n, f_nd)
+        else:
+            e_p, e_f = errors_at(self._ctrl, x, p.t, f_n)
         return res, e_p, e_f
 
     def _answer(self, force: np.ndarray | None, stale: bool, t_wrench: float | None = None) -> None:
@@ -888,7 +896,7 @@ class VSAControllerNode(LifecycleNode):
                                                      p.t if t_wrench is None else t_wrench, p.t, f_n,
                                                      self._gains.contact_threshold)
             self._frozen = frozen
-            res, e_p, e_f = self._law(p, k, f_n, frozen, tool)
+            res, e_p, e_f = self._law(p, k, f_n, frozen, tool, f_nd)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
         tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)
