@@ -8,7 +8,7 @@ an estimate, the paper's rotating plane, static planes of a spatial arm and a su
 closed forms do not know; to 1e-12. Against the split fast calls (``observe`` then
 ``predict``, the path the node took before) bit for bit: the realtime node's commands
 stay the same. The tool pass made ahead gives the same numbers, the normal force from its
-rotation (``FastStep.force_from_rotation``) is ``force_from_wrench``'s and the compiled
+placement (``DelayCompensator.normal_force``) is ``force_from_wrench``'s and the compiled
 errors are ``errors_at``'s, bit for bit. ROS-free.
 """
 from __future__ import annotations
@@ -128,21 +128,25 @@ def test_a_tool_pass_of_another_q_is_not_used():
 
 
 @pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
-def test_the_force_from_the_tool_pass_rotation_is_force_from_wrench(make):
+def test_the_force_from_the_tool_pass_placement_is_force_from_wrench(make):
     """The delay model and the fast path's kinematics model come from the same URDF
     kinematics (only the inertias differ): the same rotation, bit for bit, so the same f_n."""
     ctrl, _gains = make()
-    comp, fast = DelayCompensator(ctrl), ctrl.fast_path()
+    comp = DelayCompensator(ctrl)
     rng = np.random.default_rng(5)
     for _ in range(STEPS):
         meas = random_measurement(rng, ctrl)
         force = 20.0 * rng.standard_normal(3)
         tool = comp.tool_pass(meas.q)
         assert np.array_equal(tool.R, ctrl.model.tool_pose(meas.q)[1])
-        got = fast.force_from_rotation(tool.R, force, meas.t)
+        got = comp.normal_force(tool, force, meas.t)
         assert np.array_equal(got, ctrl.force_from_wrench(meas.q, force, meas.t))
         np.testing.assert_allclose(got, ctrl.force_from_wrench_reference(meas.q, force, meas.t), rtol=0, atol=TOL)
-
+    assert comp.normal_force(tool, [1, 2, 3], 0.0) is None
+    ctrl.surface = _Plane(ctrl.surface)          # no kernel for it: the caller's force_from_wrench
+    assert comp.normal_force(comp.tool_pass(meas.q), force, meas.t) is None
+    ctrl.fast = False
+    assert DelayCompensator(ctrl).normal_force(tool, force, meas.t) is None
 
 @pytest.mark.parametrize('make, generic', [(paper, False), (spatial, False), (paper, True)],
                          ids=['rotating_plane', 'static_planes', 'generic_surface'])

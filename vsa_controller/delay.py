@@ -103,7 +103,9 @@ import pinocchio as pin
 
 from .controller import ControllerState, Measurement, StepResult, VSAController
 from . import delay_kernel as DK
+from . import fast_kernel as FK
 from .delay_kernel import advance, force_input
+from .fast_step import pack_surface
 from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
 from .smallvec import all_finite
@@ -475,16 +477,33 @@ class DelayCompensator:
             self._origin = np.ascontiguousarray(surf.origin, dtype=float)
         r = self.ctrl.r_pd
         self._traj = np.ascontiguousarray([r.offset, r.amplitude, r.omega, r.phase], dtype=float)
+        self._f_kind, self._f_par = pack_surface(surf)
 
     def tool_pass(self, q: np.ndarray) -> ToolPass | None:
         """The kinematics pass at the measured q (n,) [rad] that ``observe_and_predict`` makes
-        first, made ahead (e.g. for the normal force from the tool's rotation, ``R``, and the
-        errors there, ``errors``), or None when q is not a float64 (n,) vector or the joints
+        first, made ahead (e.g. for the normal force from the tool's placement,
+        ``normal_force``, and the errors there, ``errors``), or None when q is not a float64 (n,) vector or the joints
         are not in Pinocchio's order. (q is not checked for finiteness: ``fused`` does.)"""
         if _f64(q, self._n) is None or not self._identity:
             return None
         J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, _LWA)
         return ToolPass(q, J6, self._data.oMf[self._tool].homogeneous, self._rows_c)
+
+    def normal_force(self, tool: ToolPass, force_tool: np.ndarray, t: float) -> np.ndarray | None:
+        """VSAController.force_from_wrench at the tool pass's q from its placement: f_n (m,) [N]
+        of the force force_tool (3,) [N] on the environment in the tool frame at t [s], by the
+        fast path's own kernel (fast_kernel.normal_force, which reads only the rotation rows
+        of H), so the same f_n bit for bit without a kinematics pass of its own. None where
+        the controller would not answer with that kernel (fast path off, a surface it does
+        not know, a force not a float64 3-vector): then call force_from_wrench."""
+        F = _f64(force_tool, 3)
+        if self.ctrl.surface is not self._surface:
+            self._closed_forms()
+        if F is None or not self.ctrl.fast or self._f_kind == FK.SURFACE_GIVEN:
+            return None
+        out = np.empty(self._m)
+        FK.normal_force(tool.H, F, self._rows_c, self._f_kind, self._f_par, self._m, float(t), out)
+        return out
 
     def errors(self, tool: ToolPass, t: float, f_n: np.ndarray, f_nd: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:

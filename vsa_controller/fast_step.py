@@ -243,20 +243,6 @@ class FastStep:
                        self.surface_par, self.m, float(t), out)
         return out
 
-    def force_from_rotation(self, R: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray | None:
-        """force_from_wrench from the tool frame's rotation R (3, 3) (world from tool) at the
-        measured q, placed by a kinematics pass the caller made anyway (the delay
-        compensation's, ``DelayCompensator.tool_pass``: a model of the same kinematics, so the
-        same R and f_n; the tests hold it equal). None as force_from_wrench."""
-        F = _vector(force_tool, 3)
-        if F is None or self.surface_kind == K.SURFACE_GIVEN or np.shape(R) != (3, 3):
-            self.fallbacks += 1
-            return None
-        out = np.empty(self.m)
-        K.normal_force(np.ascontiguousarray(R, dtype=np.float64), F, self.rows, self.surface_kind, self.surface_par,
-                       self.m, float(t), out)
-        return out
-
     def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray | None:
         """VSAController.hold_torque: ^G from one evaluation of the estimated model (None:
         arrays of the wrong shape)."""

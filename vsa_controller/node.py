@@ -829,10 +829,9 @@ class VSAControllerNode(LifecycleNode):
 
     def _force_from_wrench(self, q: np.ndarray, force: np.ndarray, t: float, tool: ToolPass | None) -> np.ndarray:
         """f_n (m,) [N] of the force on the environment ``force`` (3,) [N] in the tool frame at
-        q, t (VSAController.force_from_wrench); from the tool's rotation of ``tool`` (the delay
-        compensation's pass at this q) when given and the fast path answers."""
-        fast = self._ctrl.fast_path() if tool is not None else None
-        f_n = fast.force_from_rotation(tool.R, force, t) if fast is not None else None
+        q, t (VSAController.force_from_wrench); from the tool's placement of ``tool`` (the delay
+        compensation's pass at this q) when given and the fast path's kernel answers."""
+        f_n = self._comp.normal_force(tool, force, t) if tool is not None else None
         return self._ctrl.force_from_wrench(q, force, t) if f_n is None else f_n
 
     def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool, tool: ToolPass | None = None,
