@@ -79,6 +79,13 @@ predict for d = 1 and 2 sub-steps (30 us for the reference), 21 us with one, plu
 15 us for ``observe``; what the node does per step, ``observe_and_predict`` (one
 kinematics pass for both) and ``errors_at``, about 42 us against 67 us for the three
 separate calls. In a control loop whose caches went cold between periods, about twice that.
+With ``fast`` (joints in Pinocchio's order) ``observe_and_predict`` is answered by
+``fused``: the checks, q''_bar and the arithmetic between the Pinocchio calls compiled, the
+products B = J^T N left to numpy (BLAS's sums can differ from a plain loop in the last bit,
+and the path gives the split fast calls' numbers bit for bit); about 36 us with
+``errors_at`` in the tight loop above (a noisy host). The controller node makes the pass at
+the measurement ahead (``tool_pass``) and takes from it the normal force (``normal_force``,
+no kinematics pass of force_from_wrench's own) and the errors (``errors``).
 
 Measured limits (vsa_tools.fast_run, case 1, 4 s): any constant delay d = 1, 2, 3 with
 loop_delay = d tracks as without delay; a delay jittering between 1 and 2 periods holds

@@ -43,10 +43,11 @@ taken as their serialized bytes and read by :mod:`vsa_shared.cdr_read` (no messa
 conversion; anything it does not read goes to the typesupport); the joint names are
 checked once per list of names; the commands, ``~/errors`` and ``~/state`` go out as
 serialized bytes with the numbers patched in (:mod:`vsa_controller.node_messages`); the
-delay prediction and the errors at the measurement share one kinematics pass
-(``DelayCompensator.observe_and_predict``, ``delay.errors_at``); f_nd(t) is evaluated once
-per step, sim time read once per /clock message. Diagnostics, ``~/state`` and the
-bookkeeping follow the commands.
+delay prediction, the normal force and the errors at the measurement share one kinematics
+pass (``DelayCompensator.tool_pass``, ``normal_force``, ``observe_and_predict``, ``errors``:
+the same numbers as ``force_from_wrench`` and ``errors_at``, bit for bit); f_nd(t) is
+evaluated once per step, sim time read once per /clock message. The wrench sign check,
+diagnostics, ``~/state`` and the bookkeeping follow the commands.
 """
 from __future__ import annotations
 
@@ -888,7 +889,6 @@ class VSAControllerNode(LifecycleNode):
             # with the delay compensation its kinematics pass at q goes first: f_n from its rotation
             tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
             f_n = self._force_from_wrench(p.q, force, p.t, tool)
-            self._check_sign(f_n, f_nd)
             # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
             # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
             frozen = stale or not adaptation_allowed(self._input_gate.limits, None,
@@ -920,6 +920,8 @@ class VSAControllerNode(LifecycleNode):
         self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
         self._steps += 1
         self.counters['steps'] = self._steps
+        if f_n is not None:         # (a check of the wrench's sign convention: it only logs)
+            self._check_sign(f_n, f_nd)
         self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
 
     def _check_sign(self, f_n: np.ndarray, f_nd: np.ndarray) -> None:
