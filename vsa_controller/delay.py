@@ -108,9 +108,9 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .controller import ControllerState, Measurement, StepResult, VSAController
 from . import delay_kernel as DK
 from . import fast_kernel as FK
+from .controller import ControllerState, Measurement, StepResult, VSAController
 from .delay_kernel import advance, force_input
 from .fast_step import pack_surface
 from .gains import Gains
@@ -488,9 +488,10 @@ class DelayCompensator:
 
     def tool_pass(self, q: np.ndarray) -> ToolPass | None:
         """The kinematics pass at the measured q (n,) [rad] that ``observe_and_predict`` makes
-        first, made ahead (e.g. for the normal force from the tool's placement,
-        ``normal_force``, and the errors there, ``errors``), or None when q is not a float64 (n,) vector or the joints
-        are not in Pinocchio's order. (q is not checked for finiteness: ``fused`` does.)"""
+        first, made ahead (for the normal force from the tool's placement, ``normal_force``,
+        and the errors there, ``errors``), or None when q is not a float64 (n,) vector or the
+        joints are not in Pinocchio's order. (q is not checked for finiteness: ``fused``
+        does; the node's input gate has.)"""
         if _f64(q, self._n) is None or not self._identity:
             return None
         J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, _LWA)
@@ -516,7 +517,8 @@ class DelayCompensator:
                ) -> tuple[np.ndarray, np.ndarray]:
         """``errors_at`` at the tool pass's position: e_p (n-m,) [m], e_f = f_n - f_nd (m,) [N]
         with f_nd (m,) [N] = f_nd(t) given; compiled for the rotating plane and static planes
-        (1e-12 of errors_at, the tests hold them), errors_at itself otherwise."""
+        (errors_at's operations: the tests hold them equal bit for bit), errors_at itself
+        otherwise."""
         if self.ctrl.surface is not self._surface:
             self._closed_forms()
         fn, fd = _f64(f_n, self._m), _f64(f_nd, self._m)
@@ -537,7 +539,8 @@ class DelayCompensator:
         observe_update, predict_setup, sub_step_input, advance), or None where it must answer
         itself: any vector not a float64 of its size, a non-finite measurement, f_n_prev or
         w_hat. The same operations in the same order as ``_observe`` and ``_predict`` with
-        ``integrate_reference``; the tests hold the numbers to 1e-12 of them."""
+        ``_integrate_fast``: the tests hold the numbers equal to theirs bit for bit, and to
+        1e-12 of the numpy reference's (``integrate_reference``)."""
         n, m = self._n, self._m
         q, qd, f_n = meas.q, meas.qd, meas.f_n
         if _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None:

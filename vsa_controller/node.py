@@ -886,7 +886,7 @@ class VSAControllerNode(LifecycleNode):
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
                 force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
-            # with the delay compensation its kinematics pass at q goes first: f_n from its rotation
+            # with the delay compensation its kinematics pass at q goes first: f_n from its placement
             tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
             f_n = self._force_from_wrench(p.q, force, p.t, tool)
             # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
