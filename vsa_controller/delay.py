@@ -536,7 +536,7 @@ class DelayCompensator:
               ) -> tuple[Measurement, np.ndarray | None, np.ndarray] | None:
         """``observe_and_predict`` (joints in Pinocchio's order, sent already checked) with
         the arithmetic between its Pinocchio calls compiled (delay_kernel's prepare,
-        observe_update, predict_setup, sub_step_input, advance), or None where it must answer
+        observe_update, sub_step_input, advance; predict_setup without a previous force), or None where it must answer
         itself: any vector not a float64 of its size, a non-finite measurement, f_n_prev or
         w_hat. The same operations in the same order as ``_observe`` and ``_predict`` with
         ``_integrate_fast``: the tests hold the numbers equal to theirs bit for bit, and to
@@ -553,8 +553,10 @@ class DelayCompensator:
         if (has_prev and _f64(fp, m) is None) or (has_w and _f64(w_in, n) is None) or (
                 not observe and self._observable(qd_prev, tau_prev)):
             return None
-        T, model, data, rows = self.ctrl.T, self._model, self._data, self._rows
-        if not DK.prepare(q, qd, f_n, fp, has_prev, w_in, has_w, qd_prev if observe else q, observe, T, self._qdd):
+        T, model, data, rows, d = self.ctrl.T, self._model, self._data, self._rows, len(sent)
+        f_rate, f_pred = self._f_rate, np.empty(m)
+        if not DK.prepare(q, qd, f_n, fp, has_prev, w_in, has_w, qd_prev if observe else q, observe, T, d * T,
+                          self._qdd, f_rate, f_pred):
             return None
         if tool is None or tool.q is not q:
             tool = self.tool_pass(q)
@@ -568,15 +570,12 @@ class DelayCompensator:
             w_new = np.empty(n)
             if DK.observe_update(tau_prev, B, f_n, fp, has_prev, Bf, r, w_in, has_w, self.disturbance_gain, w_new):
                 w_hat = w_new
-        d = len(sent)
         if d == 0:
             return meas, w_hat, x
-        if has_prev:
-            f_rate = self._f_rate
-        else:
+        if not has_prev:                  # (prepare did it with the trend)
             f_rate = np.ascontiguousarray(self.force_rate(gains, meas, None, state), dtype=float)
-        f_pred, q1, qd1 = np.empty(m), q.copy(), qd.copy()
-        DK.predict_setup(f_n, fp, has_prev, T, d * T, f_rate, f_pred)
+            DK.predict_setup(f_n, fp, False, T, d * T, f_rate, f_pred)
+        q1, qd1 = q.copy(), qd.copy()
         N = self._normals(x, t + 0.5 * d * T)
         B = J6[rows].T @ N
         w = w_hat if w_hat is not None else self._gravity_correction(q)

@@ -9,7 +9,7 @@ the tests hold the two equal to 1e-12. Compiled on first use, cached on disk (th
 warms it up before its first state).
 
 The one-pass path of ``DelayCompensator.observe_and_predict`` (``fused``) goes further:
-the checks and q''_bar are ``prepare``, the rest of the arithmetic between its Pinocchio
+the checks, q''_bar and the force over the horizon are ``prepare``, the rest of the arithmetic between its Pinocchio
 calls ``observe_update`` (after RNEA), ``predict_setup`` (before the first sub-step),
 ``sub_step_input`` (before each ABA) and ``advance`` (after it); the matrix products
 B = J^T N of (9) stay numpy's (BLAS's sums differ from a plain loop in the last bit, and
@@ -113,10 +113,12 @@ def sub_step_input(tau: np.ndarray, w: np.ndarray, B: np.ndarray, f_n: np.ndarra
 
 @jit
 def prepare(q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, w_hat: np.ndarray,
-            has_w: bool, qd_prev: np.ndarray, observe: bool, T: float, qdd: np.ndarray) -> bool:
+            has_w: bool, qd_prev: np.ndarray, observe: bool, T: float, dT: float, qdd: np.ndarray,
+            f_rate: np.ndarray, f_pred: np.ndarray) -> bool:
     """Whether q, q' (n,), f_n (m,) and, where given, f_prev (m,) and w_hat (n,) are all
     finite (the one-pass path takes only those); with observe, q''_bar = (q' - q'_prev) / T
-    [rad/s^2] (the mean acceleration of the last period, ``observe``) into qdd (n,)."""
+    [rad/s^2] (the mean acceleration of the last period, ``observe``) into qdd (n,); with
+    has_prev, ``predict_setup`` over the horizon dT [s] into f_rate, f_pred (m,)."""
     for i in range(q.shape[0]):
         if not (np.isfinite(q[i]) and np.isfinite(qd[i])):
             return False
@@ -128,8 +130,9 @@ def prepare(q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, 
     if observe:
         for i in range(q.shape[0]):
             qdd[i] = (qd[i] - qd_prev[i]) / T
+    if has_prev:
+        predict_setup(f_n, f_prev, True, T, dT, f_rate, f_pred)
     return True
-
 
 ERRORS_ROTATING_PLANE = 1
 """``errors`` kind: the rotating plane (33), par = (phi_mean, phi_amplitude, phi_omega, center x, y)."""
