@@ -122,7 +122,7 @@ def instrument(node: VSAControllerNode, timer: Timer) -> list[Callable[[], None]
     patch(node._input_gate, 'joint_state', 'gate joint_state')
     patch(node._input_gate, 'wrench', 'gate wrench')
     comp = getattr(node, '_comp', None)
-    for attr in ('observe', 'predict', 'observe_and_predict', 'tool_pass', 'errors'):
+    for attr in ('observe', 'predict', 'observe_and_predict', 'tool_pass', 'normal_force', 'errors'):
         patch(comp, attr, f'delay {attr}')
     return undo
 
