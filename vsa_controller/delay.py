@@ -79,6 +79,13 @@ predict for d = 1 and 2 sub-steps (30 us for the reference), 21 us with one, plu
 15 us for ``observe``; what the node does per step, ``observe_and_predict`` (one
 kinematics pass for both) and ``errors_at``, about 42 us against 67 us for the three
 separate calls. In a control loop whose caches went cold between periods, about twice that.
+With ``fast`` (joints in Pinocchio's order) ``observe_and_predict`` is answered by
+``fused``: the checks, q''_bar and the arithmetic between the Pinocchio calls compiled, the
+products B = J^T N left to numpy (BLAS's sums can differ from a plain loop in the last bit,
+and the path gives the split fast calls' numbers bit for bit); about 36 us with
+``errors_at`` in the tight loop above (a noisy host). The controller node makes the pass at
+the measurement ahead (``tool_pass``) and takes from it the normal force (``normal_force``,
+no kinematics pass of force_from_wrench's own) and the errors (``errors``).
 
 Measured limits (vsa_tools.fast_run, case 1, 4 s): any constant delay d = 1, 2, 3 with
 loop_delay = d tracks as without delay; a delay jittering between 1 and 2 periods holds
@@ -96,13 +103,16 @@ own last d + 1 commands tau_{k-d-1} .. tau_{k-1} (zeros before the first):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from . import delay_kernel as DK
+from . import fast_kernel as FK
 from .controller import ControllerState, Measurement, StepResult, VSAController
 from .delay_kernel import advance, force_input
+from .fast_step import pack_surface
 from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
 from .smallvec import all_finite
@@ -119,6 +129,39 @@ DISTURBANCE_GAIN = 0.1
 """Per-sample gain g of the lumped-torque filter (time constant T / g = 25 ms at T = 2.5 ms)."""
 MAX_LOOP_DELAY = 20
 """Largest loop_delay accepted [periods]: 50 ms at the paper's T, far past any loop that works."""
+
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class ToolPass(NamedTuple):
+    """The kinematics at one measured q (``DelayCompensator.tool_pass``): q (n,) [rad] the
+    array it was computed for (the very object, our order), J6 (6, n) the tool Jacobian
+    (LOCAL_WORLD_ALIGNED, Pinocchio's column order), H (4, 4) the tool frame's placement
+    (world from tool, homogeneous), rows (d,) the workspace axes' indices."""
+
+    q: np.ndarray
+    J6: np.ndarray
+    H: np.ndarray
+    rows: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        """(d,) [m] the tool position in the workspace axes."""
+        return self.H[self.rows, 3]
+
+    @property
+    def R(self) -> np.ndarray:
+        """(3, 3) the tool frame's rotation (world from tool)."""
+        return self.H[:3, :3]
+
+
+def _f64(v: Any, size: int) -> np.ndarray | None:
+    """v when it is a C-contiguous float64 (size,) ndarray (what the compiled kernels are
+    specialised for), else None."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (size,) and v.flags.c_contiguous:
+        return v
+    return None
 
 
 def check_loop_delay(value: Any) -> int:
@@ -184,6 +227,18 @@ class DelayCompensator:
         self._rows = np.array(['xyz'.index(a) for a in ctrl.model.workspace_axes])
         if isinstance(ctrl.surface, StaticPlanes):
             self._static_N = ctrl.surface.J_r[:ctrl.surface.m].T.copy()
+        # the one-pass path (``fused``): its work buffers and surface closed forms
+        n, m = ctrl.dims.n, ctrl.dims.m
+        self._n, self._m = n, m
+        self._qdd = np.zeros(n)
+        self._u = np.zeros(n)
+        self._f_rate = np.zeros(m)
+        self._zero_n, self._zero_m = np.zeros(n), np.zeros(m)
+        self._rows_c = np.ascontiguousarray(self._rows, dtype=np.int64)
+        self._surface = None
+        self._closed_forms()
+        #: observe_and_predict calls answered by the one-pass compiled path
+        self.fused_calls = 0
 
     def _well_formed(self, meas: Measurement) -> bool:
         """q, q' (n,) and f_n (m,) of the right shapes, all finite."""
@@ -381,7 +436,8 @@ class DelayCompensator:
 
     def observe_and_predict(self, gains: Gains, meas: Measurement, qd_prev: np.ndarray | None,
                             tau_prev: np.ndarray | None, sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None,
-                            w_hat: np.ndarray | None, state: ControllerState | None = None
+                            w_hat: np.ndarray | None, state: ControllerState | None = None,
+                            tool: ToolPass | None = None
                             ) -> tuple[Measurement, np.ndarray | None, np.ndarray | None]:
         """``observe`` and then ``predict`` with its estimate, on one kinematics pass at the
         measurement (what a control step does; the same numbers as the two calls):
@@ -391,9 +447,18 @@ class DelayCompensator:
 
         Returns (pred, w_hat+, x): x (d,) [m] the tool position at the measurement (for the
         errors there, ``errors_at``), None when the measurement is malformed (then pred is
-        passed on as ``predict`` does and w_hat unchanged).
+        passed on as ``predict`` does and w_hat unchanged). tool: ``tool_pass(meas.q)`` when
+        the caller made it already (it is used only when tool.q is meas.q itself).
+
+        With ``fast`` (and joints in Pinocchio's order), inputs the compiled kernels take
+        (float64 vectors of the right sizes, a finite measurement, previous force and
+        estimate) are answered by ``fused``; anything else by the calls above.
         """
         d = self._check_sent(sent, len(sent))
+        if self.fast and self._identity:
+            out = self.fused(gains, meas, qd_prev, tau_prev, sent, f_n_prev, w_hat, state, tool)
+            if out is not None:
+                return out
         if not self._well_formed(meas):
             return (meas if d == 0 else Measurement(t=float(meas.t) + d * self.ctrl.T, q=meas.q, qd=meas.qd,
                                                     f_n=meas.f_n)), w_hat, None
@@ -403,6 +468,131 @@ class DelayCompensator:
         if d == 0:
             return meas, w_hat, x
         return self._predict(gains, meas, sent, d, f_n_prev, state, w_hat, q, qd, J6, x), w_hat, x
+
+    def _closed_forms(self) -> None:
+        """``errors``' view of the controller's surface (again whenever it is replaced): the
+        kernel's kind with its parameters (the rotating plane (33), static planes; any other
+        surface goes to errors_at)."""
+        surf = self._surface = self.ctrl.surface
+        self._e_kind, self._par, self._A_p, self._origin = 0, np.zeros(5), np.zeros((1, 1)), np.zeros(1)
+        if type(surf) is RotatingPlane:
+            self._par = np.array([surf.phi_mean, surf.phi_amplitude, surf.phi_omega, *surf.center], dtype=float)
+            self._e_kind = DK.ERRORS_ROTATING_PLANE
+        elif type(surf) is StaticPlanes:
+            self._e_kind = DK.ERRORS_STATIC_PLANES
+            self._A_p = np.ascontiguousarray(surf.J_r[surf.m:], dtype=float)
+            self._origin = np.ascontiguousarray(surf.origin, dtype=float)
+        r = self.ctrl.r_pd
+        self._traj = np.ascontiguousarray([r.offset, r.amplitude, r.omega, r.phase], dtype=float)
+        self._f_kind, self._f_par = pack_surface(surf)
+
+    def tool_pass(self, q: np.ndarray) -> ToolPass | None:
+        """The kinematics pass at the measured q (n,) [rad] that ``observe_and_predict`` makes
+        first, made ahead (for the normal force from the tool's placement, ``normal_force``,
+        and the errors there, ``errors``), or None when q is not a float64 (n,) vector or the
+        joints are not in Pinocchio's order. (q is not checked for finiteness: ``fused``
+        does; the node's input gate has.)"""
+        if _f64(q, self._n) is None or not self._identity:
+            return None
+        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, _LWA)
+        return ToolPass(q, J6, self._data.oMf[self._tool].homogeneous, self._rows_c)
+
+    def normal_force(self, tool: ToolPass, force_tool: np.ndarray, t: float) -> np.ndarray | None:
+        """VSAController.force_from_wrench at the tool pass's q from its placement: f_n (m,) [N]
+        of the force force_tool (3,) [N] on the environment in the tool frame at t [s], by the
+        fast path's own kernel (fast_kernel.normal_force, which reads only the rotation rows
+        of H), so the same f_n bit for bit without a kinematics pass of its own. None where
+        the controller would not answer with that kernel (fast path off, a surface it does
+        not know, a force not a float64 3-vector): then call force_from_wrench."""
+        F = _f64(force_tool, 3)
+        if self.ctrl.surface is not self._surface:
+            self._closed_forms()
+        if F is None or not self.ctrl.fast or self._f_kind == FK.SURFACE_GIVEN:
+            return None
+        out = np.empty(self._m)
+        FK.normal_force(tool.H, F, self._rows_c, self._f_kind, self._f_par, self._m, float(t), out)
+        return out
+
+    def errors(self, tool: ToolPass, t: float, f_n: np.ndarray, f_nd: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """``errors_at`` at the tool pass's position: e_p (n-m,) [m], e_f = f_n - f_nd (m,) [N]
+        with f_nd (m,) [N] = f_nd(t) given; compiled for the rotating plane and static planes
+        (errors_at's operations: the tests hold them equal bit for bit), errors_at itself
+        otherwise."""
+        if self.ctrl.surface is not self._surface:
+            self._closed_forms()
+        fn, fd = _f64(f_n, self._m), _f64(f_nd, self._m)
+        if not self._e_kind or fn is None or fd is None:
+            return errors_at(self.ctrl, tool.x, t, f_n)
+        out = np.empty(self._n)
+        DK.errors(self._e_kind, self._par, self._A_p, self._origin, tool.H, self._rows_c, self._traj, float(t),
+                  fn, fd, out)
+        p = self._n - self._m
+        return out[:p], out[p:]
+
+    def fused(self, gains: Gains, meas: Measurement, qd_prev: np.ndarray | None, tau_prev: np.ndarray | None,
+              sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None, w_hat: np.ndarray | None,
+              state: ControllerState | None = None, tool: ToolPass | None = None
+              ) -> tuple[Measurement, np.ndarray | None, np.ndarray] | None:
+        """``observe_and_predict`` (joints in Pinocchio's order, sent already checked) with
+        the arithmetic between its Pinocchio calls compiled (delay_kernel's prepare,
+        observe_update, sub_step_input, advance; predict_setup without a previous force), or None where it must answer
+        itself: any vector not a float64 of its size, a non-finite measurement, f_n_prev or
+        w_hat. The same operations in the same order as ``_observe`` and ``_predict`` with
+        ``_integrate_fast``: the tests hold the numbers equal to theirs bit for bit, and to
+        1e-12 of the numpy reference's (``integrate_reference``)."""
+        n, m = self._n, self._m
+        q, qd, f_n = meas.q, meas.qd, meas.f_n
+        if _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None:
+            return None
+        has_prev, has_w = f_n_prev is not None, w_hat is not None
+        fp = f_n_prev if has_prev else self._zero_m
+        w_in = w_hat if has_w else self._zero_n
+        observe = (self.disturbance_gain != 0.0 and qd_prev is not None and tau_prev is not None
+                   and _f64(qd_prev, n) is not None and _f64(tau_prev, n) is not None)
+        if (has_prev and _f64(fp, m) is None) or (has_w and _f64(w_in, n) is None) or (
+                not observe and self._observable(qd_prev, tau_prev)):
+            return None
+        T, model, data, rows, d = self.ctrl.T, self._model, self._data, self._rows, len(sent)
+        f_rate, f_pred = self._f_rate, np.empty(m)
+        if not DK.prepare(q, qd, f_n, fp, has_prev, w_in, has_w, qd_prev if observe else q, observe, T, d * T,
+                          self._qdd, f_rate, f_pred):
+            return None
+        if tool is None or tool.q is not q:
+            tool = self.tool_pass(q)
+        J6, x, t = tool.J6, tool.x, float(meas.t)
+        self.fused_calls += 1
+        w_hat = w_hat if has_w else None
+        if observe:
+            B = J6[rows].T @ self._normals(x, t - 0.5 * T)
+            Bf = self._zero_n if m == 1 else B @ (0.5 * (f_n + fp) if has_prev else f_n)
+            r = pin.rnea(model, data, q, qd, self._qdd)
+            w_new = np.empty(n)
+            if DK.observe_update(tau_prev, B, f_n, fp, has_prev, Bf, r, w_in, has_w, self.disturbance_gain, w_new):
+                w_hat = w_new
+        if d == 0:
+            return meas, w_hat, x
+        if not has_prev:                  # (prepare did it with the trend)
+            f_rate = np.ascontiguousarray(self.force_rate(gains, meas, None, state), dtype=float)
+            DK.predict_setup(f_n, fp, False, T, d * T, f_rate, f_pred)
+        q1, qd1 = q.copy(), qd.copy()
+        N = self._normals(x, t + 0.5 * d * T)
+        B = J6[rows].T @ N
+        w = w_hat if w_hat is not None else self._gravity_correction(q)
+        u, S = self._u, self.substeps
+        h = T / S
+        tau_i = 0.0
+        for command in sent:
+            tau = _f64(command, n)
+            if tau is None:
+                tau = np.ascontiguousarray(command, dtype=float).reshape(n)
+            for i in range(S):
+                if i > 0 or tau_i > 0.0:
+                    B = self._force_map(q1, N)
+                DK.sub_step_input(tau, w, B, f_n, f_rate, tau_i + 0.5 * h, u)
+                advance(q1, qd1, pin.aba(model, data, q1, qd1, u), h)
+                tau_i += h
+        return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w_hat, x
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
              f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,
