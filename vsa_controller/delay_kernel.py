@@ -25,6 +25,18 @@ jit = nb.njit(cache=True, error_model='numpy', nogil=True)
 
 
 @jit
+def pushed(B: np.ndarray, f_n: np.ndarray, f_rate: np.ndarray, s: float, i: int) -> float:
+    """(B f)_i, f = min(f_n + s f_n', 0) (the contact only pushes, (8)); NaN propagates as
+    in numpy's minimum."""
+    acc = 0.0
+    for j in range(B.shape[1]):
+        x = f_n[j] + s * f_rate[j]
+        f = x if (x < 0.0 or x != x) else 0.0
+        acc += B[i, j] * f
+    return acc
+
+
+@jit
 def force_input(tau_p: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_rate: np.ndarray, s: float,
                 u: np.ndarray) -> None:
     """u = tau_p - B f,  f = min(f_n + s f_n', 0) (the contact only pushes, (8)), into u (n,).
@@ -33,14 +45,8 @@ def force_input(tau_p: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_rate: np.nd
     [N], [N/s]; s [s] the time from the horizon's start to the sub-step's middle. NaN
     propagates as in numpy's minimum.
     """
-    n, m = B.shape
-    for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            x = f_n[j] + s * f_rate[j]
-            f = x if (x < 0.0 or x != x) else 0.0
-            acc += B[i, j] * f
-        u[i] = tau_p[i] - acc
+    for i in range(B.shape[0]):
+        u[i] = tau_p[i] - pushed(B, f_n, f_rate, s, i)
 
 
 @jit
@@ -102,14 +108,8 @@ def sub_step_input(tau: np.ndarray, w: np.ndarray, B: np.ndarray, f_n: np.ndarra
                    u: np.ndarray) -> None:
     """u = (tau - w) - B f into u (n,): ``force_input`` with the command tau (n,) [N m] and
     the lumped torque w (n,) [N m] apart (tau - w is the reference's tau_p)."""
-    n, m = B.shape
-    for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            x = f_n[j] + s * f_rate[j]
-            f = x if (x < 0.0 or x != x) else 0.0
-            acc += B[i, j] * f
-        u[i] = (tau[i] - w[i]) - acc
+    for i in range(B.shape[0]):
+        u[i] = (tau[i] - w[i]) - pushed(B, f_n, f_rate, s, i)
 
 @jit
 def prepare(q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, w_hat: np.ndarray,
