@@ -19,10 +19,11 @@ after a sleep: a publish that takes 7 us in a tight loop takes 60 us after 2.5 m
 sleep), so a subscription whose messages can wait for the next wake is *passive*
 (``passive``, asked at every turn): it is not in the wait set, and its queued messages are
 taken, before anything else, whenever the loop wakes for another reason. The realtime
-plant's commands are passive once its clock runs (it latches them at its period ticks
-anyway), the controller's /clock always and, in lockstep, its wrench unless a joint state
-waits for it (the plant sends the wrench before the joint state, so the joint state's
-wake finds it).
+plant's commands are passive once its clock runs, while this loop spins its period timer
+(it latches them at its period ticks anyway; its ``main`` ticks the periods itself then,
+vsa_plant_sim.node_periods, and this loop only until the clock runs), the controller's
+/clock always and, in lockstep, its wrench unless a joint state waits for it (the plant
+sends the wrench before the joint state, so the joint state's wake finds it).
 
 The wait set is rclpy's own ``_rclpy.WaitSet`` (the one ``rclpy.wait_for_message`` uses);
 where it is missing the loop falls back to the executor alone.
