@@ -61,7 +61,8 @@ def _package() -> tuple[dict[str, set[str]], str]:
 
 
 def _third_party(imports: dict[str, set[str]]) -> dict[str, set[str]]:
-    local = {p.stem for p in (ROOT / 'test').glob('*.py')} | {'conftest', 'setuptools'}
+    local = ({p.stem for p in (ROOT / 'test').glob('*.py')} | {p.stem for p in (ROOT / 'benchmarks').glob('*.py')}
+             | {'conftest', 'setuptools'})      # (a benchmark may import another one)
     return {m: f for m, f in imports.items()
             if m not in OURS and m not in local and m not in sys.stdlib_module_names and m != '__future__'}
 
