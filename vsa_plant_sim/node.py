@@ -223,6 +223,7 @@ class PlantNode(Node):
         self._seen_stamped = False
         self._awaiting = False                   # lockstep: a published state awaits its answer
         self._writers_base, self._base_ns = 0, -1  # lockstep: command writers of this wait (see _watchdog)
+        self._readers_base = 0                     # and the readers of our joint states
         self._resent_ns = -1                     # lockstep: the state last sent again
         self._warned_wait = False
         self._published_ns = -1
@@ -511,17 +512,22 @@ class PlantNode(Node):
         # participant may also linger until its lease ends), and one more than the base (a
         # new controller) gets the state once more, when our joint states reach it. An
         # observer that joins writes no commands; a stalled controller adds no writer.
+        # The same for the readers of our joint states: the new controller's reader must be
+        # there too (a dead one may linger, so a count of them alone says nothing).
         writers = sum(sub.get_publisher_count() for sub in self.hot_subscriptions)
+        readers = self._pub_js.get_subscription_count()
         if self._awaiting:
             if self._base_ns != self._published_ns:
-                self._base_ns, self._writers_base = self._published_ns, writers
+                self._base_ns, self._writers_base, self._readers_base = self._published_ns, writers, readers
             if self._now() - self._published_at <= self._live['lockstep_timeout']:
                 self._writers_base = max(self._writers_base, writers)
-            elif writers < self._writers_base:
-                self._writers_base = writers
-            elif writers > self._writers_base and self._resent_ns != self._published_ns \
-                    and self._pub_js.get_subscription_count() >= 1 + self.observers:
-                self._resent_ns, self._writers_base = self._published_ns, writers
+                self._readers_base = max(self._readers_base, readers)
+            elif writers < self._writers_base or readers < self._readers_base:
+                self._writers_base = min(self._writers_base, writers)
+                self._readers_base = min(self._readers_base, readers)
+            elif writers > self._writers_base and readers > self._readers_base \
+                    and self._resent_ns != self._published_ns:
+                self._resent_ns, self._writers_base, self._readers_base = self._published_ns, writers, readers
                 self.counters['state_resends'] += 1
                 self.get_logger().info(f'a new controller: the state of t = {self.world.t:.4f} s goes out again')
                 self._publish_state()
