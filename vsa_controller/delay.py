@@ -109,10 +109,8 @@ import numpy as np
 import pinocchio as pin
 
 from . import delay_kernel as DK
-from . import fast_kernel as FK
 from .controller import ControllerState, Measurement, StepResult, VSAController
 from .delay_kernel import advance, force_input
-from .fast_step import pack_surface
 from .gains import Gains
 from .robot_model import RobotModel, _split_bodies
 from .smallvec import all_finite
@@ -484,7 +482,6 @@ class DelayCompensator:
             self._origin = np.ascontiguousarray(surf.origin, dtype=float)
         r = self.ctrl.r_pd
         self._traj = np.ascontiguousarray([r.offset, r.amplitude, r.omega, r.phase], dtype=float)
-        self._f_kind, self._f_par = pack_surface(surf)
 
     def tool_pass(self, q: np.ndarray) -> ToolPass | None:
         """The kinematics pass at the measured q (n,) [rad] that ``observe_and_predict`` makes
@@ -504,14 +501,8 @@ class DelayCompensator:
         of H), so the same f_n bit for bit without a kinematics pass of its own. None where
         the controller would not answer with that kernel (fast path off, a surface it does
         not know, a force not a float64 3-vector): then call force_from_wrench."""
-        F = _f64(force_tool, 3)
-        if self.ctrl.surface is not self._surface:
-            self._closed_forms()
-        if F is None or not self.ctrl.fast or self._f_kind == FK.SURFACE_GIVEN:
-            return None
-        out = np.empty(self._m)
-        FK.normal_force(tool.H, F, self._rows_c, self._f_kind, self._f_par, self._m, float(t), out)
-        return out
+        fast = self.ctrl.fast_path()
+        return None if fast is None or _f64(force_tool, 3) is None else fast.force_from_rotation(tool.H, force_tool, t)
 
     def errors(self, tool: ToolPass, t: float, f_n: np.ndarray, f_nd: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:

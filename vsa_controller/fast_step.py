@@ -224,23 +224,29 @@ class FastStep:
             return None
         kin, kd = self._kin, self._kin_data
         pin.forwardKinematics(kin, kd, self._pin(qv))
-        R = np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).rotation)
-        out = np.empty(self.m)
-        K.normal_force(R, F, self.rows, self.surface_kind, self.surface_par, self.m, float(t), out)
-        return out
+        return self._normal_force(np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).rotation), F, t)
 
     def force_at_last_placement(self, force_tool: np.ndarray, t: float) -> np.ndarray | None:
         """force_from_wrench at the q of the last pinocchio_terms call, from the tool
         placement that call computed (the same joint placements as forwardKinematics, so the
         same f_n; the tests hold it equal): one kinematics pass per step for both. None as
         force_from_wrench."""
+        return self.force_from_rotation(np.ascontiguousarray(self._placement.rotation), force_tool, t)
+
+    def force_from_rotation(self, R: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray | None:
+        """force_from_wrench from the tool's rotation R (a C-ordered float64 array whose
+        first three rows and columns are the rotation: (3, 3), or a (4, 4) placement) instead
+        of a kinematics pass of its own. None as force_from_wrench."""
         F = _vector(force_tool, 3)
         if F is None or self.surface_kind == K.SURFACE_GIVEN:
             self.fallbacks += 1
             return None
+        return self._normal_force(R, F, t)
+
+    def _normal_force(self, R: np.ndarray, F: np.ndarray, t: float) -> np.ndarray:
+        """(9) by the compiled solve: f_n (m,) for the rotation R and the checked force F."""
         out = np.empty(self.m)
-        K.normal_force(np.ascontiguousarray(self._placement.rotation), F, self.rows, self.surface_kind,
-                       self.surface_par, self.m, float(t), out)
+        K.normal_force(R, F, self.rows, self.surface_kind, self.surface_par, self.m, float(t), out)
         return out
 
     def hold_torque(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray | None:
