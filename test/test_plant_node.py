@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import rclpy.parameter
@@ -74,6 +75,35 @@ def test_lockstep_waits_for_the_answer_and_says_so_once(context, peer):
         assert peer.spin_until(lambda: len(peer.states) == 3)
         assert_allclose(peer.states[2].effort, [2.0, 0.0])
         assert_allclose(np.diff([stamp(m) for m in peer.states]), T, atol=1e-9)
+
+
+def test_lockstep_state_sent_again_to_a_new_controller_is_still_one_wait(context, peer):
+    """A new command writer and joint-state reader (a restarted controller) get the awaited
+    state once more; waiting on past lockstep_timeout after that is the same wait: one miss,
+    one warning, however long the new controller takes to answer."""
+    with running_plant(context, lockstep_timeout=0.1) as plant:
+        assert peer.spin_until(lambda: len(peer.states) == 1)
+        peer.spin_for(0.3)
+        assert plant.counters['lockstep_misses'] == 1
+        second = Peer(context)
+        try:
+            def both() -> None:
+                peer.spin_for(0.01)
+                second.spin_for(0.01)
+            deadline = time.monotonic() + 10.0
+            while not second.states and time.monotonic() < deadline:
+                both()
+            assert len(second.states) == 1 and stamp(second.states[0]) == 0.0     # sent again
+            assert plant.counters['state_resends'] == 1
+            for _ in range(20):                                    # 0.4 s more without an answer
+                both()
+            assert plant.counters['lockstep_misses'] == 1          # the same wait: warned once
+            second.send([1.0, 0.5])
+            while len(second.states) < 2 and time.monotonic() < deadline + 5.0:
+                both()
+            assert stamp(second.states[-1]) == pytest.approx(T, abs=1e-9)
+        finally:
+            second.close()
 
 
 def test_lockstep_stamped_answers_only_their_own_state(context, peer):

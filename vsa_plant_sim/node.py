@@ -41,7 +41,8 @@ and counted, never taken for the newer one; unstamped: the first valid one after
 state went out). The plant waits as long as it takes (after lockstep_timeout it says so,
 once per wait), so a run is deterministic even across a stalled controller; when a new
 command writer appears while it waits (a controller restarted after a crash, which never
-saw the state), that state goes out once more (counted, state_resends).
+saw the state), that state goes out once more (counted, state_resends; still the same
+wait: warned and counted a lockstep miss once).
 ``realtime``: once the controller answered state 0 (sent again every FIRST_STATE_RESEND
 until then; the arm is held still meanwhile), every control_period on the wall clock the
 plant publishes the state of that instant, then latches the newest command received so
@@ -627,12 +628,14 @@ class PlantNode(Node):
         if not self._identity:
             q, qd, tau = ([v[i] for i in self._perm_l] for v in (q, qd, tau))
         self._pub_js.publish(out.joint_state(sec, nanosec, q, qd, tau))
+        resent = ns == self._published_ns and self._awaiting
         self._published_ns = ns
         self._published_at = self._now()
         if not self._loop_started:
             self._loop_started = self._published_at
         self._awaiting = self.mode == 'lockstep'
-        self._warned_wait = False
+        if not resent:      # a state sent once more (a new controller) is the same wait: warned once
+            self._warned_wait = False
 
     def _look_for_readers(self, ns: int) -> None:
         """Whether ~/ground_truth has readers now (looked at every READERS_CHECK_S)."""
