@@ -94,6 +94,16 @@ def test_bad_baseline_parameters_are_refused_naming_the_field(name, params, fiel
         build_law(name, params)
 
 
+@pytest.mark.parametrize('name, params, message', [
+    ('impedance', {'impedance.K_a': [2e9]}, r'^impedance\.K_a: .* at most 1e\+09 in magnitude'),   # GAIN_MAX
+    ('impedance', {'impedance.D_a': [float('inf')]}, r'^impedance\.D_a: .* must be finite'),
+    ('hybrid_pi', {'hybrid_pi.K_P_f': True}, r'^hybrid_pi\.K_P_f: True must be numeric'),
+])
+def test_baseline_gains_get_the_vsa_tables_checks_under_their_own_names(name, params, message):
+    with pytest.raises(ValueError, match=message):
+        build_law(name, params)
+
+
 def test_law_from_params_reads_the_law_key():
     assert type(law_from_params({})).__name__ == 'VSALaw'
     assert type(law_from_params({'law': 'impedance'})).__name__ == 'ImpedanceLaw'

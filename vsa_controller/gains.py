@@ -147,33 +147,39 @@ GAIN_MAX = 1.0e9
 that products of gains and states stay far from overflow."""
 
 
-def _numbers(spec: GainSpec, value: Any) -> np.ndarray:
+def _numbers(name: str, value: Any) -> np.ndarray:
     if isinstance(value, (bool, str)) or value is None:
-        raise ValueError(f'{spec.name}: {value!r} must be numeric')
+        raise ValueError(f'{name}: {value!r} must be numeric')
     try:
         a = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
     except (TypeError, ValueError):
-        raise ValueError(f'{spec.name}: {value!r} must be numeric') from None
+        raise ValueError(f'{name}: {value!r} must be numeric') from None
     if not np.all(np.isfinite(a)):
-        raise ValueError(f'{spec.name}: {value!r} must be finite')
+        raise ValueError(f'{name}: {value!r} must be finite')
     if np.any(np.abs(a) > GAIN_MAX):
-        raise ValueError(f'{spec.name}: {value!r} must be at most {GAIN_MAX:g} in magnitude')
+        raise ValueError(f'{name}: {value!r} must be at most {GAIN_MAX:g} in magnitude')
     return a
 
 
-def _matrix(spec: GainSpec, a: np.ndarray, p: int) -> np.ndarray:
+def _matrix(name: str, a: np.ndarray, p: int) -> np.ndarray:
     if a.size == p:
         return np.diag(a)
     if a.size == p * p:
         return a.reshape(p, p)
-    raise ValueError(f'{spec.name}: {a.tolist()!r} has {a.size} entries; expected {p} (diagonal) or {p * p} (full)')
+    raise ValueError(f'{name}: {a.tolist()!r} has {a.size} entries; expected {p} (diagonal) or {p * p} (full)')
 
 
 def validate_one(name: str, value: Any, dims: Dims) -> Any:
     """Convert and check one gain; ValueError naming the field and the value."""
     if name not in _SPEC:
         raise ValueError(f'{name}: not a gain of the VSA controller (known: {", ".join(GAIN_NAMES)})')
-    spec = _SPEC[name]
+    return check_gain(_SPEC[name], value, dims, name)
+
+
+def check_gain(spec: GainSpec, value: Any, dims: Dims, name: str) -> Any:
+    """One value of the row ``spec`` converted (a float, a bool, a choice, an array, a
+    matrix for 'spd' / 'nonneg_matrix') and checked; ValueError naming ``name`` (the
+    parameter, e.g. ``hybrid_pi.K_I_f`` for a baseline's row) and the value."""
     p = dims.size(spec.size)
     if spec.kind == 'choice':
         if value not in spec.choices:
@@ -183,7 +189,7 @@ def validate_one(name: str, value: Any, dims: Dims) -> Any:
         if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f'{name}: {value!r} must be true or false')
         return bool(value)
-    a = _numbers(spec, value)
+    a = _numbers(name, value)
     if spec.kind in ('scalar_positive', 'scalar_nonneg'):
         if a.size != 1:
             raise ValueError(f'{name}: {value!r} must be a single number')
@@ -191,7 +197,7 @@ def validate_one(name: str, value: Any, dims: Dims) -> Any:
             raise ValueError(f'{name}: {value!r} must be {spec.valid_range()}')
         return float(a[0])
     if spec.kind in ('spd', 'nonneg_matrix'):
-        A = _matrix(spec, a, p)
+        A = _matrix(name, a, p)
         if spec.kind == 'nonneg_matrix':
             if np.any(A < 0):
                 raise ValueError(f'{name}: {value!r} must have all entries >= 0')

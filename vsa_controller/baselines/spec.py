@@ -13,37 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from ..gains import Dims, GainSpec
+from ..gains import Dims, GainSpec, check_gain
 
 
 def check_value(spec: GainSpec, value: Any, dims: Dims, prefix: str) -> np.ndarray:
-    """One gain as an array (a matrix for 'spd'); ValueError naming ``prefix.name`` and the value."""
-    name = f'{prefix}.{spec.name}'
-    p = dims.size(spec.size)
-    if isinstance(value, (bool, str)) or value is None:
-        raise ValueError(f'{name}: {value!r} must be numeric')
-    try:
-        a = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-    except (TypeError, ValueError):
-        raise ValueError(f'{name}: {value!r} must be numeric') from None
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f'{name}: {value!r} must be finite')
-    if spec.kind == 'spd':
-        if a.size not in (p, p * p):
-            raise ValueError(f'{name}: {value!r} has {a.size} entries; expected {p} (diagonal) or {p * p} (full)')
-        A = np.diag(a) if a.size == p else a.reshape(p, p)
-        if not np.allclose(A, A.T, rtol=0, atol=1e-12 * max(1.0, np.abs(A).max())):
-            raise ValueError(f'{name}: {value!r} must be symmetric')
-        if np.linalg.eigvalsh(A).min() <= 0:
-            raise ValueError(f'{name}: {value!r} must be positive definite')
-        return A
-    if a.size != p:
-        raise ValueError(f'{name}: {value!r} has {a.size} entries; expected {p}')
-    if spec.kind == 'positive' and np.any(a <= 0):
-        raise ValueError(f'{name}: {value!r} must have every entry > 0')
-    if spec.kind == 'nonneg' and np.any(a < 0):
-        raise ValueError(f'{name}: {value!r} must have every entry >= 0')
-    return a
+    """One gain as an array (a matrix for 'spd'): the VSA table's check
+    (:func:`~vsa_controller.gains.check_gain`, magnitude bound included); ValueError naming
+    ``prefix.name`` and the value."""
+    return check_gain(spec, value, dims, f'{prefix}.{spec.name}')
 
 
 def check_table(table: tuple[GainSpec, ...], prefix: str, params: Mapping[str, Any], dims: Dims
