@@ -12,8 +12,10 @@ stale periods, scheduled commands that came after their boundary (miss; NaN with
 stamped plant), states the controller dropped, supervisor trips, the CPU share of a core
 of each node and the share of the plant's periods the recording kept (rec %: a starved
 recorder loses rows; the verdicts then rest on the rows it kept and the plant's count),
-beside a bare rclpy round trip between two processes measured in the same run. Then the
-distribution over the runs. No asserts: the machines are shared and noisy.
+the CPU time the hypervisor took from this virtual machine during the run (steal ms, both
+CPUs; a host stall the nodes cannot see coming), beside a bare rclpy round trip between two
+processes measured in the same run. Then the distribution over the runs. No asserts: the
+machines are shared and noisy.
 
 ``--fault`` injects one fault into every run, FAULT_AT seconds into it: ``plant_stop`` (the
 plant process stopped for 0.5 s), ``wrench_gap`` (no wrench for 0.2 s), ``stiffness_jump``
@@ -63,6 +65,17 @@ def cpu_seconds(pid: int) -> float | None:
     except (FileNotFoundError, ProcessLookupError, IndexError):
         return None
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def steal_seconds() -> float:
+    """CPU time the hypervisor took from this (virtual) machine since boot, summed over its
+    CPUs [s] (/proc/stat 'steal'; NaN where the kernel does not report it): a run whose
+    loop lost periods while the guest had little else to do usually shows it here."""
+    try:
+        fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+        return int(fields[8]) / CLK_TCK
+    except (OSError, IndexError, ValueError):
+        return float('nan')
 
 
 # --- child modes -----------------------------------------------------------------------
@@ -205,6 +218,7 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
         echo_proc = subprocess.Popen([sys.executable, __file__, '--print-errors', 'vsa_controller/errors'],
                                      stdout=open(out / 'echo.txt', 'w'), stderr=subprocess.STDOUT, env=env)
     launch.start()
+    steal_first = steal_seconds()
     pids = {n: p.pid for n, p in launch.procs.items()}
     first = {n: cpu_seconds(pid) for n, pid in pids.items()}
     t_first = time.monotonic()
@@ -221,6 +235,7 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
             c = cpu_seconds(pid)
             if c is not None and launch.procs[n].poll() is None:
                 last[n], t_last[n] = c, time.monotonic()
+    steal = steal_seconds() - steal_first
     codes = launch.stop()
     if echo_proc is not None:
         echo_proc.terminate()
@@ -228,7 +243,7 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
     cpu = {n: (last[n] - first[n]) / max(1e-9, t_last[n] - t_first) if first[n] is not None else float('nan')
            for n in pids}
     logs = {n: launch.log(n) for n in pids}
-    row = dict(codes=codes, cpu=cpu, logs=logs)
+    row = dict(codes=codes, cpu=cpu, logs=logs, steal=steal)
     if not rec_path.exists():
         row['error'] = 'no recording'
         return row
@@ -293,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
           f'recorder on; params {params.name}; fault: {a.fault}')
     head = (f'{"run":>3} {"contact":>7} {"rms e_f":>8} {"x lock":>6} {"max e_p":>8} {"delay med/p99/max":>17} '
             f'{"late":>5} {"ovr":>4} {"stale":>5} {"miss":>5} {"drop":>5} {"trip":>4} {"answer ms":>11} '
-            f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} {"rec %":>5} exit')
+            f'{"cpu plant":>9} {"cpu ctrl":>8} {"cpu rec":>7} {"rec %":>5} {"steal ms":>8} exit')
     print(head)
     rows = []
     for i in range(a.runs):
@@ -311,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
               f'{r["plant_missed_schedules"]:5.0f} {r["dropped"]:5.0f} {r["trips"]:4d} '
               f'{r["answer_ms"][0]:5.3f}/{r["answer_ms"][1]:5.3f} '
               f'{100 * cpu.get("vsa_plant_sim", np.nan):8.0f}% {100 * cpu.get("vsa_controller", np.nan):7.0f}% '
-              f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {100 * r["recorded"]:5.0f} {r["codes"]}', flush=True)
+              f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {100 * r["recorded"]:5.0f} {1e3 * r["steal"]:8.0f} '
+              f'{r["codes"]}', flush=True)
     ok = [r for r in rows if 'error' not in r]
     if ok:
         held = [r for r in ok if r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3]
@@ -336,8 +352,9 @@ def markdown(rows: list[dict], ref_rms: float) -> str:
     """The runs as the README's Markdown table."""
     out = ['| run | contact kept | rms e_f [N] | x lockstep | max \\|e_p\\| [mm] | delay median / p99 / max [periods] '
            '| late ticks | lost periods | stale periods | missed schedules | dropped states | trips '
-           '| answer median / p99 [ms] | CPU plant / controller / recorder [% of a core] | rows recorded [%] |',
-           '|' + '---|' * 15]
+           '| answer median / p99 [ms] | CPU plant / controller / recorder [% of a core] | rows recorded [%] '
+           '| host steal [ms] |',
+           '|' + '---|' * 16]
     for i, r in enumerate(rows):
         cpu = [100 * r['cpu'].get(n, np.nan) for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder')]
         out.append(f'| {i} | {"yes" if r["contact"] else "NO"} | {r["rms_e_f"]:.4f} | {r["rms_e_f"] / ref_rms:.2f} '
@@ -345,7 +362,8 @@ def markdown(rows: list[dict], ref_rms: float) -> str:
                    f'| {r["plant_late_ticks"]:.0f} | {r["plant_overruns"]:.0f} | {r["plant_stale_steps"]:.0f} '
                    f'| {r["plant_missed_schedules"]:.0f} | {r["dropped"]:.0f} | {r["trips"]} '
                    f'| {r["answer_ms"][0]:.3f} / {r["answer_ms"][1]:.3f} '
-                   f'| {cpu[0]:.0f} / {cpu[1]:.0f} / {cpu[2]:.0f} | {100 * r["recorded"]:.0f} |')
+                   f'| {cpu[0]:.0f} / {cpu[1]:.0f} / {cpu[2]:.0f} | {100 * r["recorded"]:.0f} '
+                   f'| {1e3 * r["steal"]:.0f} |')
     return '\n'.join(out)
 
 
