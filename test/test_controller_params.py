@@ -263,3 +263,18 @@ def test_live_compliance_and_inactive_law_gains_are_validated_through_the_parame
         ex.shutdown()
         client_node.destroy_node()
         node.destroy_node()
+
+
+def test_a_params_file_is_read_again_once_it_changed_and_each_caller_gets_its_own_copy(tmp_path):
+    from vsa_tools.params_file import CONTROLLER, PLANT, load_params
+    path = tmp_path / 'p.yaml'
+    path.write_text('vsa_controller:\n  ros__parameters:\n    Delta: [0.01, 0.015]\n    surface: {k_e: 5.0}\n')
+    first = load_params(path)
+    assert first[CONTROLLER] == {'Delta': [0.01, 0.015], 'surface.k_e': 5.0} and first[PLANT] == {}
+    first[CONTROLLER]['Delta'].append(9.0)                     # a caller's change stays its own
+    assert load_params(str(path))[CONTROLLER]['Delta'] == [0.01, 0.015]
+    path.write_text('vsa_controller:\n  ros__parameters:\n    Delta: [0.02, 0.015]\n    surface: {k_e: 5.0}\n')
+    assert load_params(path)[CONTROLLER]['Delta'] == [0.02, 0.015]          # same size, new contents
+    path.write_text('vsa_plant_sim: 3\n')
+    with pytest.raises(ValueError, match='vsa_plant_sim'):
+        load_params(path)

@@ -269,7 +269,17 @@ def test_a_reused_headless_client_steps_as_a_fresh_one(model, monkeypatch) -> No
     monkeypatch.setattr(world_module, '_idle_clients', [])
     first_client, first = readings()
     again_client, again = readings()
-    assert again_client == first_client                     # the same client, emptied and reused
+    assert again_client == first_client                     # the same client, reused
+    if model == 'analytic':                                 # with the arm still loaded in it
+        assert world_module._idle_clients[-1][2] is not None
+        kept_client, kept = readings()                      # the kept arm, not loaded again
+        assert kept_client == first_client and kept == first
+        with World(WorldConfig.from_dict({**EFFECTS, 'inertia_scale': [1.3]})) as other:   # another arm:
+            assert other.client == first_client             # the client emptied, the arm loaded
+            o = other.observe()
+            other.step(press_and_slide(arm, o, 0))
+        _, after_other = readings()                         # and back: emptied again
+        assert after_other == first
     monkeypatch.setattr(world_module, 'IDLE_CLIENTS_MAX', 0)
     monkeypatch.setattr(world_module, '_idle_clients', [])
     fresh_client, fresh = readings()

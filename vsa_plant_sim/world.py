@@ -115,36 +115,64 @@ class StepInfo:
 IDLE_CLIENTS_MAX = 4
 """Headless PyBullet clients a process keeps for its next Worlds (connecting costs about
 12 ms, about as much as 100 control periods of the paper case)."""
-_idle_clients: list[tuple[int, int]] = []              # (process id, client) of closed Worlds
 
 
-def _release(client: int) -> None:
-    """Disconnect a closed World's headless client, or empty it (resetSimulation: no bodies,
-    the engine's defaults) and keep it for the next World of this process."""
+class _Arm(NamedTuple):
+    """The arm a closed World left loaded in its idle client: ``key`` (the resolved URDF
+    path and the inertia_scale it was loaded with), ``body`` id and each link's
+    ``original`` (mass [kg], local inertia diagonal [kg m^2]) as loaded. Only a World of the
+    same key takes it: PyBullet's calculateMassMatrix and calculateInverseDynamics keep the
+    masses a body had at their first call, so a body rescaled afterwards would answer them
+    with the old ones."""
+
+    key: tuple
+    body: int
+    original: tuple[tuple[float, tuple[float, ...]], ...]
+
+
+_idle_clients: list[tuple[int, int, _Arm | None]] = []   # (process id, client, arm kept) of closed Worlds
+
+
+def _release(client: int, arm: _Arm | None) -> None:
+    """Disconnect a closed World's headless client, or keep it for the next World of this
+    process: with ``arm`` (the World's only body) still loaded, since loading the URDF again
+    is most of a World's set-up (the next World of that URDF sets every property of it
+    again), else emptied (resetSimulation: no bodies, the engine's defaults)."""
     if len(_idle_clients) < IDLE_CLIENTS_MAX and p.getConnectionInfo(client)['connectionMethod'] == p.DIRECT:
-        p.resetSimulation(physicsClientId=client)
-        _idle_clients.append((os.getpid(), client))
+        if arm is None:
+            p.resetSimulation(physicsClientId=client)
+        _idle_clients.append((os.getpid(), client, arm))
     else:
         p.disconnect(physicsClientId=client)
 
 
-def _connect(gui: bool) -> int:
+def _connect(gui: bool, key: tuple) -> tuple[int, _Arm | None]:
     """A PyBullet client: the GUI when asked for and a display exists, else headless
     (DIRECT), an idle one of this process when there is one (a forked child never takes
-    its parent's)."""
-    while not gui and _idle_clients:
-        pid, client = _idle_clients.pop()
-        if pid == os.getpid() and p.isConnected(client):
-            return client
+    its parent's), preferably one holding the arm of ``key`` (then returned with it; an
+    idle client holding another arm is emptied)."""
+    if not gui:
+        mine = [entry for entry in _idle_clients if entry[0] == os.getpid()]
+        match = next((e for e in reversed(mine) if e[2] is not None and e[2].key == key), None)
+        for entry in ([match] if match else []) + [e for e in reversed(mine) if e is not match]:
+            _idle_clients.remove(entry)
+            _, client, arm = entry
+            if not p.isConnected(client):
+                continue
+            if arm is not None and arm.key != key:
+                p.resetSimulation(physicsClientId=client)
+                arm = None
+            return client, arm
+        _idle_clients[:] = [e for e in _idle_clients if e[0] == os.getpid()]
     if gui and (os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
         client = p.connect(p.GUI)
         p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
         p.resetDebugVisualizerCamera(cameraDistance=1.2, cameraYaw=0.0, cameraPitch=-89.0,
                                      cameraTargetPosition=[-0.1, 0.1, 0.0], physicsClientId=client)
-        return client
+        return client, None
     if gui:
         _log.warning('gui requested but no display found; running PyBullet headless (DIRECT)')
-    return p.connect(p.DIRECT)
+    return p.connect(p.DIRECT), None
 
 
 class World:
@@ -165,22 +193,29 @@ class World:
 
     def __init__(self, config: WorldConfig) -> None:
         self.config = cfg = config
-        self.client = _connect(cfg.gui)
+        key = (str(resolve(cfg.robot_description_file)), tuple(cfg.inertia_scale))
+        self.client, kept = _connect(cfg.gui, key)
         try:
-            self._build(cfg)
+            self._build(cfg, key, kept)
         except BaseException:
             p.disconnect(physicsClientId=self.client)
             raise
         self.reset()
 
     # --- construction ----------------------------------------------------------------
-    def _build(self, cfg: WorldConfig) -> None:
+    def _build(self, cfg: WorldConfig, key: tuple, kept: _Arm | None) -> None:
         c = self.client
         p.setRealTimeSimulation(0, physicsClientId=c)
         p.setTimeStep(cfg.physics_step, physicsClientId=c)
         p.setGravity(*cfg.gravity, physicsClientId=c)
-        self.body = p.loadURDF(str(resolve(cfg.robot_description_file)), useFixedBase=True,
-                               flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        if kept is None:
+            self.body = p.loadURDF(key[0], useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+                                   physicsClientId=c)
+            original = tuple((d[0], tuple(d[2])) for d in (p.getDynamicsInfo(self.body, link, physicsClientId=c)
+                                                            for link in range(-1, p.getNumJoints(self.body,
+                                                                                                 physicsClientId=c))))
+            kept = _Arm(key, self.body, original)
+        self.body, self._arm = kept.body, kept
         infos = [p.getJointInfo(self.body, j, physicsClientId=c)
                  for j in range(p.getNumJoints(self.body, physicsClientId=c))]
         self.link_names = [i[12].decode() for i in infos]
@@ -209,10 +244,9 @@ class World:
         self._p_axis = (int(axes[0]), float(self._p_com_tool[axes[0]])) if axes.size == 1 else None
         self._tool_is_com_frame = bool(np.array_equal(self._R_com_tool, np.eye(3)))
         scale = per_joint('inertia_scale', cfg.inertia_scale, len(self.link_names))
-        for link, s in enumerate(scale):
-            dyn = p.getDynamicsInfo(self.body, link, physicsClientId=c)
-            p.changeDynamics(self.body, link, mass=dyn[0] * s,
-                             localInertiaDiagonal=[v * s for v in dyn[2]],
+        for link, s in enumerate(scale):        # (original[0] is the base, link -1)
+            mass, inertia = self._arm.original[link + 1]
+            p.changeDynamics(self.body, link, mass=mass * s, localInertiaDiagonal=[v * s for v in inertia],
                              linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
                              physicsClientId=c)
         p.setJointMotorControlArray(self.body, self._idx, p.VELOCITY_CONTROL, forces=[0.0] * n,
@@ -489,7 +523,7 @@ class World:
         """Release the PyBullet client (idempotent): a GUI client is disconnected, a headless
         one emptied and kept for the process's next World (:data:`IDLE_CLIENTS_MAX`)."""
         if self.client >= 0:
-            _release(self.client)
+            _release(self.client, self._arm if self.surface is None else None)
             self.client = -1
 
     def __enter__(self) -> World:

@@ -7,6 +7,7 @@ passes the file to both nodes; the fast runner, the report and the paper run rea
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -47,6 +48,25 @@ def _sections(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
+_parsed: dict[Path, tuple[tuple[int, int, int], dict[str, dict[str, Any]]]] = {}
+"""The sections of each params file read so far (absolute path), with the (inode, mtime_ns,
+size) they were read at."""
+
+
+def _file_sections(path: Path) -> dict[str, dict[str, Any]]:
+    """:func:`_sections` of the YAML file ``path``, parsed again only when the file changed
+    (its inode, modification time or size): a sweep reads one file hundreds of times, and parsing
+    it was a fifth of each short run's set-up. The caller copies what it may change."""
+    st = path.stat()
+    stamp = (st.st_ino, st.st_mtime_ns, st.st_size)
+    hit = _parsed.get(path)
+    if hit is None or hit[0] != stamp:
+        with open(path) as fh:
+            hit = (stamp, _sections(yaml.load(fh, Loader=_SAFE_LOADER) or {}))
+        _parsed[path] = hit
+    return hit[1]
+
+
 def load_params(source: str | Path | Mapping[str, Any],
                 overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, dict[str, Any]]:
     """Both nodes' parameters, flat: ``{'vsa_plant_sim': {...}, 'vsa_controller': {...}}``.
@@ -56,11 +76,9 @@ def load_params(source: str | Path | Mapping[str, Any],
     applied on top (nested or dotted keys). ValueError names an unknown node.
     """
     if isinstance(source, Mapping):
-        doc = copy.deepcopy(dict(source))
+        params = _sections(copy.deepcopy(dict(source)))
     else:
-        with open(resolve(source)) as fh:
-            doc = yaml.load(fh, Loader=_SAFE_LOADER) or {}
-    params = _sections(doc)
+        params = copy.deepcopy(_file_sections(Path(os.path.abspath(resolve(source)))))
     for node, values in (overrides or {}).items():
         if node not in params:
             raise ValueError(f'overrides: unknown node {node!r} (expected {PLANT!r} or {CONTROLLER!r})')
