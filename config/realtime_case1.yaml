@@ -5,7 +5,8 @@
 # (measured, at least loop_delay = 1), and schedules the command for t_k + d T; the plant
 # (command_input: scheduled) applies it from that period boundary on, never earlier
 # (docs/architecture.md, "Timing"). /clock goes out at 100 Hz (clock_decimation 4): nothing
-# in the loop computes with it. Everything else is case 1.
+# in the loop computes with it. A period with no fresh command damps the joints
+# (stale_damping). Everything else is case 1.
 vsa_plant_sim:
   ros__parameters:
     use_sim_time: false
@@ -15,6 +16,10 @@ vsa_plant_sim:
     mode: realtime
     command_input: scheduled
     clock_decimation: 4
+    # the stale action (a period with no command answering a state at most max_command_delay = 8
+    # periods old, e.g. after a host stall): tau = -b_s q', b_s tuned for this arm and task by
+    # benchmarks/bench_stall_fallback.py (zero effort lost the contact's force far more)
+    stale_damping: 20.0
     control_period: 0.0025
     physics_steps_per_control: 5
     gravity: [0.0, 0.0, -9.81]

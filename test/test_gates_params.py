@@ -105,6 +105,20 @@ def test_plant_node_values_have_a_timer_bound():
     assert [s.name for s in STATE_LIMIT_TABLE] == ['state_limit.position_margin', 'state_limit.velocity_factor']
 
 
+def test_stale_damping_is_checked_and_is_a_clipped_passive_damping():
+    from vsa_plant_sim.command_gate import stale_effort
+    check_node_value('stale_damping', 0.0)
+    check_node_value('stale_damping', 20)
+    for v in (-1.0, math.inf, math.nan, 1001.0, True, 'high'):
+        with pytest.raises(ValueError, match='stale_damping'):
+            check_node_value('stale_damping', v)
+    assert stale_effort([0.5, -2.0, 0.0], 20.0, [50.0, 30.0, math.inf]) == [-10.0, 30.0, -0.0]   # 40 clipped
+    assert stale_effort([3.0, -1e9], 1e3, [5.0, math.inf]) == [-5.0, 1e12]
+    assert stale_effort([0.5, -2.0], 0.0, [1.0, 1.0]) == [0.0, 0.0]                 # b_s = 0: zero effort
+    qd = [0.3, -0.7, 1.1]
+    assert sum(u * v for u, v in zip(stale_effort(qd, 4.0, [9.0] * 3), qd)) < 0.0   # takes energy out
+
+
 # --- throttle ------------------------------------------------------------------------------
 def test_throttle_emits_once_per_period_per_key():
     th = Throttle(1.0)

@@ -263,6 +263,31 @@ def test_realtime_stale_or_malformed_command_goes_to_zero_effort(context, peer):
         assert_allclose(np.diff(ts), T, atol=1e-9)                      # sim time in steps of T
 
 
+def test_realtime_stale_periods_damp_the_joints_at_the_published_velocity(context, peer):
+    """With stale_damping b_s, a period without a fresh command (the controller silent for
+    more than max_command_delay periods) holds tau = -b_s q' of the state just published,
+    clipped to the effort limits; a fresh command takes over again."""
+    b_s = 20.0
+    with running_plant(context, mode='realtime', command_input='stamped', stale_damping=b_s,
+                       max_command_delay=4.0) as plant:
+        peer.answer_stamped = lambda msg: [3.0, 1.0]
+        assert peer.spin_until(lambda: len(peer.states) > 40)
+        peer.answer_stamped = None                                      # the controller goes silent
+        n = len(peer.states)
+        assert peer.spin_until(lambda: len(peer.states) > n + 20)
+        limits = plant.world.effort_limits
+        damped = 0
+        for before, after in zip(peer.states[n:], peer.states[n + 1:]):
+            if list(after.effort) != [3.0, 1.0]:                        # held up to 4 periods, then stale
+                expected = np.clip(-b_s * np.asarray(before.velocity), -limits, limits)
+                assert_allclose(after.effort, expected, rtol=0, atol=0)
+                damped += 1
+        assert damped >= 10 and plant.counters['stale_steps'] >= damped
+        assert any(abs(v) > 1e-3 for m in peer.states[n + 6:] for v in m.effort)   # not zero effort
+        peer.answer_stamped = lambda msg: [3.0, 1.0]
+        assert peer.spin_until(lambda: list(peer.states[-1].effort) == [3.0, 1.0], timeout=2.0)
+
+
 def test_joints_parameter_orders_commands_and_states(context, peer):
     with running_plant(context, joints=['joint2', 'joint1'], lockstep_timeout=LONG):
         assert peer.spin_until(lambda: len(peer.states) == 1)

@@ -154,6 +154,14 @@ class StateLimits:
         object.__setattr__(self, 'bounds', (lo.tolist(), hi.tolist(), (self.velocity_factor * self.qd_max).tolist()))
 
 
+def stale_effort(qd: Sequence[float], b_s: float, limits: Sequence[float]) -> list[float]:
+    """The realtime plant's stale action: tau = -b_s q' (n numbers) [N m] for the joint
+    velocities q' (n numbers) [rad/s] and the damping b_s >= 0 [N m s/rad], each entry
+    clipped to +- its effort limit (n numbers [N m], inf for none). Passive for any b_s:
+    it only takes energy out of the arm (tau . q' = -b_s |q'|^2 before the clip)."""
+    return [min(max(-b_s * v, -lim), lim) for v, lim in zip(qd, limits)]
+
+
 def urdf_limits(urdf_path: str | Path, joints: Sequence[str], position_margin: float = 0.0,
                 velocity_factor: float = 1.0) -> StateLimits:
     """StateLimits (with the effort limits) of ``joints`` from the URDF's ``<limit>`` tags.

@@ -12,8 +12,8 @@ Publishes, each control period, stamped with the simulated time t_k (in this ord
   name = ['r_f', 'r_p', 'f_n', 'f_t', 'phi', 'x', 'y'] (+ 'z' for a spatial arm) +
   ['cmd_delay'], position = their values [m, N, rad, periods]; cmd_delay is the delay d
   [periods] of the command that acted over the period ending at t_k (it answered the
-  state of t_{k-1-d}; see "Timing"), NaN when none acted (zero effort) or it carried no
-  stamp.
+  state of t_{k-1-d}; see "Timing"), NaN when none acted (the stale action) or it carried
+  no stamp.
 - ``joint_states`` (sensor_msgs/JointState): names in ``joints`` order, position q [rad],
   velocity q' as measured [rad/s], effort = the effort applied over the period that ended
   at t_k, after the URDF limits [N m] (zero at t = 0). Published last, so the wrench of
@@ -50,7 +50,10 @@ far and integrates one period with it (zero-order hold on the plant's own period
 boundaries: a command that arrives mid-period acts from the next boundary). A stamped
 command answering the state of t_s that acts from t_j has delay d = (t_j - t_s) / T >= 1
 periods (lockstep: d = 0); it is applied only while
-d <= max_command_delay, else zero effort (stale, counted). A scheduled command acts from
+d <= max_command_delay, else the stale action (counted): tau = -b_s q' with b_s =
+stale_damping and q' that of the state just published, clipped to the effort limits, as
+a drive damps its joints when its commands stop (stale_damping 0: zero effort; before the
+first answer: zero). A scheduled command acts from
 the first boundary at or after t_s + its time_from_start, never earlier (the newest one
 due wins; one that comes after its boundary acts from the next, counted as a missed
 schedule), so the controller's prediction and the plant agree on when each torque acts.
@@ -105,7 +108,7 @@ from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
 
-from .command_gate import STATE_LIMIT_TABLE, gate_efforts, state_within_limits, urdf_limits
+from .command_gate import STATE_LIMIT_TABLE, gate_efforts, stale_effort, state_within_limits, urdf_limits
 from .config import WorldConfig
 from .node_periods import run_periods
 from .node_wire import CommandsIn, StateOut
@@ -163,7 +166,8 @@ class PlantNode(Node):
         self._perm_l = self._perm.tolist()
         self._identity = self._perm_l == list(range(self.world.n))
         self._orders: dict[tuple[str, ...], tuple[list[int], list[float]]] = {}   # command names: order, limits
-        self._live = {n: float(values[n]) for n in ('lockstep_timeout', 'command_timeout', 'max_command_delay')}
+        self._live = {n: float(values[n]) for n in ('lockstep_timeout', 'command_timeout', 'max_command_delay',
+                                                    'stale_damping')}
         self.start_timeout, self.duration = float(values['start_timeout']), float(values['duration'])
         self.observers = float(values['wait_for_observers'])
         self.command_input = values['command_input']
@@ -216,6 +220,8 @@ class PlantNode(Node):
         self._window = dict(delays=[], stale=0, late_ticks=0, overruns=0, rejected=0, late_commands=0)
         self.done = False
         self._zero = [0.0] * self.world.n
+        self._qd_published = self._zero          # q' of the state last published, world order (the stale action)
+        self._tau_limits = self.world.effort_limits.tolist()
         self._cmd: list[float] = self._zero      # the effort latched for the current period, world order
         self._cmd_delay = math.nan               # its delay [periods] (NaN: none / unstamped)
         self._array: tuple[float, list[float]] | None = None      # newest unstamped command: wall arrival, u
@@ -570,11 +576,15 @@ class PlantNode(Node):
         else:
             cmd = None
         if cmd is None:
+            cmd, d = self._zero, math.nan
             if self.world.t > 0.0 or self._stamped is not None or self._array is not None:
                 self.counters['stale_steps'] += 1
                 self._window['stale'] += 1
-                self._log('warning', 'stale', 'no fresh command: zero effort')
-            cmd, d = self._zero, math.nan
+                b_s = self._live['stale_damping']
+                if b_s > 0.0:       # the stale action: damping at the velocity just published
+                    cmd = stale_effort(self._qd_published, b_s, self._tau_limits)
+                self._log('warning', 'stale', f'no fresh command: damping b_s = {b_s:g} N m s/rad' if b_s > 0.0
+                          else 'no fresh command: zero effort')
         else:
             self._window['delays'].append(d)
         self._cmd, self._cmd_delay = cmd, d
@@ -625,6 +635,7 @@ class PlantNode(Node):
             self._pub_truth.publish(out.truth(sec, nanosec, obs.truth.values()
                                               + [float(self._cmd_delay) if self.world.t > 0.0 else math.nan]))
         q, qd, tau = obs.q.tolist(), obs.qd.tolist(), self.world.tau.tolist()
+        self._qd_published = qd
         if not self._identity:
             q, qd, tau = ([v[i] for i in self._perm_l] for v in (q, qd, tau))
         self._pub_js.publish(out.joint_state(sec, nanosec, q, qd, tau))

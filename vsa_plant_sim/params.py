@@ -81,10 +81,15 @@ NODE_PARAMS: tuple[PlantParam, ...] = (
                'answer to its state says so (once per wait; it keeps waiting, so lockstep stays deterministic)',
                read_only=False, dynamic=True),
     PlantParam('command_timeout', 0.05, 'wall seconds > 0 after which an UNSTAMPED realtime command '
-               '(effort_controller/commands) is stale and replaced by zero effort', read_only=False, dynamic=True),
-    PlantParam('max_command_delay', 8.0, 'realtime: periods > 0; a stamped command answering a state more than '
-               'this many periods before the period it would act in is stale and never applied (zero effort)',
+               '(effort_controller/commands) is stale and replaced by the stale action (stale_damping)',
                read_only=False, dynamic=True),
+    PlantParam('max_command_delay', 8.0, 'realtime: periods > 0; a stamped command answering a state more than '
+               'this many periods before the period it would act in is stale and never applied (the stale '
+               'action instead: see stale_damping)', read_only=False, dynamic=True),
+    PlantParam('stale_damping', 0.0, 'realtime: b_s >= 0 [N m s/rad], the stale action: a period with no fresh '
+               "command holds tau = -b_s q' (q' of the state the plant just published, clipped to the effort "
+               'limits), as a drive damps its joints when its commands stop; 0 = zero effort. Per arm: above '
+               "about 2 / (T lambda_max(M^-1)) the period-held damping is unstable", read_only=False, dynamic=True),
     PlantParam('command_input', 'auto', "'stamped' (effort_controller/commands_stamped, sensor_msgs/JointState "
                "stamped with the state it answers), 'array' (effort_controller/commands, Float64MultiArray, "
                "unstamped), 'auto' (both; once a stamped command came, unstamped ones are ignored), or "
@@ -131,7 +136,7 @@ def check_node_value(name: str, value: Any) -> None:
         raise ValueError(f'clock_decimation must be a whole number >= 1, got {value!r}')
     if name in _TIMED and value > TIMER_MAX_S:  # wall times become deadlines: keep int64 ns far away
         raise ValueError(f'{name} must be <= {TIMER_MAX_S:g} s, got {value!r}')
-    if name in ('wait_for_observers', 'max_command_delay') and value > 1000:
+    if name in ('wait_for_observers', 'max_command_delay', 'stale_damping') and value > 1000:
         raise ValueError(f'{name} must be <= 1000, got {value!r}')
 
 
