@@ -51,6 +51,7 @@ difference, 0). About 2.5 minutes of CPU (a quiet core; 70 s with ``--no-jitter`
 figures are deterministic, the times are not.
 
     .venv/bin/python benchmarks/bench_stall_fallback.py [--no-jitter] [--t-stall 10 9] [--check] [--node-belief]
+    .venv/bin/python benchmarks/bench_stall_fallback.py --no-jitter --damping 10 20 35 50 80     # a b_s sweep
 """
 from __future__ import annotations
 
@@ -296,11 +297,12 @@ def metrics(loop: Loop, k_s: int, S: int, T: float) -> dict:
             'diverged': loop.diverged, 'steps': len(rows)}
 
 
-def table(study: Study, background: np.ndarray, label: str, t_s: float, check: bool, node_belief: bool) -> None:
+def table(study: Study, background: np.ndarray, label: str, t_s: float, check: bool, node_belief: bool,
+          dampings: Sequence[float] = DAMPINGS) -> None:
     T = study.T
     N = int(round(DURATION / T))
     k_s = int(round(t_s / T))
-    actions = ([('zero', 'plant'), ('brake', 'plant')] + [(f'damp {b:g}', 'plant') for b in DAMPINGS]
+    actions = ([('zero', 'plant'), ('brake', 'plant')] + [(f'damp {b:g}', 'plant') for b in dampings]
                + [(f'stop {STOP[0]:g} {STOP[1]:g}', 'plant'), ('hold', 'plant')]
                + ([('zero', 'node'), ('brake', 'node')] if node_belief else []))
     t0 = time.process_time()
@@ -348,6 +350,8 @@ def show(S: int, action: str, m: dict, ref: dict) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--no-jitter', action='store_true', help='only a_k = 1, not the jittered backgrounds')
+    ap.add_argument('--damping', type=float, nargs='+', default=list(DAMPINGS), metavar='B_S',
+                    help=f'b_s [N m s/rad] of the damping actions (default {" ".join(f"{b:g}" for b in DAMPINGS)})')
     ap.add_argument('--node-belief', action='store_true',
                     help="also zero and brake with the observer told the controller node's own belief")
     ap.add_argument('--check', action='store_true', help='run the stall-free run from t = 0 too and compare')
@@ -364,15 +368,16 @@ def main() -> None:
         print(f"{PARAMS.name}'s Delta {delta} is the paper's: one params set")
     N = int(round(DURATION / float(params[PLANT]['control_period'])))
     print(f'{DURATION:g} s runs, stall from t_s = {args.t_stall} s, stale bound D = {STALE_BOUND} periods, '
-          f'damping b_s = {list(DAMPINGS)} N m s/rad')
+          f'damping b_s = {args.damping} N m s/rad')
     for label, pset in sets:
         study = Study(pset)
         try:
             for i, t_s in enumerate(args.t_stall):
-                table(study, np.ones(N, dtype=int), f'{label}, a_k = 1', t_s, args.check, args.node_belief)
+                table(study, np.ones(N, dtype=int), f'{label}, a_k = 1', t_s, args.check, args.node_belief,
+                      args.damping)
                 for seed in () if args.no_jitter or i else SEEDS:      # (the first t_s only)
                     table(study, jittered_delays(N, (1, 2), seed), f'{label}, a_k in (1, 2) seed {seed}', t_s,
-                          False, args.node_belief)
+                          False, args.node_belief, args.damping)
         finally:
             study.world.close()
 
