@@ -17,6 +17,9 @@ from vsa_tools.paper import COMPARED, difference
 from vsa_tools.recording import Recording
 
 DURATION = 0.25          # [s] 100 control steps
+STALL = [1] * 100 + [116 - k for k in range(100, 116)] + [1] * 84
+"""Arrival delays of 200 commands: one period, but the 16 answers to the states of steps
+100-115 all arrive at step 116 (a controller stalled 16 periods: 8 of them stale)."""
 EXACT = 1e-12            # same code, same inputs: equal up to nothing but printing
 MIN_COMMON_ROWS = 50     # the recorder can miss the first rows while its subscriptions are
                          # discovered (a known launcher race); the rows it has must be exact
@@ -44,7 +47,9 @@ def test_lockstep_through_the_nodes_equals_the_fast_runner(tmp_path) -> None:
     ('config/paper_case2.yaml', {}),                        # sgn: any difference shows in the torque
     ('config/paper_case3.yaml', {'command_delay': 1}),      # the delayed plant, the fixed adaptation
     ('config/paper_case1.yaml', {'command_delay': [0, 2, 1, 1] * 50}),  # jittered: zero-effort periods
-], ids=['case1', 'case2', 'case3_delay1', 'case1_jitter'])
+    ('config/paper_case1.yaml', {'command_delay': STALL,                 # a stall: the stale action
+                                 'overrides': {'vsa_plant_sim': {'stale_damping': 20.0}}}),
+], ids=['case1', 'case2', 'case3_delay1', 'case1_jitter', 'case1_stall_damped'])
 def test_the_table_loop_equals_the_general_loop_number_for_number(params, kwargs) -> None:
     """vsa_tools.fast_loop (the paper's law, one table row per step) against run_scenario's
     general loop (Measurement, StepResult, RecordingBuilder): the same series, in the same

@@ -29,6 +29,7 @@ import numpy as np
 from vsa_controller.controller import ControllerState, Measurement, VSAController
 from vsa_controller.fast_kernel import SURFACE_GIVEN
 from vsa_controller.laws import VSALaw
+from vsa_plant_sim.command_gate import stale_effort
 from vsa_plant_sim.world import World
 
 
@@ -54,9 +55,12 @@ def _write_result(layout: dict[str, slice], n_out: int, res, out: np.ndarray) ->
 def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[float], float],
              arrival: Sequence[int], stale_after: int, delayed: bool,
              applied_command: Callable[[int, Sequence[int], int], int | None],
-             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+             progress: Callable[[int, int], None] | None = None, stale_damping: float = 0.0) -> dict[str, Any]:
     """``steps`` control steps of ``law`` on ``world`` (joints in the same order); the
-    series of the general loop's Recording (same names, same order, same numbers)."""
+    series of the general loop's Recording (same names, same order, same numbers). A
+    period with no command to apply takes the plant's stale action (``stale_damping``,
+    :func:`~vsa_plant_sim.command_gate.stale_effort`) once a command has acted, zero
+    effort before."""
     ctrl: VSAController = law.ctrl
     gains, L, n_out = law.gains, fast.layout, fast.n_out
     n, m, k_dim = ctrl.dims.n, ctrl.dims.m, ctrl.dims.k
@@ -68,6 +72,7 @@ def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[
     t_col: list[float] = []
     truth: list[tuple] = []
     zero = np.zeros(n)
+    limits, started = world.effort_limits.tolist(), False       # (the stale action's)
     cmd_delay: list[int] = []
     beta = np.ascontiguousarray(law.initial_state().beta_hat, dtype=float)
     s_tau, s_beta = L['tau'], L['beta_hat']
@@ -100,7 +105,13 @@ def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[
         if delayed:
             applied = applied_command(k, arrival, stale_after)
             cmd_delay.append(-1 if applied is None else k - applied)
-            advance(zero if applied is None else table[applied, s_tau])
+            if applied is not None:
+                started = True
+                advance(table[applied, s_tau])
+            elif started and stale_damping > 0.0:         # the plant's stale action
+                advance(np.array(stale_effort(r.qd, stale_damping, limits)))
+            else:
+                advance(zero)
         else:
             advance(out[s_tau])
         if progress is not None:

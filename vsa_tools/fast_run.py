@@ -28,10 +28,12 @@ from vsa_controller.config import STRUCTURAL_DEFAULTS, build
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.controller import Measurement
 from vsa_controller.laws import DEFAULT_LAW, build_law, parameter_names
-from vsa_controller.delay import DelayCompensator, check_loop_delay, measured_errors
+from vsa_controller.delay import MAX_LOOP_DELAY, DelayCompensator, check_loop_delay, measured_errors
 from vsa_controller.supervisor import initial_supervisor_state, input_from_step, make_limits, safe_torque
 from vsa_controller.supervisor import supervise as supervise_step
+from vsa_plant_sim.command_gate import stale_effort
 from vsa_plant_sim.config import WorldConfig
+from vsa_plant_sim.params import NODE_PARAMS, check_node_value
 from vsa_plant_sim.world import World
 
 from .fast_loop import fast_step_of, run_rows
@@ -80,12 +82,16 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
 
     command_delay may also be a sequence a_k (>= N entries, each >= 0): command k arrives
     a_k periods late, and each period j applies the newest arrived command (k + a_k <= j)
-    that is at most max(a) periods old, else zero effort, as the realtime plant does
-    (``jittered_delays`` draws one). The controller parameter ``loop_delay`` L > 0
+    that is at most D periods old, as the realtime plant does (``jittered_delays`` draws
+    one; a stall is a run of late arrivals). D is the plant's ``max_command_delay`` (its
+    whole periods); a period with no such command takes the plant's stale action once a
+    command has acted (tau = -b_s q' of the measured state, b_s its ``stale_damping``,
+    clipped to the effort limits; zero effort with b_s = 0) and zero effort before. The
+    controller parameter ``loop_delay`` L > 0
     computes each step for the measurement predicted L periods ahead from its last L
     commands (vsa_controller.delay); e_p, e_f are then recorded at the measurement (the
     step's own are at t_k + L T) and the delay each period applied as ``cmd_delay``
-    (-1: zero effort). supervise: run the safety supervisor (limits from the controller's
+    (-1: none: the stale action). supervise: run the safety supervisor (limits from the controller's
     ``supervisor.*`` parameters) and, once it trips, command its safe hold (``tripped``).
     delay_known (with loop_delay > 0): each step predicts over the delay a_k its own command
     will have, from the commands that act over [t_k, t_k+a_k) given each one's own delay, as
@@ -115,7 +121,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
         raise ValueError(f'duration: {duration!r} must be > 0')
     steps = int(round(duration / cfg.control_period))
     arrival = _arrival_delays(command_delay, steps)
-    stale_after = int(arrival.max(initial=0))
+    stale_after, b_s = plant_staleness(params[PLANT])
     delayed = bool(arrival.any())
     arrival_k = arrival.tolist()
     loop_delay = check_loop_delay(params[CONTROLLER].get('loop_delay', 0))
@@ -136,12 +142,13 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
         fast = None if general_loop or not same_order else fast_step_of(law, loop_delay, supervise)
         if fast is not None:
             series = run_rows(world, law, fast, steps, stamp_time, arrival_k, stale_after, delayed,
-                              _applied_command, progress)
+                              _applied_command, progress, stale_damping=b_s)
             out = Recording(series, dict(rec.meta))
             out.check()
             return out
         state = law.initial_state()
         tau_world, zero_world = np.zeros(world.n), np.zeros(world.n)
+        effort_l, started = world.effort_limits.tolist(), False    # (the stale action's)
         commands: list[np.ndarray] = []                 # tau_k of every step so far
         f_n_prev = qd_prev = w_hat = None
         zero = np.zeros(ctrl.dims.n)
@@ -156,7 +163,7 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                 e_p, e_f = res.diagnostics.e_p, res.diagnostics.e_f
             else:
                 if delay_known:      # each command acts from its own state + its own delay on
-                    L = arrival_k[k]
+                    L = min(arrival_k[k], MAX_LOOP_DELAY)       # (the node's cap too)
                     held = [_applied_command(j, arrival_k, stale_after, newest=k - 1) for j in range(k - 1, k + L)]
                     sent = [zero if i is None else commands[i] for i in held]
                 else:
@@ -185,10 +192,15 @@ def run_scenario(params_file_or_dict: str | Path | Mapping[str, Any], duration: 
                        truth_f_t=tr.f_t, truth_phi=tr.phi, **extra)
             state, f_n_prev, qd_prev = res.state, f_n, qd
             commands.append(tau)
-            if same_order:
-                world.step(zero_world if applied is None else commands[applied])
+            if applied is None:                 # the plant's stale action, zero before the first command
+                world.step(np.array(stale_effort(obs.qd.tolist(), b_s, effort_l)) if started and b_s > 0.0
+                           else zero_world)
+            elif same_order:
+                started = True
+                world.step(commands[applied])
             else:
-                tau_world[idx] = 0.0 if applied is None else commands[applied]
+                started = True
+                tau_world[idx] = commands[applied]
                 world.step(tau_world)
             if progress is not None:
                 progress(k + 1, steps)
@@ -215,6 +227,18 @@ def summary(rec: Recording) -> str:
         dl = np.asarray(rec['cmd_delay'])
         text += ', applied delay ' + ', '.join(f'{int(v)}: {int(np.sum(dl == v))}' for v in np.unique(dl))
     return text
+
+
+def plant_staleness(plant_params: Mapping[str, Any]) -> tuple[int, float]:
+    """(D, b_s) of the realtime plant: the most periods a command may be old when it acts
+    (the whole periods of ``max_command_delay``) and its ``stale_damping`` [N m s/rad],
+    from the plant's section (the node's defaults where absent); ValueError as the node."""
+    default = {p.name: p.default for p in NODE_PARAMS}
+    D = plant_params.get('max_command_delay', default['max_command_delay'])
+    b_s = plant_params.get('stale_damping', default['stale_damping'])
+    check_node_value('max_command_delay', D)
+    check_node_value('stale_damping', b_s)
+    return int(D), float(b_s)
 
 
 def jittered_delays(steps: int, choices: Sequence[int] = (1, 2), seed: int = 0) -> np.ndarray:

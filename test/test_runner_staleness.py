@@ -1,0 +1,59 @@
+"""The ROS-free runner's realtime plant: the stale bound D (``max_command_delay``) and the
+stale action (``stale_damping``) across a controller stall, as the plant node applies them."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vsa_tools.fast_run import plant_staleness, run_scenario
+
+REALTIME = 'config/realtime_case1.yaml'
+T = 0.0025
+
+
+def stall(steps: int, start: int, length: int) -> list[int]:
+    """One period of delay, except the answers to the ``length`` states from ``start`` on,
+    which all arrive at step start + length."""
+    a = [1] * steps
+    for k in range(start, start + length):
+        a[k] = start + length - k
+    return a
+
+
+def test_the_plants_bound_and_damping_come_from_its_section_and_are_checked():
+    assert plant_staleness({}) == (8, 0.0)                        # the node's defaults
+    assert plant_staleness({'max_command_delay': 4.5, 'stale_damping': 20}) == (4, 20.0)
+    for bad in ({'stale_damping': -1.0}, {'max_command_delay': 0.0}, {'stale_damping': float('nan')}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            plant_staleness(bad)
+
+
+@pytest.mark.parametrize('D', [8, 4])
+def test_a_stall_longer_than_D_leaves_its_tail_stale(D):
+    steps, k_s, S = 400, 200, 16
+    rec = run_scenario('config/paper_case1.yaml', steps * T, {'vsa_plant_sim': {'max_command_delay': float(D)}},
+                       command_delay=stall(steps, k_s, S))
+    d = np.asarray(rec['cmd_delay'])
+    assert d[0] == -1                                             # before the first answer
+    assert np.flatnonzero(d == -1).tolist() == [0] + list(range(k_s + D, k_s + S))   # S - D stale
+    assert d[k_s + D - 1] == D and d[k_s + S] == 1                # the oldest one applied, then the newest
+
+
+def test_damping_rides_a_stall_better_than_zero_effort():
+    """realtime_case1 (b_s = 20 N m s/rad) against b_s = 0 across a 16-period stall while the
+    tool slides fast (t = 9 s): the force error over the 0.3 s from the stall's start."""
+    steps, k_s, S = 3800, 3600, 16
+    runs = {b: run_scenario(REALTIME, steps * T, {'vsa_plant_sim': {'stale_damping': b}},
+                            command_delay=stall(steps, k_s, S), delay_known=True) for b in (0.0, 20.0)}
+    window = slice(k_s, k_s + 120)
+    rms = {b: float(np.sqrt(np.mean(np.asarray(r['e_f'])[window] ** 2))) for b, r in runs.items()}
+    assert np.array_equal(runs[0.0]['tau'][:k_s + 8], runs[20.0]['tau'][:k_s + 8])   # the same until stale
+    assert rms[20.0] < 0.7 * rms[0.0], rms
+    assert np.all(np.isfinite(runs[20.0]['tau']))
+
+
+def test_a_stall_beyond_the_prediction_horizon_is_predicted_over_the_horizon():
+    """delay_known with a stall of 25 periods (> MAX_LOOP_DELAY = 20): the controller
+    predicts over at most 20 periods, as the node does, instead of refusing."""
+    rec = run_scenario(REALTIME, 0.5, command_delay=stall(200, 100, 25), delay_known=True)
+    assert len(rec) == 200 and np.all(np.isfinite(rec['tau']))
