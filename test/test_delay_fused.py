@@ -17,6 +17,8 @@ from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.surfaces import RotatingPlane
 from vsa_tools.fast_run import load_params
 
+from test_core_spatial import params as spatial_params
+
 TOL = 1e-12
 STEPS = 60
 
@@ -27,22 +29,10 @@ def paper() -> tuple:
 
 
 def spatial() -> tuple:
-    """The three-joint arm pressing into a floor and a wall (test_core_spatial's set-up)."""
-    return build({
-        'robot_description_file': 'package://vsa_control/urdf/three_joint_arm.urdf',
-        'joints': ['yaw', 'shoulder', 'elbow'], 'workspace_axes': 'xyz', 'gravity': [0.0, 0.0, -9.81],
-        'model_bodies': ['turret', 'upper_arm', 'forearm', 'tool'],
-        'inertia_scale': [0.9, 0.9, 0.9, 0.0], 'inertia_uncertainty': [0.2, 0.2, 0.2, 1.0],
-        'surface.type': 'static_planes', 'surface.m': 2, 'surface.normals': [0, 0, 1, -1, 0, 0],
-        'surface.tangents': [0, 1, 0], 'surface.origin': [0.45, 0.0, 0.05],
-        'r_pd.offset': [0.05], 'r_pd.amplitude': [-0.05], 'r_pd.omega': [0.5 * np.pi], 'r_pd.phase': [0.0],
-        'f_nd.offset': [-10.0, -8.0], 'f_nd.amplitude': [5.0, 3.0], 'f_nd.omega': [np.pi, 0.5 * np.pi],
-        'f_nd.phase': [0.0, 0.0], 'K_f_parameterization': 'diagonal', 'sample_time': 0.0005,
-        'K_s': [100.0] * 3, 'epsilon': [1.0] * 3, 'D_f': [0.02, 0.02], 'D_p': [20.0],
-        'Delta': [0.01, 0.01, 0.015], 'mu_max': [0.2, 0.2], 'K_e_hat': [500.0, 500.0],
-        'delta_Ke': [5000.0, 5000.0], 'Gamma': [0.01, 0.01], 'beta_hat_0': [0.002, 0.002],
-        'beta_min': [1e-5, 1e-5], 'beta_max': [0.01, 0.01], 'joint_viscous_bound': [0.1] * 3,
-        'joint_coulomb_bound': [0.2] * 3, 'disturbance_bound': [0.3] * 3})
+    """The three-joint arm pressing into a floor and a wall (test_core_spatial's set-up),
+    with non-zero joint friction and disturbance bounds."""
+    return build({**spatial_params('diagonal'), 'joint_viscous_bound': [0.1] * 3,
+                  'joint_coulomb_bound': [0.2] * 3, 'disturbance_bound': [0.3] * 3})
 
 
 def random_measurement(rng: np.random.Generator, ctrl) -> Measurement:
