@@ -118,7 +118,9 @@ def probe(ros_context):
 def test_live_K_s_change_applies_at_a_step_keeps_beta_hat_and_bad_values_are_refused(probe, launched):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    duration, new = 2.0, [20.0, 20.0]
+    # (lockstep runs at 2-3x real time here: 6 s of sim leave the parameter calls after 0.5 s
+    # about 2 s of wall time, where 2 s of sim could end before the valid one landed)
+    duration, new = 6.0, [20.0, 20.0]
     launch = probe.start(launched, duration)
     params = AsyncParameterClient(probe.client, 'vsa_controller')
     assert probe.spin(lambda: params.services_are_ready(), 20.0)
