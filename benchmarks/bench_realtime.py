@@ -20,8 +20,12 @@ machines are shared and noisy.
 ``--fault`` injects one fault into every run, FAULT_AT seconds into it: ``plant_stop`` (the
 plant process stopped for 0.5 s), ``wrench_gap`` (no wrench for 0.2 s), ``stiffness_jump``
 (the surface becomes 4x stiffer, unannounced), ``starve`` (the controller gets the CPU only
-2 ms in every 10 ms for 1 s). A run then counts as safe when it held or the supervisor
-tripped, and no command exceeded the effort limits.
+2 ms in every 10 ms for 1 s), ``host_stall`` (both nodes stopped together for 75 ms, five times
+0.5 s apart, as a hypervisor's stall takes the whole machine: the plant then loses the
+periods, and the controller wakes to states that are old on the wall clock),
+``controller_stall`` (the same stalls of the controller alone, the plant running on). A
+run then counts as safe when it held or the supervisor tripped, and no command exceeded the
+effort limits.
 
     .venv/bin/python benchmarks/bench_realtime.py --runs 20 --duration 20 [--echo] [--rate 1000]
     .venv/bin/python benchmarks/bench_realtime.py --runs 3 --duration 6 --fault plant_stop
@@ -50,10 +54,13 @@ from vsa_tools.recording import Recording  # noqa: E402
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 STARTUP = 0.05
 """[s] of sim time excluded from the contact check (the first samples of the approach)."""
-FAULTS = ('none', 'plant_stop', 'wrench_gap', 'stiffness_jump', 'starve')
+FAULTS = ('none', 'plant_stop', 'wrench_gap', 'stiffness_jump', 'starve', 'host_stall', 'controller_stall')
 FAULT_AT = 2.0
 """[s] into the run (sim time for the plant's own faults, wall time after the loop started
 for the process faults: realtime keeps the two together)."""
+HOST_STALL, HOST_STALLS = 0.075, 5
+"""host_stall, controller_stall: [s] each stall lasts (30 periods at 400 Hz, the longest seen in this machine's
+sittings), and how many."""
 EFFORT_LIMITS = np.array([100.0, 60.0])
 """[N m] the URDF's."""
 
@@ -185,9 +192,20 @@ def variant(params: Path, rate: int, fault: str, out: Path) -> Path:
 
 def inject(fault: str, procs: dict, started: float) -> None:
     """The process faults, once FAULT_AT wall seconds after the loop started (call it often)."""
-    if fault not in ('plant_stop', 'starve') or time.monotonic() - started < FAULT_AT:
+    if fault not in ('plant_stop', 'starve', 'host_stall', 'controller_stall') or time.monotonic() - started < FAULT_AT:
         return
     import signal
+    if fault in ('host_stall', 'controller_stall'):
+        pids = [procs['vsa_controller'].pid] + ([procs['vsa_plant_sim'].pid] if fault == 'host_stall' else [])
+        for i in range(HOST_STALLS):
+            if i:
+                time.sleep(0.5)
+            for pid in pids:
+                os.kill(pid, signal.SIGSTOP)
+            time.sleep(HOST_STALL)
+            for pid in pids:          # (the controller first: it wakes to the state it had)
+                os.kill(pid, signal.SIGCONT)
+        return
     if fault == 'plant_stop':
         pid = procs['vsa_plant_sim'].pid
         os.kill(pid, signal.SIGSTOP)
