@@ -248,17 +248,26 @@ class VSAController:
                                contact_lost=False, fault=True, fault_reason=str(err))
             return StepResult(tau=tau, state=state, diagnostics=diag)
 
-    def _step(self, gains: Gains, state: ControllerState, meas: Measurement, freeze: bool) -> StepResult:
+    def task_terms(self, gains: Gains, meas: Measurement) -> TaskSpaceTerms:
+        """The task-space terms (4)-(10) of the estimated model at ``meas`` with the gains'
+        model-error bounds (the reference step's and every baseline's first computation).
+        ValueError for a non-finite or wrongly sized q, q' or f_n (and, from task_space, a
+        singular J_q)."""
         n, m = self.dims.n, self.dims.m
-        q, qd, f_n, t = meas.q, meas.qd, np.asarray(meas.f_n, dtype=float), float(meas.t)
+        q, qd, f_n = meas.q, meas.qd, np.asarray(meas.f_n, dtype=float)
         for label, v, size in (('q', q, n), ('qd', qd, n), ('f_n', f_n, m)):
             if np.shape(v) != (size,) or not np.all(np.isfinite(v)):
                 raise ValueError(f'measurement {label}: {v!r} must be {size} finite values')
         js = self.model.evaluate(q, qd)
-        geo = self.surface.evaluate(js.x, js.J @ qd, t)
+        geo = self.surface.evaluate(js.x, js.J @ qd, float(meas.t))
         bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound,
                                   gains.disturbance_bound, gains.mu_max)
-        ts: TaskSpaceTerms = task_space(js, geo, qd, bounds)
+        return task_space(js, geo, qd, bounds)
+
+    def _step(self, gains: Gains, state: ControllerState, meas: Measurement, freeze: bool) -> StepResult:
+        n, m = self.dims.n, self.dims.m
+        f_n, t = np.asarray(meas.f_n, dtype=float), float(meas.t)
+        ts = self.task_terms(gains, meas)
         r_p = ts.r[m:]
         r_f_dot, r_p_dot = ts.r_dot[:m], ts.r_dot[m:]
 
@@ -306,3 +315,23 @@ class VSAController:
                            T_r=T_r, tau_raw=tau_raw, K_f_hat=K_f_hat, saturated=saturated,
                            contact_lost=contact_lost, sigma_min=ts.sigma_min)
         return StepResult(tau=tau, state=ControllerState(beta_hat=new_beta), diagnostics=diag)
+
+
+class OnModel:
+    """The constants of the Law surface (vsa_controller.laws.Law) of a law built on a
+    VSAController ``ctrl``, its estimated model: dims (n, m, k), the sample time T [s] and the
+    effort limits (n,) [N m]. A mixin for the laws' dataclasses, which hold ``ctrl``."""
+
+    ctrl: VSAController
+
+    @property
+    def dims(self) -> Dims:
+        return self.ctrl.dims
+
+    @property
+    def T(self) -> float:
+        return self.ctrl.T
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        return self.ctrl.effort_limits

@@ -28,7 +28,7 @@ import numpy as np
 
 from .baselines import arc, hybrid_pi, impedance
 from .config import STRUCTURAL_DEFAULTS, build
-from .controller import ControllerState, Measurement, StepResult, VSAController
+from .controller import ControllerState, Measurement, OnModel, StepResult, VSAController
 from .gains import GAIN_NAMES, Dims, Gains
 
 DEFAULT_LAW = 'vsa'
@@ -55,23 +55,11 @@ class Law(Protocol):
 
 
 @dataclass
-class VSALaw:
+class VSALaw(OnModel):
     """The paper's law: ``ctrl.step(gains, ...)`` with the gains bound (exactly VSAController)."""
 
     ctrl: VSAController
     gains: Gains
-
-    @property
-    def dims(self) -> Dims:
-        return self.ctrl.dims
-
-    @property
-    def T(self) -> float:
-        return self.ctrl.T
-
-    @property
-    def effort_limits(self) -> np.ndarray:
-        return self.ctrl.effort_limits
 
     def initial_state(self) -> ControllerState:
         return self.ctrl.initial_state(self.gains)

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from ..config import STRUCTURAL_DEFAULTS, build
-from ..controller import Diagnostics, Measurement, StepResult, VSAController
-from ..gains import GAIN_NAMES, Dims, Gains
-from ..task_space import ModelErrorBounds, TaskSpaceTerms, task_space
+from ..controller import Diagnostics, Measurement, OnModel, StepResult, VSAController
+from ..gains import GAIN_NAMES, Gains
+from ..task_space import TaskSpaceTerms
 
 
 def build_model(params: Mapping[str, Any]) -> tuple[VSAController, Gains]:
@@ -57,16 +57,9 @@ class TaskFrame:
 def task_frame(ctrl: VSAController, gains: Gains, meas: Measurement) -> TaskFrame:
     """The frame of ``meas``; ValueError for a non-finite or wrongly sized measurement and for
     a singular J_q (as ``VSAController.step``)."""
-    n, m = ctrl.dims.n, ctrl.dims.m
-    q, qd, f_n, t = meas.q, meas.qd, np.asarray(meas.f_n, dtype=float), float(meas.t)
-    for label, v, size in (('q', q, n), ('qd', qd, n), ('f_n', f_n, m)):
-        if np.shape(v) != (size,) or not np.all(np.isfinite(v)):
-            raise ValueError(f'measurement {label}: {v!r} must be {size} finite values')
-    js = ctrl.model.evaluate(q, qd)
-    geo = ctrl.surface.evaluate(js.x, js.J @ qd, t)
-    bounds = ModelErrorBounds(gains.joint_viscous_bound, gains.joint_coulomb_bound, gains.disturbance_bound,
-                              gains.mu_max)
-    ts = task_space(js, geo, qd, bounds)
+    m = ctrl.dims.m
+    f_n, t = np.asarray(meas.f_n, dtype=float), float(meas.t)
+    ts = ctrl.task_terms(gains, meas)
     r_pd, r_pd_dot, r_pd_ddot = ctrl.r_pd(t)
     f_nd, f_nd_dot, f_nd_ddot = ctrl.f_nd(t)
     return TaskFrame(ts=ts, r_f=ts.r[:m], r_f_dot=ts.r_dot[:m], r_p=ts.r[m:], r_p_dot=ts.r_dot[m:],
@@ -124,24 +117,12 @@ def fault_result(ctrl: VSAController, meas: Measurement, state, err: Exception) 
 
 
 @dataclass
-class ModelLaw(ABC):
+class ModelLaw(OnModel, ABC):
     """The Law surface every baseline shares (vsa_controller.laws.Law): the estimated model
     (``ctrl``) and the shared knowledge (``shared``: bounds of (10), contact threshold)."""
 
     ctrl: VSAController
     shared: Gains
-
-    @property
-    def dims(self) -> Dims:
-        return self.ctrl.dims
-
-    @property
-    def T(self) -> float:
-        return self.ctrl.T
-
-    @property
-    def effort_limits(self) -> np.ndarray:
-        return self.ctrl.effort_limits
 
     def force_from_wrench(self, q: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray:
         """f_n (m,) [N] from the tool-frame force, as the VSA law (9)."""
