@@ -16,9 +16,14 @@ vsa_plant_sim:
     mode: realtime
     command_input: scheduled
     clock_decimation: 4
-    # the stale action (a period with no command answering a state at most max_command_delay = 8
-    # periods old, e.g. after a host stall): tau = -b_s q', b_s tuned for this arm and task by
-    # benchmarks/bench_stall_fallback.py (zero effort lost the contact's force far more)
+    # the newest command acts while it answers a state at most max_command_delay periods old:
+    # 40 (100 ms) rides the controller's own stalls of this machine (up to 75 ms) on the
+    # command it sent last (benchmarks/bench_stale_bound.py: a 30-period stall with the tool
+    # sliding, max |e_p| 0.37 mm with 40, 7.4 mm with the node's default of 8)
+    max_command_delay: 40.0
+    # the stale action (a period with no such command, e.g. a longer stall): tau = -b_s q', b_s
+    # tuned for this arm and task by benchmarks/bench_stall_fallback.py (zero effort lost the
+    # contact's force far more)
     stale_damping: 20.0
     control_period: 0.0025
     physics_steps_per_control: 5

@@ -25,8 +25,8 @@ def test_realtime_params_are_case_1_in_a_realtime_loop(realtime_params):
     for node in ('vsa_plant_sim', 'vsa_controller'):
         differ = {k for k in set(case1[node]) | set(realtime_params[node])
                   if case1[node].get(k) != realtime_params[node].get(k)}
-        assert differ <= {'mode', 'command_input', 'clock_decimation', 'stale_damping', 'loop_delay',
-                          'wrench_wait'}, differ
+        assert differ <= {'mode', 'command_input', 'clock_decimation', 'stale_damping', 'max_command_delay',
+                          'loop_delay', 'wrench_wait'}, differ
 
 
 PAPER_DELTA = {'vsa_controller': {'Delta': [0.01, 0.015], 'loop_delay': 0}}

@@ -41,9 +41,10 @@ def test_a_stall_longer_than_D_leaves_its_tail_stale(D):
 
 def test_damping_rides_a_stall_better_than_zero_effort():
     """realtime_case1 (b_s = 20 N m s/rad) against b_s = 0 across a 16-period stall while the
-    tool slides fast (t = 9 s): the force error over the 0.3 s from the stall's start."""
+    tool slides fast (t = 9 s), with the node's default bound of 8 periods (8 of them stale):
+    the force error over the 0.3 s from the stall's start."""
     steps, k_s, S = 3800, 3600, 16
-    runs = {b: run_scenario(REALTIME, steps * T, {'vsa_plant_sim': {'stale_damping': b}},
+    runs = {b: run_scenario(REALTIME, steps * T, {'vsa_plant_sim': {'stale_damping': b, 'max_command_delay': 8.0}},
                             command_delay=stall(steps, k_s, S), delay_known=True) for b in (0.0, 20.0)}
     window = slice(k_s, k_s + 120)
     rms = {b: float(np.sqrt(np.mean(np.asarray(r['e_f'])[window] ** 2))) for b, r in runs.items()}
@@ -57,3 +58,28 @@ def test_a_stall_beyond_the_prediction_horizon_is_predicted_over_the_horizon():
     predicts over at most 20 periods, as the node does, instead of refusing."""
     rec = run_scenario(REALTIME, 0.5, command_delay=stall(200, 100, 25), delay_known=True)
     assert len(rec) == 200 and np.all(np.isfinite(rec['tau']))
+
+
+def test_realtime_case1s_bound_rides_a_75_ms_controller_stall_that_damping_does_not():
+    """A stall of the controller alone for 30 periods (75 ms, the longest this project's
+    machines gave) while the tool slides fastest (t = 9 s): with realtime_case1's
+    max_command_delay the plant keeps the newest command through it and the path error stays
+    within the issue's 1 mm; with the node's default bound of 8 periods the 22 damped periods
+    let the tool fall behind its path past the supervisor's max_e_p of 5 mm
+    (benchmarks/bench_stale_bound.py has the study)."""
+    steps, k_s, S = 3700, 3600, 30
+    D_file, _ = plant_staleness(yaml_plant(REALTIME))
+    assert D_file >= S
+    runs = {D: run_scenario(REALTIME, steps * T, {'vsa_plant_sim': {'max_command_delay': float(D)}},
+                            command_delay=stall(steps, k_s, S), delay_known=True) for D in (D_file, 8)}
+    e_p = {D: float(np.max(np.abs(np.asarray(r['e_p'])[k_s:]))) for D, r in runs.items()}
+    d = np.asarray(runs[D_file]['cmd_delay'])
+    assert np.all(d[k_s:] >= 1) and d[k_s + S - 1] == S       # no stale period: the oldest held to the end
+    assert e_p[D_file] < 1e-3 < 5e-3 < e_p[8], e_p
+    assert np.all(np.isfinite(runs[D_file]['tau']))
+
+
+def yaml_plant(path: str) -> dict:
+    """The plant's ros__parameters of a params file."""
+    from vsa_tools.params_file import PLANT, load_params
+    return load_params(path)[PLANT]
