@@ -9,7 +9,8 @@ rms e_f against the lockstep run of the same case (the ROS-free runner, equal to
 step for step), max |e_p|, the state-to-applied-command delay in periods (median, p99 and
 max, from the plant's ground truth), late ticks and overruns of the plant's period,
 stale periods, scheduled commands that came after their boundary (miss; NaN with a
-stamped plant), states the controller dropped, supervisor trips, the CPU share of a core
+stamped plant), states the controller dropped, supervisor trips (and the first trip's reason
+from the controller's log), the CPU share of a core
 of each node and the share of the plant's periods the recording kept (rec %: a starved
 recorder loses rows; the verdicts then rest on the rows it kept and the plant's count),
 the CPU time the hypervisor took from this virtual machine during the run (steal ms, both
@@ -283,6 +284,8 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
         row[f'plant_{key}'] = summary_value(plant_log, key)
     row['dropped'] = summary_value(ctrl_log, 'dropped_states')
     row['trips'] = len(re.findall(r'SAFE MODE at', ctrl_log))
+    m = re.search(r'SAFE MODE at (t = [\d.]+ s: [^;]*);', ctrl_log)
+    row['trip_reason'] = m.group(1) if m else ''
     row['within_limits'] = bool(np.all(np.abs(rec['tau']) <= EFFORT_LIMITS))
     m = re.search(r'answer \(arrival to commands out\): median ([\d.]+) ms, p99 ([\d.]+) ms', ctrl_log)
     row['answer_ms'] = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
@@ -346,6 +349,8 @@ def main(argv: list[str] | None = None) -> int:
               f'{100 * cpu.get("vsa_plant_sim", np.nan):8.0f}% {100 * cpu.get("vsa_controller", np.nan):7.0f}% '
               f'{100 * cpu.get("vsa_recorder", np.nan):6.0f}% {100 * r["recorded"]:5.0f} {1e3 * r["steal"]:8.0f} '
               f'{r["codes"]}', flush=True)
+        if r['trip_reason']:
+            print(f'    the first trip: {r["trip_reason"]}', flush=True)
     ok = [r for r in rows if 'error' not in r]
     if ok:
         held = [r for r in ok if r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3]
