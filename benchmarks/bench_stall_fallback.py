@@ -90,7 +90,10 @@ sliding fastest, 0.22 m/s, the surface turning fastest, 0.62 rad/s)."""
 STALLS = (8, 12, 16, 24, 40)
 """Stall lengths S [periods]."""
 STALE_BOUND = 8
-"""D [periods]: the plant's default max_command_delay; an older command is never applied."""
+"""D [periods]: the plant node's default max_command_delay; an older command is never applied.
+The study fixes it (the params file's own bound, 40 in realtime_case1, is not used): it
+compares the stale actions, which a longer bound only postpones (benchmarks/bench_stale_bound.py
+studies the bound)."""
 AFTER = 0.2
 """Window after the stall for the force excursion [s]."""
 DAMPINGS = (2.0, 20.0)
