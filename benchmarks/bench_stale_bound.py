@@ -10,7 +10,7 @@ loop_delay 1, b_s from the file) with ``delay_known`` (the controller predicts e
 over the delay its own command will have, as the realtime node does, capped at
 MAX_LOOP_DELAY) and one period of delay everywhere except one stall of S periods from t_s:
 the answers to the states k_s .. k_s + S - 1 all arrive at k_s + S
-(test/test_runner_staleness.py's ``stall``). For each bound D of ``--bounds`` it prints the
+(``fast_run.stalled_delays``). For each bound D of ``--bounds`` it prints the
 rms e_f of the whole run over the run without a stall and the largest |e_p| after the
 first 50 steps, the worse of the stall starts ``--t-stall`` (default: 2, 4, 6, 9 s, in
 contact; 9 s has the tool sliding fastest). No asserts.
@@ -29,20 +29,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))       # this checkout's code, not an installed copy
 
-from vsa_tools.fast_run import load_params, plant_staleness, run_scenario  # noqa: E402
+from vsa_tools.fast_run import load_params, plant_staleness, run_scenario, stalled_delays  # noqa: E402
 
 PARAMS = ROOT / 'config' / 'realtime_case1.yaml'
 SKIP = 50
 """Steps left out of max |e_p| (the approach of the first samples)."""
-
-
-def stall(steps: int, start: int, length: int) -> list[int]:
-    """Arrival delays a_k: one period, except the answers to the ``length`` states from
-    ``start`` on, which all arrive at step start + length."""
-    a = [1] * steps
-    for k in range(start, start + length):
-        a[k] = start + length - k
-    return a
 
 
 def errors(rec) -> tuple[float, float]:
@@ -78,7 +69,7 @@ def main() -> None:
             for t_s in args.t_stall:
                 k_s = round(t_s / T)
                 rec = run_scenario(params, steps * T, {'vsa_plant_sim': {'max_command_delay': float(D)}},
-                                   command_delay=stall(steps, k_s, S), delay_known=True)
+                                   command_delay=stalled_delays(steps, k_s, S), delay_known=True)
                 r, e_p = errors(rec)
                 worst_r, worst_p = max(worst_r, r / rms0), max(worst_p, e_p)
             cells.append(f'{worst_r:8.2f}x / {worst_p * 1e3:5.2f}')

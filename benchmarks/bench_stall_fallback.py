@@ -75,7 +75,8 @@ from vsa_plant_sim.command_gate import state_within_limits, urdf_limits  # noqa:
 from vsa_plant_sim.contact import plane_contact  # noqa: E402
 from vsa_plant_sim.world import World  # noqa: E402
 from vsa_shared.paths import resolve  # noqa: E402
-from vsa_tools.fast_run import _applied_command, jittered_delays, joint_order, stamp_time, world_config  # noqa: E402
+from vsa_tools.fast_run import _applied_command, jittered_delays, joint_order, stalled_delays, stamp_time  # noqa: E402
+from vsa_tools.fast_run import world_config  # noqa: E402
 from vsa_tools.params_file import CONTROLLER, PLANT, load_params  # noqa: E402
 
 PARAMS = ROOT / 'config' / 'realtime_case1.yaml'
@@ -282,10 +283,7 @@ class Study:
 
 def stall_arrival(background: np.ndarray, k_s: int, S: int) -> np.ndarray:
     """a_k: ``background`` with the commands of states k_s .. k_s + S - 1 arriving at k_s + S."""
-    a = background.copy()
-    k = np.arange(k_s, k_s + S)
-    a[k] = np.maximum(1, k_s + S - k)
-    return a
+    return stalled_delays(len(background), k_s, S, background)
 
 
 def metrics(loop: Loop, k_s: int, S: int, T: float) -> dict:

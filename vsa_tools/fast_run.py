@@ -247,6 +247,16 @@ def jittered_delays(steps: int, choices: Sequence[int] = (1, 2), seed: int = 0) 
     return np.random.default_rng(seed).choice(np.asarray(choices, dtype=int), size=int(steps))
 
 
+def stalled_delays(steps: int, start: int, length: int, background: int | Sequence[int] = 1) -> np.ndarray:
+    """Arrival delays a_k (steps,) [periods] of a controller stall: ``background`` (one delay
+    for every command, or one per command), except that the answers to the ``length`` states
+    from ``start`` on all arrive at step start + length (a_k = start + length - k)."""
+    a = _arrival_delays(background, steps).copy()
+    k = np.arange(start, min(start + length, steps))
+    a[k] = start + length - k
+    return a
+
+
 def _arrival_delays(command_delay: int | Sequence[int], steps: int) -> np.ndarray:
     """Per-command arrival delays a_k (steps,) from an int or a sequence; ValueError if bad."""
     if np.ndim(command_delay) == 0:
