@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from vsa_tools.fast_run import plant_staleness, run_scenario, stalled_delays
+from vsa_tools.params_file import PLANT, load_params
 
 REALTIME = 'config/realtime_case1.yaml'
 T = 0.0025
@@ -67,7 +68,7 @@ def test_realtime_case1s_bound_rides_a_75_ms_controller_stall_that_damping_does_
     let the tool fall behind its path past the supervisor's max_e_p of 5 mm
     (benchmarks/bench_stale_bound.py has the study)."""
     steps, k_s, S = 3700, 3600, 30
-    D_file, _ = plant_staleness(yaml_plant(REALTIME))
+    D_file, _ = plant_staleness(load_params(REALTIME)[PLANT])
     assert D_file >= S
     runs = {D: run_scenario(REALTIME, steps * T, {'vsa_plant_sim': {'max_command_delay': float(D)}},
                             command_delay=stalled_delays(steps, k_s, S), delay_known=True) for D in (D_file, 8)}
@@ -76,9 +77,3 @@ def test_realtime_case1s_bound_rides_a_75_ms_controller_stall_that_damping_does_
     assert np.all(d[k_s:] >= 1) and d[k_s + S - 1] == S       # no stale period: the oldest held to the end
     assert e_p[D_file] < 1e-3 < 5e-3 < e_p[8], e_p
     assert np.all(np.isfinite(runs[D_file]['tau']))
-
-
-def yaml_plant(path: str) -> dict:
-    """The plant's ros__parameters of a params file."""
-    from vsa_tools.params_file import PLANT, load_params
-    return load_params(path)[PLANT]
