@@ -61,7 +61,7 @@ def main() -> None:
     fast = ctrl.fast_path()
 
     js = [ctrl.model.evaluate(qs[i], qds[i]) for i in range(N)]
-    pins = [fast.pinocchio_terms(qs[i], qds[i]) for i in range(N)]
+    pins = [tuple(a.copy() for a in fast.pinocchio_terms(qs[i], qds[i])) for i in range(N)]   # (work buffers)
     no_geo = np.zeros(0)
 
     def ref_transform(i):
@@ -75,7 +75,8 @@ def main() -> None:
 
     rows = [
         ('model: per-body M, C, G, bounds, J, J\'', lambda i: ctrl.model.evaluate(qs[i], qds[i]),
-         'fused Pinocchio calls', lambda i: fast.pinocchio_terms(qs[i], qds[i])),
+         'model terms (compiled pass)' if fast._chain is not None else 'fused Pinocchio calls',
+         lambda i: fast.pinocchio_terms(qs[i], qds[i])),
         ('surface + task space (6)-(7), (10)', ref_transform,
          'kernel: (10), (4)-(7), (11)-(25), (17)', fast_kernel),
         ('whole step_reference', lambda i: ctrl.step_reference(gains, state, meas[i]),

@@ -4,11 +4,14 @@ Yao, Chan and Wang, Automatica 30(9), 1994. Per control step the reference path
 (VSAController.step_reference) evaluates each body's M_b, C_b, G_b and the kinematics
 with Pinocchio and then runs ~300 small numpy operations. Here
 
-- Pinocchio runs only where the result differs: one model per body with rho_b != 0 (its
-  |M_b|, |C_b|, |G_b| enter the bounds (10)), plus at most one model holding
-  sum s_b (inertia of b) over the bodies with rho_b = 0 (the rest of the estimate, one
-  evaluation because M, C, G are linear in the inertias); the kinematics from one
-  Jacobian time-variation pass (it also gives the Jacobian);
+- the model is evaluated only where the result differs: one model per body with
+  rho_b != 0 (its |M_b|, |C_b|, |G_b| enter the bounds (10)), plus at most one model
+  holding sum s_b (inertia of b) over the bodies with rho_b = 0 (the rest of the
+  estimate, one evaluation because M, C, G are linear in the inertias), and the tool
+  kinematics x, J, J'; all of it in one compiled pass over the joints
+  (vsa_controller.chain_kernel, equal to Pinocchio's algorithms to 1e-12), or, for an
+  arm that kernel does not read, by Pinocchio (a Jacobian time-variation pass for the
+  kinematics);
 - everything after that (sums and bounds (10), the surface (4)-(5), task space (6)-(7),
   the law (11)-(25), adaptation (15)-(17), saturation) is fast_kernel.vsa_step, compiled
   by numba and cached on disk;
@@ -27,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from . import chain_kernel as CK
 from . import fast_kernel as K
 from .gains import Gains
 from .surfaces import RotatingPlane, StaticPlanes
@@ -107,11 +111,22 @@ class FastStep:
         self._M_raw = np.zeros((len(models), n, n))
         self._C_raw = np.zeros((len(models), n, n))
         self._G_raw = np.zeros((len(models), n))
+        self._R_last = np.eye(3)                 # the tool's rotation at the last pinocchio_terms
         # ^G alone (hold_torque) from one model of the whole estimate
         self._est = rm.weighted_model(rm.s)
         self._est_data = self._est.createData()
         self._kin = rm.weighted_model(np.zeros(B))
         self._kin_data = self._kin.createData()
+        # the compiled pass over the joints, where it reads the arm (checked against
+        # Pinocchio once here: an arm it would get wrong keeps Pinocchio)
+        chain = CK.checked_pack(self._kin, models, self.tool)
+        self._chain: tuple | None = None
+        if chain is not None:
+            out, views = chain.out_views()
+            self._chain = (chain.ints(), chain.floats(), out)
+            self._M_raw, self._C_raw, self._G_raw = views['M'], views['C'], views['G']
+            self._x3, self._R_last, self._J6, self._dJ6 = views['x3'], views['Rf'], views['J6'], views['dJ6']
+            self._H = np.zeros((4, 4))           # force_from_wrench's placement
 
         self.surface_kind, self.surface_par = pack_surface(ctrl.surface)
         self.traj_p = np.ascontiguousarray([ctrl.r_pd.offset, ctrl.r_pd.amplitude, ctrl.r_pd.omega, ctrl.r_pd.phase])
@@ -148,10 +163,16 @@ class FastStep:
 
     # -- the step -----------------------------------------------------------------------
     def pinocchio_terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The Pinocchio part of the step at (q, q') (n,) each, our order: each evaluated
-        model's M, C, G into the work buffers; returns the tool position (3,), its Jacobian
-        and Jacobian time variation (6, n), LOCAL_WORLD_ALIGNED, Pinocchio's column order."""
+        """The model part of the step at (q, q') (n,) each (float64), our order: each
+        evaluated model's M, C, G into the work buffers; returns the tool position (3,), its
+        Jacobian and Jacobian time variation (6, n), LOCAL_WORLD_ALIGNED, Pinocchio's column
+        order. By the compiled pass (chain_kernel) where it reads the arm, else Pinocchio's
+        calls; the returned arrays are work buffers, valid until the next call."""
         qp, vp = self._pin(q), self._pin(qd)
+        if self._chain is not None:
+            ints, floats, out = self._chain
+            CK.step_terms(ints, floats, qp, vp, out)
+            return self._x3, self._J6, self._dJ6
         M_raw, C_raw, G_raw = self._M_raw, self._C_raw, self._G_raw
         for b, (mdl, dat) in enumerate(self._dyn):
             M_raw[b] = pin.crba(mdl, dat, qp)
@@ -161,6 +182,7 @@ class FastStep:
         pin.computeJointJacobiansTimeVariation(kin, kd, qp, vp)    # also the Jacobians and placements
         # (C order, as the kernel was compiled for: a copy only if Pinocchio ever changes it)
         self._placement = placement = pin.updateFramePlacement(kin, kd, self.tool)
+        self._R_last[...] = placement.rotation
         x3 = np.ascontiguousarray(placement.translation)
         J6 = np.ascontiguousarray(pin.getFrameJacobian(kin, kd, self.tool, _LWA))
         dJ6 = np.ascontiguousarray(pin.getFrameJacobianTimeVariation(kin, kd, self.tool, _LWA))
@@ -222,6 +244,10 @@ class FastStep:
         if qv is None or F is None or self.surface_kind == K.SURFACE_GIVEN:
             self.fallbacks += 1
             return None
+        if self._chain is not None:         # the placement as the delay compensation's tool pass makes it
+            ints, floats, _ = self._chain
+            CK.tool_placement(ints, floats, np.ascontiguousarray(self._pin(qv)), np.empty((6, self.n)), self._H)
+            return self._normal_force(self._H, F, t)
         kin, kd = self._kin, self._kin_data
         pin.forwardKinematics(kin, kd, self._pin(qv))
         return self._normal_force(np.ascontiguousarray(pin.updateFramePlacement(kin, kd, self.tool).rotation), F, t)
@@ -231,7 +257,7 @@ class FastStep:
         placement that call computed (the same joint placements as forwardKinematics, so the
         same f_n; the tests hold it equal): one kinematics pass per step for both. None as
         force_from_wrench."""
-        return self.force_from_rotation(np.ascontiguousarray(self._placement.rotation), force_tool, t)
+        return self.force_from_rotation(self._R_last, force_tool, t)
 
     def force_from_rotation(self, R: np.ndarray, force_tool: np.ndarray, t: float) -> np.ndarray | None:
         """force_from_wrench from the tool's rotation R (a C-ordered float64 array whose
