@@ -1,15 +1,16 @@
 """The compiled one-pass delay path (``DelayCompensator.fused``) equals the numpy reference.
 
-``observe_and_predict`` with ``fast`` (answered by ``fused``: the arithmetic between the
-Pinocchio calls in delay_kernel) against ``observe`` then ``predict`` of a
+``observe_and_predict`` with ``fast`` (answered by ``fused``: the model calls and the
+horizon in vsa_controller.chain_kernel, the rest in delay_kernel) against ``observe`` then
+``predict`` of a
 ``DelayCompensator(fast=False)`` (numpy, ``integrate_reference``) on random states: delays
 0..3, one to three sub-steps, in and out of contact, with and without a previous sample and
 an estimate, the paper's rotating plane, static planes of a spatial arm and a surface the
 closed forms do not know; to 1e-12. Against the split fast calls (``observe`` then
-``predict``, the path the node took before) bit for bit: the realtime node's commands
-stay the same. The tool pass made ahead gives the same numbers, the normal force from its
-placement (``DelayCompensator.normal_force``) is ``force_from_wrench``'s and the compiled
-errors are ``errors_at``'s, bit for bit. ROS-free.
+``predict`` on Pinocchio's calls, the path the node took before) to 1e-12 too. The tool
+pass made ahead gives the same numbers, the normal force from its placement
+(``DelayCompensator.normal_force``) is ``force_from_wrench``'s bit for bit (both from the
+compiled pass's placement) and the compiled errors are ``errors_at``'s. ROS-free.
 """
 from __future__ import annotations
 
@@ -69,7 +70,7 @@ def test_the_one_pass_path_equals_the_numpy_reference(make, generic, substeps, a
 
 @pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
 @pytest.mark.parametrize('substeps', [1, 2])
-def test_the_one_pass_path_is_the_split_fast_calls_bit_for_bit(make, substeps):
+def test_the_one_pass_path_is_the_split_fast_calls(make, substeps):
     ctrl, gains = make()
     state = ctrl.initial_state(gains)
     rng = np.random.default_rng(200 + substeps)
@@ -81,10 +82,10 @@ def test_the_one_pass_path_is_the_split_fast_calls_bit_for_bit(make, substeps):
                                                       fused.tool_pass(meas.q))
         w_split = split.observe(meas, qd_prev, tau_prev, f_prev, w)
         ref = split.predict(gains, meas, sent, len(sent), f_prev, state, w_split)
-        assert pred.t == ref.t
-        for label in ('q', 'qd', 'f_n'):
-            assert np.array_equal(getattr(pred, label), getattr(ref, label)), (i, label)
-        assert (w_fused is None and w_split is None) or np.array_equal(w_fused, w_split), i
+        assert_same_measurement(pred, ref)
+        assert (w_fused is None) == (w_split is None), i
+        if w_fused is not None:
+            np.testing.assert_allclose(w_fused, w_split, rtol=0, atol=TOL)
         w = w_fused
     assert fused.fused_calls == STEPS and split.fused_calls == 0
 
@@ -130,7 +131,8 @@ def test_a_tool_pass_of_another_q_is_not_used():
 @pytest.mark.parametrize('make', [paper, spatial], ids=['paper_arm', 'spatial_arm'])
 def test_the_force_from_the_tool_pass_placement_is_force_from_wrench(make):
     """The delay model and the fast path's kinematics model come from the same URDF
-    kinematics (only the inertias differ): the same rotation, bit for bit, so the same f_n."""
+    kinematics (only the inertias differ) and one compiled placement pass: the same
+    rotation, bit for bit, so the same f_n; Pinocchio's rotation to 1e-12."""
     ctrl, _gains = make()
     comp = DelayCompensator(ctrl)
     rng = np.random.default_rng(5)
@@ -138,7 +140,7 @@ def test_the_force_from_the_tool_pass_placement_is_force_from_wrench(make):
         meas = random_measurement(rng, ctrl)
         force = 20.0 * rng.standard_normal(3)
         tool = comp.tool_pass(meas.q)
-        assert np.array_equal(tool.R, ctrl.model.tool_pose(meas.q)[1])
+        np.testing.assert_allclose(tool.R, ctrl.model.tool_pose(meas.q)[1], rtol=0, atol=TOL)
         got = comp.normal_force(tool, force, meas.t)
         assert np.array_equal(got, ctrl.force_from_wrench(meas.q, force, meas.t))
         np.testing.assert_allclose(got, ctrl.force_from_wrench_reference(meas.q, force, meas.t), rtol=0, atol=TOL)

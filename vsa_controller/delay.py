@@ -108,6 +108,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from . import chain_kernel as CK
 from . import delay_kernel as DK
 from .controller import ControllerState, Measurement, StepResult, VSAController
 from .delay_kernel import advance, force_input
@@ -228,13 +229,15 @@ class DelayCompensator:
         # the one-pass path (``fused``): its work buffers and surface closed forms
         n, m = ctrl.dims.n, ctrl.dims.m
         self._n, self._m = n, m
-        self._qdd = np.zeros(n)
-        self._u = np.zeros(n)
         self._f_rate = np.zeros(m)
         self._zero_n, self._zero_m = np.zeros(n), np.zeros(m)
         self._rows_c = np.ascontiguousarray(self._rows, dtype=np.int64)
         self._surface = None
         self._closed_forms()
+        # the one-pass path's model calls compiled (chain_kernel) where it reads the arm
+        models = [self._model] + ([self._g_model] if self._g_model is not None else [])   # (G of both: ^G - G_u)
+        chain = CK.checked_pack(self._model, models, self._tool) if self._identity else None
+        self._chain = (chain.ints(), chain.floats()) if chain is not None else None
         #: observe_and_predict calls answered by the one-pass compiled path
         self.fused_calls = 0
 
@@ -473,13 +476,18 @@ class DelayCompensator:
         surface goes to errors_at)."""
         surf = self._surface = self.ctrl.surface
         self._e_kind, self._par, self._A_p, self._origin = 0, np.zeros(5), np.zeros((1, 1)), np.zeros(1)
+        self._n_kind, self._N_static = CK.NORMALS_GIVEN, None
         if type(surf) is RotatingPlane:
             self._par = np.array([surf.phi_mean, surf.phi_amplitude, surf.phi_omega, *surf.center], dtype=float)
-            self._e_kind = DK.ERRORS_ROTATING_PLANE
+            self._e_kind, self._n_kind = DK.ERRORS_ROTATING_PLANE, CK.NORMALS_ROTATING_PLANE
         elif type(surf) is StaticPlanes:
             self._e_kind = DK.ERRORS_STATIC_PLANES
             self._A_p = np.ascontiguousarray(surf.J_r[surf.m:], dtype=float)
             self._origin = np.ascontiguousarray(surf.origin, dtype=float)
+            self._N_static = np.ascontiguousarray(surf.J_r[:surf.m].T, dtype=float)
+        # observe_predict's normals given (static planes: the same at both times)
+        self._N_given = (np.ascontiguousarray([self._N_static, self._N_static]) if self._N_static is not None
+                         else np.zeros((2, self._rows.size, self._m)))
         r = self.ctrl.r_pd
         self._traj = np.ascontiguousarray([r.offset, r.amplitude, r.omega, r.phase], dtype=float)
 
@@ -491,6 +499,10 @@ class DelayCompensator:
         does; the node's input gate has.)"""
         if _f64(q, self._n) is None or not self._identity:
             return None
+        if self._chain is not None:
+            J6, H = np.empty((6, self._n)), np.empty((4, 4))
+            CK.tool_placement(*self._chain, q, J6, H)
+            return ToolPass(q, J6, H, self._rows_c)
         J6 = pin.computeFrameJacobian(self._model, self._data, q, self._tool, _LWA)
         return ToolPass(q, J6, self._data.oMf[self._tool].homogeneous, self._rows_c)
 
@@ -525,16 +537,17 @@ class DelayCompensator:
               sent: Sequence[np.ndarray], f_n_prev: np.ndarray | None, w_hat: np.ndarray | None,
               state: ControllerState | None = None, tool: ToolPass | None = None
               ) -> tuple[Measurement, np.ndarray | None, np.ndarray] | None:
-        """``observe_and_predict`` (joints in Pinocchio's order, sent already checked) with
-        the arithmetic between its Pinocchio calls compiled (delay_kernel's prepare,
-        observe_update, sub_step_input, advance; predict_setup without a previous force), or None where it must answer
-        itself: any vector not a float64 of its size, a non-finite measurement, f_n_prev or
-        w_hat. The same operations in the same order as ``_observe`` and ``_predict`` with
-        ``_integrate_fast``: the tests hold the numbers equal to theirs bit for bit, and to
-        1e-12 of the numpy reference's (``integrate_reference``)."""
+        """``observe_and_predict`` (joints in Pinocchio's order, sent already checked) in one
+        compiled call (chain_kernel.observe_predict: the model calls, the estimate and the
+        whole horizon), or None where it must answer itself: an arm the compiled pass does not
+        read, a surface without closed-form normals, any vector not a float64 of its size, a
+        non-finite measurement, f_n_prev or w_hat. The same operations as ``_observe`` and
+        ``_predict``: the tests hold the numbers to 1e-12 of the numpy reference's
+        (``integrate_reference``) and of the split fast calls'. ``tool``'s pass is made again
+        inside (the same numbers: one kinematics function)."""
         n, m = self._n, self._m
         q, qd, f_n = meas.q, meas.qd, meas.f_n
-        if _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None:
+        if self._chain is None or _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None:
             return None
         has_prev, has_w = f_n_prev is not None, w_hat is not None
         fp = f_n_prev if has_prev else self._zero_m
@@ -544,46 +557,32 @@ class DelayCompensator:
         if (has_prev and _f64(fp, m) is None) or (has_w and _f64(w_in, n) is None) or (
                 not observe and self._observable(qd_prev, tau_prev)):
             return None
-        T, model, data, rows, d = self.ctrl.T, self._model, self._data, self._rows, len(sent)
-        f_rate, f_pred = self._f_rate, np.empty(m)
-        if not DK.prepare(q, qd, f_n, fp, has_prev, w_in, has_w, qd_prev if observe else q, observe, T, d * T,
-                          self._qdd, f_rate, f_pred):
-            return None
-        if tool is None or tool.q is not q:
-            tool = self.tool_pass(q)
-        J6, x, t = tool.J6, tool.x, float(meas.t)
-        self.fused_calls += 1
-        w_hat = w_hat if has_w else None
-        if observe:
-            B = J6[rows].T @ self._normals(x, t - 0.5 * T)
-            Bf = self._zero_n if m == 1 else B @ (0.5 * (f_n + fp) if has_prev else f_n)
-            r = pin.rnea(model, data, q, qd, self._qdd)
-            w_new = np.empty(n)
-            if DK.observe_update(tau_prev, B, f_n, fp, has_prev, Bf, r, w_in, has_w, self.disturbance_gain, w_new):
-                w_hat = w_new
-        if d == 0:
-            return meas, w_hat, x
-        if not has_prev:                  # (prepare did it with the trend)
+        d, T, t = len(sent), self.ctrl.T, float(meas.t)
+        f_rate = self._f_rate
+        if d and not has_prev:           # the stiffness route (no force trend yet): rare, in Python
             f_rate = np.ascontiguousarray(self.force_rate(gains, meas, None, state), dtype=float)
-            DK.predict_setup(f_n, fp, False, T, d * T, f_rate, f_pred)
-        q1, qd1 = q.copy(), qd.copy()
-        N = self._normals(x, t + 0.5 * d * T)
-        B = J6[rows].T @ N
-        w = w_hat if w_hat is not None else self._gravity_correction(q)
-        u, S = self._u, self.substeps
-        h = T / S
-        tau_i = 0.0
-        for command in sent:
-            tau = _f64(command, n)
-            if tau is None:
-                tau = np.ascontiguousarray(command, dtype=float).reshape(n)
-            for i in range(S):
-                if i > 0 or tau_i > 0.0:
-                    B = self._force_map(q1, N)
-                DK.sub_step_input(tau, w, B, f_n, f_rate, tau_i + 0.5 * h, u)
-                advance(q1, qd1, pin.aba(model, data, q1, qd1, u), h)
-                tau_i += h
-        return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w_hat, x
+        commands = np.empty((d, n))
+        for i, command in enumerate(sent):
+            commands[i] = command
+        if self.ctrl.surface is not self._surface:
+            self._closed_forms()
+        kind, N_given = self._n_kind, self._N_given
+        if kind == CK.NORMALS_GIVEN and self._N_static is None:   # a surface without closed forms: its own
+            x_meas = self.tool_pass(q).x
+            N_given = np.ascontiguousarray([self._normals(x_meas, t - 0.5 * T),
+                                            self._normals(x_meas, t + 0.5 * d * T)], dtype=float)
+        q1, qd1, f_pred, w_out, x = np.empty(n), np.empty(n), np.empty(m), np.empty(n), np.empty(self._rows_c.size)
+        status = CK.observe_predict(*self._chain, q, qd, f_n, fp, has_prev, f_rate, w_in, has_w,
+                                    qd_prev if observe else qd, tau_prev if observe else qd, observe,
+                                    self.disturbance_gain, t, T, commands, self.substeps, kind, self._par, N_given,
+                                    self._rows_c, q1, qd1, f_pred, w_out, x)
+        if not status:
+            return None
+        self.fused_calls += 1
+        w = w_out if status & 2 else w_hat
+        if not status & 4:
+            return meas, w, x
+        return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w, x
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
              f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,

@@ -8,12 +8,9 @@ dynamics. Here each side of the ABA call is one compiled loop (``force_input`` b
 the tests hold the two equal to 1e-12. Compiled on first use, cached on disk (the node
 warms it up before its first state).
 
-The one-pass path of ``DelayCompensator.observe_and_predict`` (``fused``) goes further:
-the checks, q''_bar and the force over the horizon are ``prepare``, the rest of the arithmetic between its Pinocchio
-calls ``observe_update`` (after RNEA), ``predict_setup`` (before the first sub-step),
-``sub_step_input`` (before each ABA) and ``advance`` (after it); the matrix products
-B = J^T N of (9) stay numpy's (BLAS's sums differ from a plain loop in the last bit, and
-the path is to give the reference fast path's numbers bit for bit). ``errors`` is
+This is the split path (``observe`` then ``predict`` with ``fast``). The one-pass path of
+``DelayCompensator.observe_and_predict`` (``fused``) is one call of
+``chain_kernel.observe_predict``, the model calls included. ``errors`` is
 ``delay.errors_at`` for the shipped surfaces.
 """
 from __future__ import annotations
@@ -59,80 +56,6 @@ def advance(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, h: float) -> None:
         qd[i] = qd[i] + h * qdd[i]
 
 
-
-@jit
-def observe_update(tau_prev: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool,
-                   Bf: np.ndarray, rnea: np.ndarray, w_hat: np.ndarray, has_w: bool, g: float,
-                   w_out: np.ndarray) -> bool:
-    """The end of ``DelayCompensator.observe`` after the RNEA call, into w_out (n,) [N m]:
-
-        w = tau_prev - B f_bar - rnea,  f_bar = (f_n + f_prev) / 2 (f_n without has_prev),
-        w_hat+ = w_hat + g (w - w_hat)  (w itself without has_w),
-
-    B = J^T N (n, m) of (9) at the period's middle; rnea (n,) [N m] the model's
-    M q''_bar + C q' + G. B f_bar is computed here for m = 1 (one product, as numpy's);
-    for m > 1 it is given as Bf (n,) (numpy's own sum, bit for bit the reference's). False
-    (w_out incomplete) when w is not finite: the estimate is then kept."""
-    n, m = B.shape
-    for i in range(n):
-        if m == 1:
-            f_bar = 0.5 * (f_n[0] + f_prev[0]) if has_prev else f_n[0]
-            acc = B[i, 0] * f_bar
-        else:
-            acc = Bf[i]
-        w = tau_prev[i] - acc - rnea[i]
-        if not np.isfinite(w):
-            return False
-        w_out[i] = w
-    if has_w:
-        for i in range(n):
-            w_out[i] = w_hat[i] + g * (w_out[i] - w_hat[i])
-    return True
-
-
-@jit
-def predict_setup(f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, T: float, dT: float, f_rate: np.ndarray,
-                  f_pred: np.ndarray) -> None:
-    """The start of ``DelayCompensator.predict``: with has_prev the force trend
-    f_n' = (f_n - f_prev) / T into f_rate (m,) [N/s] (else f_rate is given); the predicted
-    force min(f_n + dT f_n', 0) (the contact only pushes, (8)) into f_pred (m,) [N]."""
-    for j in range(f_n.shape[0]):
-        if has_prev:
-            f_rate[j] = (f_n[j] - f_prev[j]) / T
-        x = f_n[j] + dT * f_rate[j]
-        f_pred[j] = x if (x < 0.0 or x != x) else 0.0
-
-
-@jit
-def sub_step_input(tau: np.ndarray, w: np.ndarray, B: np.ndarray, f_n: np.ndarray, f_rate: np.ndarray, s: float,
-                   u: np.ndarray) -> None:
-    """u = (tau - w) - B f into u (n,): ``force_input`` with the command tau (n,) [N m] and
-    the lumped torque w (n,) [N m] apart (tau - w is the reference's tau_p)."""
-    for i in range(B.shape[0]):
-        u[i] = (tau[i] - w[i]) - pushed(B, f_n, f_rate, s, i)
-
-@jit
-def prepare(q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, f_prev: np.ndarray, has_prev: bool, w_hat: np.ndarray,
-            has_w: bool, qd_prev: np.ndarray, observe: bool, T: float, dT: float, qdd: np.ndarray,
-            f_rate: np.ndarray, f_pred: np.ndarray) -> bool:
-    """Whether q, q' (n,), f_n (m,) and, where given, f_prev (m,) and w_hat (n,) are all
-    finite (the one-pass path takes only those); with observe, q''_bar = (q' - q'_prev) / T
-    [rad/s^2] (the mean acceleration of the last period, ``observe``) into qdd (n,); with
-    has_prev, ``predict_setup`` over the horizon dT [s] into f_rate, f_pred (m,)."""
-    for i in range(q.shape[0]):
-        if not (np.isfinite(q[i]) and np.isfinite(qd[i])):
-            return False
-        if has_w and not np.isfinite(w_hat[i]):
-            return False
-    for j in range(f_n.shape[0]):
-        if not np.isfinite(f_n[j]) or (has_prev and not np.isfinite(f_prev[j])):
-            return False
-    if observe:
-        for i in range(q.shape[0]):
-            qdd[i] = (qd[i] - qd_prev[i]) / T
-    if has_prev:
-        predict_setup(f_n, f_prev, True, T, dT, f_rate, f_pred)
-    return True
 
 ERRORS_ROTATING_PLANE = 1
 """``errors`` kind: the rotating plane (33), par = (phi_mean, phi_amplitude, phi_omega, center x, y)."""
