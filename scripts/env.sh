@@ -38,12 +38,13 @@ fi
   rm -rf "$VSA_ROOT/vsa_control.egg-info"
 )
 export AMENT_PREFIX_PATH="$VSA_VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-# compile the control step's numba kernels once now (or load them from numba's cache), for
-# the checkout's copy and the installed one: a cold compile takes 10-25 s, which no node
-# should pay at start-up
+# compile the control step's and the delay compensation's numba kernels once now (or load
+# them from numba's cache), for the checkout's copy and the installed one: a cold compile
+# takes 20-40 s, which no node should pay at start-up
 for _vsa_where in "$VSA_ROOT" /; do
   (cd "$_vsa_where" && PYTHONPATH="$([ "$_vsa_where" = / ] || echo "$VSA_ROOT")" "$VSA_PY" -c \
-    'from vsa_controller.config import build; build({})[0].warm_up()') >/dev/null 2>&1 \
+    'from vsa_controller.config import build; from vsa_controller.delay import DelayCompensator
+c, g = build({}); c.warm_up(); DelayCompensator(c).warm_up(g)') >/dev/null 2>&1 \
     || echo "[env] warning: could not warm up the compiled control step in $_vsa_where" >&2
 done
 export VSA_ROOT VSA_VENV VSA_PY

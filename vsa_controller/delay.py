@@ -70,22 +70,27 @@ route with the law's own ^K_e of (21) (K_e_hat, or ^K_f^-1 for K_e_hat_mode 'fro
 Either error reaches s through z_f (16) as D_f |f_n^ - f_n| and T_r through ^L_r f_n.
 
 Integration: the zero-order-held torque of each period, ``substeps`` constant-acceleration
-sub-steps per period (q+ = q + h q' + h^2/2 q'', q'+ = q' + h q''; forward dynamics by
-Pinocchio's ABA on one Pinocchio model of the prediction inertia, the force term
-J^T N f_n re-evaluated per sub-step; the arithmetic between the Pinocchio calls compiled,
-vsa_controller.delay_kernel, ``fast=False`` for the numpy reference). Cost, measured on
-the paper's arm (benchmarks/bench_delay_prediction.py, a tight loop): about 25 us per
-predict for d = 1 and 2 sub-steps (30 us for the reference), 21 us with one, plus about
-15 us for ``observe``; what the node does per step, ``observe_and_predict`` (one
-kinematics pass for both) and ``errors_at``, about 42 us against 67 us for the three
-separate calls. In a control loop whose caches went cold between periods, about twice that.
-With ``fast`` (joints in Pinocchio's order) ``observe_and_predict`` is answered by
-``fused``: the checks, q''_bar and the arithmetic between the Pinocchio calls compiled, the
-products B = J^T N left to numpy (BLAS's sums can differ from a plain loop in the last bit,
-and the path gives the split fast calls' numbers bit for bit); about 36 us with
-``errors_at`` in the tight loop above (a noisy host). The controller node makes the pass at
-the measurement ahead (``tool_pass``) and takes from it the normal force (``normal_force``,
-no kinematics pass of force_from_wrench's own) and the errors (``errors``).
+sub-steps per period (q+ = q + h q' + h^2/2 q'', q'+ = q' + h q''; the forward dynamics
+of one model of the prediction inertia, the force term J^T N f_n re-evaluated per
+sub-step). Two implementations, the tests holding them to 1e-12 of the numpy reference
+(``fast=False``, ``integrate_reference``: Pinocchio's ABA):
+
+- the split calls ``observe`` then ``predict`` (what vsa_tools.fast_run uses) with
+  Pinocchio's ABA and the arithmetic between its calls compiled (vsa_controller.delay_kernel);
+- the one-pass path, ``observe_and_predict`` with ``fast`` (joints in Pinocchio's order;
+  what the node uses), answered by ``fused``: one call of
+  vsa_controller.chain_kernel.observe_predict, the kinematics, the estimate's RNEA and the
+  whole horizon (q'' by a Cholesky solve of that model's M, equal to ABA to rounding)
+  compiled, for any arm chain_kernel reads (every revolute and prismatic arm; otherwise
+  the split calls answer).
+
+Cost on the paper's arm (benchmarks/bench_delay_prediction.py, a tight loop, a noisy host):
+``observe_and_predict`` with ``errors_at``, what the node does per step, about 33 us
+against about 140 us for ``observe``, ``predict`` and ``measured_errors``; in the node's
+loop, with caches gone cold between periods, about 33 us for ``observe_and_predict``
+alone (it was about 70 us with the Pinocchio calls). The node makes the pass at the
+measurement ahead (``tool_pass``) and takes from it the normal force (``normal_force``, no
+kinematics pass of force_from_wrench's own) and the errors (``errors``).
 
 Measured limits (vsa_tools.fast_run, case 1, 4 s): any constant delay d = 1, 2, 3 with
 loop_delay = d tracks as without delay; a delay jittering between 1 and 2 periods holds
@@ -583,6 +588,17 @@ class DelayCompensator:
         if not status & 4:
             return meas, w, x
         return Measurement(t=t + d * T, q=q1, qd=qd1, f_n=f_pred), w, x
+
+    def warm_up(self, gains: Gains) -> None:
+        """Compile the one-pass path's kernels now (or load them from numba's cache: a cold
+        compile takes several seconds), on a throw-away state of the arm at rest in contact."""
+        n, m = self._n, self._m
+        meas = Measurement(0.0, np.full(n, 0.5), np.zeros(n), np.full(m, -5.0))
+        saved = self.fused_calls
+        for d in (0, 1):
+            self.observe_and_predict(gains, meas, meas.qd, np.zeros(n), [np.zeros(n)] * d, meas.f_n, np.zeros(n),
+                                     None, self.tool_pass(meas.q))
+        self.fused_calls = saved
 
     def step(self, gains: Gains, state: ControllerState, meas: Measurement, sent: Sequence[np.ndarray],
              f_n_prev: np.ndarray | None = None, w_hat: np.ndarray | None = None,
