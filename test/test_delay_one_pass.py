@@ -166,3 +166,23 @@ def test_the_errors_at_the_tool_pass_are_errors_at(make, generic):
         ref_p, ref_f = errors_at(ctrl, ctrl.model.tool_pose(meas.q)[0], meas.t, meas.f_n)
         assert e_p.shape == ref_p.shape and e_f.shape == ref_f.shape
         assert np.array_equal(e_p, ref_p) and np.array_equal(e_f, ref_f)      # the same operations
+
+
+def test_warm_up_runs_the_one_pass_kernel_and_counts_nothing(monkeypatch):
+    """What the scripts' warm-up calls (a cold compile takes seconds): the compiled kernel
+    itself, with and without a horizon, and fused_calls left as it was."""
+    from vsa_controller import chain_kernel
+    ctrl, gains = paper()
+    comp = DelayCompensator(ctrl)
+    calls = []
+    kernel = chain_kernel.observe_predict
+
+    def counted(*args):
+        status = kernel(*args)
+        calls.append((args[16].shape[0], status))           # (d, status)
+        return status
+    monkeypatch.setattr(chain_kernel, 'observe_predict', counted)
+    comp.warm_up(gains)
+    assert [d for d, _ in calls] == [0, 1] and all(status & 1 for _, status in calls)
+    assert calls[1][1] & 4, 'the horizon was integrated'
+    assert comp.fused_calls == 0
