@@ -166,7 +166,11 @@ def round_trip(count: int = 400) -> np.ndarray:
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        partner.wait(timeout=10)
+        try:            # (it ends after `count` echoes: one ping it never saw keeps it waiting)
+            partner.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            partner.terminate()
+            partner.wait(timeout=10)
 
 
 # --- one run ---------------------------------------------------------------------------
