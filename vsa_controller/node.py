@@ -78,7 +78,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsa_shared.cdr_read import read as read_message
 from vsa_shared.param_check import ParamSpec
-from vsa_shared.ros_loop import LeanLoop
+from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
@@ -135,6 +135,9 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Reliabi
 """Reliable with a deep history on both sides: a momentarily slow reader (a recorder on a
 loaded machine) still gets every sample we write, and a burst from a second, broken
 joint_states publisher cannot push the plant's real state out of our reader queue."""
+WRITER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=WRITER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+"""The commands and diagnostics writers: reliable, WRITER_DEPTH deep (vsa_shared.ros_loop),
+so a reader that stalls for a few seconds still gets every sample."""
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 """Realtime joint states (REP 2003 sensor data): only the newest sample matters; a late one
 is worth less than the next."""
@@ -302,8 +305,8 @@ class VSAControllerNode(LifecycleNode):
         self._sensor_qos = QOS if self.mode == 'lockstep' else SENSOR_QOS
         self._wrench_qos = QOS if self.mode == 'lockstep' else WRENCH_QOS
         self.hot_subscriptions: list[Any] = []
-        self._pub_err = self.create_publisher(JointState, '~/errors', QOS)
-        self._pub_state = self.create_publisher(JointState, '~/state', QOS)
+        self._pub_err = self.create_publisher(JointState, '~/errors', WRITER_QOS)
+        self._pub_state = self.create_publisher(JointState, '~/state', WRITER_QOS)
         self.create_service(Trigger, '~/reset_adaptation', self._reset_adaptation)
         self.create_service(Trigger, '~/reset_supervisor', self._reset_supervisor)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -398,11 +401,12 @@ class VSAControllerNode(LifecycleNode):
         self._msg_array = EffortArray(len(self.joints))
         self._msg_errors = StampedValues(self._names_errors, 'position')
         self._msg_state = StampedValues(self._names_state, 'position')
-        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
-        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', QOS)
+        self._pub_cmd = self.create_publisher(Float64MultiArray, 'effort_controller/commands', WRITER_QOS)
+        self._pub_cmd_stamped = self.create_publisher(JointState, 'effort_controller/commands_stamped', WRITER_QOS)
         # realtime: the same command with the delay it was computed for (a plant with
         # command_input 'scheduled' applies it from t_k + d T on, never earlier)
-        self._pub_cmd_scheduled = (self.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled', QOS)
+        self._pub_cmd_scheduled = (self.create_publisher(JointTrajectory, 'effort_controller/commands_scheduled',
+                                                         WRITER_QOS)
                                    if self.mode == 'realtime' else None)
         # the clock first (the stamp gate compares with it), then the wrench: a pair that arrived
         # together is matched in one turn of the loop. (rclpy's sim-time subscription is private:

@@ -103,7 +103,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsa_shared.param_check import check_parameter_name, check_value
 from vsa_shared.paths import resolve
-from vsa_shared.ros_loop import LeanLoop
+from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
@@ -115,7 +115,8 @@ from .node_wire import CommandsIn, StateOut
 from .params import NODE_PARAMS, WORLD_PARAMS, check_node_value
 from .world import World
 
-STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+STATE_QOS = QoSProfile(depth=WRITER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+"""The state writers: reliable, WRITER_DEPTH deep (vsa_shared.ros_loop)."""
 FIRST_STATE_RESEND = 0.25
 """[s] realtime: how often state 0 goes out again while the controller has not answered it."""
 COMMAND_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)

@@ -65,6 +65,13 @@ class LoopOnly(CallbackGroup):
 LOOP_ONLY = LoopOnly() if CallbackGroup is not object else None
 
 
+WRITER_DEPTH = 2000
+"""History depth of the loop's reliable per-period writers (the plant's state topics, the
+controller's commands and diagnostics): a reliable reader that stalls (a recorder busy for
+a moment, a printer on a loaded machine) still gets every sample of this many periods
+(5 s at 400 Hz, 2 s at 1 kHz). A writer keeps only what an acknowledging reader has not
+taken yet, so a reader that keeps up costs nothing; with a depth of 100 a recorder that
+fell 41 periods plus the depth behind lost those rows (test/test_recorder_stall.py)."""
 GC_FULL_EVERY = 50
 """Executor turns between collections of the older generations (about 1 s)."""
 QUIET_BEFORE_TIMER = 0.0015
