@@ -31,6 +31,11 @@ def start(module: str, log: Path, *params: str) -> subprocess.Popen:
                             cwd=SOURCE_ROOT, env=env, stdout=log.open('w'), stderr=subprocess.STDOUT)
 
 
+def logs(tmp_path: Path) -> str:
+    """The tails of every node log of the test (for a failure's message)."""
+    return '\n'.join(f'--- {log.name}\n{log.read_text()[-2500:]}' for log in sorted(tmp_path.glob('*.log')))
+
+
 def stop(proc: subprocess.Popen) -> int | None:
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -51,7 +56,7 @@ class SimClock:
         from rosgraph_msgs.msg import Clock
         self.now = -1.0
         self.node = rclpy.create_node('test_restart_clock', context=context)
-        self.node.create_subscription(Clock, '/clock', self._on, 100)
+        self.sub = self.node.create_subscription(Clock, '/clock', self._on, 100)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
 
@@ -63,6 +68,12 @@ class SimClock:
         while time.monotonic() < end and not predicate():
             self.executor.spin_once(timeout_sec=0.05)
         return bool(predicate())
+
+    def matched(self) -> bool:
+        """Whether a /clock writer (the plant's) is matched with our reader: from then on no
+        tick of the loop is missed. A short lockstep run can end before discovery between the
+        plant and this reader is done (seen on a loaded machine: the whole run, never a tick)."""
+        return self.sub.get_publisher_count() > 0
 
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
@@ -84,7 +95,7 @@ def test_the_plant_killed_and_restarted_the_controller_resumes_by_itself(tmp_pat
     plant = start('vsa_plant_sim.node', tmp_path / 'plant.log', 'duration:=60.0')
     second = None
     try:
-        assert clock.spin_until(lambda: clock.now >= 0.25, STARTUP_S), 'the loop did not run'
+        assert clock.spin_until(lambda: clock.now >= 0.25, STARTUP_S), 'the loop did not run\n' + logs(tmp_path)
         plant.send_signal(signal.SIGKILL)
         plant.wait()
         clock.spin_for(1.5)                                     # > silent_plant_timeout
@@ -111,11 +122,14 @@ def test_the_plant_killed_and_restarted_the_controller_resumes_by_itself(tmp_pat
 
 
 def test_the_controller_killed_and_restarted_the_plant_waits_then_runs_to_its_end(tmp_path, clock):
-    plant = start('vsa_plant_sim.node', tmp_path / 'plant.log', 'duration:=1.0', 'lockstep_timeout:=0.3')
-    controller = start('vsa_controller.node', tmp_path / 'controller.log')
-    second = None
+    plant = start('vsa_plant_sim.node', tmp_path / 'plant.log', 'duration:=2.0', 'lockstep_timeout:=0.3')
+    controller = second = None
     try:
-        assert clock.spin_until(lambda: clock.now >= 0.25, STARTUP_S), 'the loop did not run'
+        # the plant waits for the controller before its first step: with our reader matched
+        # first, the controller's kill lands inside the run
+        assert clock.spin_until(clock.matched, STARTUP_S), 'no /clock writer\n' + logs(tmp_path)
+        controller = start('vsa_controller.node', tmp_path / 'controller.log')
+        assert clock.spin_until(lambda: clock.now >= 0.25, STARTUP_S), 'the loop did not run\n' + logs(tmp_path)
         controller.send_signal(signal.SIGKILL)
         controller.wait()
         clock.spin_for(0.5)
@@ -127,11 +141,12 @@ def test_the_controller_killed_and_restarted_the_plant_waits_then_runs_to_its_en
         assert plant.wait(timeout=STARTUP_S) == 0, (tmp_path / 'plant.log').read_text()[-3000:]
     finally:
         stop(plant)
-        stop(controller)
+        if controller is not None:
+            stop(controller)
         if second is not None:
             stop(second)
     log = (tmp_path / 'plant.log').read_text()
-    assert 'duration 1.0 s reached' in log, log[-3000:]
+    assert 'duration 2.0 s reached' in log, log[-3000:]
     assert log.count('waiting for the controller') == 1, log[-3000:]   # said once, no crawl
     assert log.count('goes out again') == 1, log[-3000:]       # the state the new controller never saw
     assert 'Traceback' not in log
