@@ -15,6 +15,8 @@ Q, QD = np.array([1.0, -2.0]), np.array([0.1, -0.2])
 F = np.array([0.0, 5.0, 0.0])   # tool-frame force on the surface [N]
 SETTLE = 0.3
 """Wall seconds to wait before concluding that no command came (matched peers answer in ~1 ms)."""
+DISCOVERY_S = 30.0
+"""[s] at most for a service to appear in the graph: seconds on a loaded CI machine (returns at once otherwise)."""
 
 
 class Rig:
@@ -296,7 +298,7 @@ def test_supervisor_trips_once_latches_the_safe_hold_and_resets_by_service(ros_c
         assert rig.spin(lambda: any(d.status and d.status[0].level == DiagnosticStatus.ERROR for d in diags), 3.0)
         assert len(rig.node.trips) == 1 and 'e_p' in rig.node.trips[0]
         client = rig.peer.create_client(Trigger, 'vsa_controller/reset_supervisor')
-        assert client.wait_for_service(timeout_sec=5.0)
+        assert client.wait_for_service(timeout_sec=DISCOVERY_S)
         future = client.call_async(Trigger.Request())
         assert rig.spin(future.done, 5.0) and future.result().success
         assert not rig.node._sup.tripped
@@ -401,7 +403,7 @@ def test_a_managed_controller_holds_until_active_and_again_when_deactivated(ros_
     try:
         change = rig.peer.create_client(ChangeState, 'vsa_controller/change_state')
         get = rig.peer.create_client(GetState, 'vsa_controller/get_state')
-        assert change.wait_for_service(timeout_sec=5.0) and get.wait_for_service(timeout_sec=5.0)
+        assert change.wait_for_service(timeout_sec=DISCOVERY_S) and get.wait_for_service(timeout_sec=DISCOVERY_S)
 
         def state():
             future = get.call_async(GetState.Request())

@@ -24,6 +24,8 @@ pytestmark = pytest.mark.ros
 T = 0.0025
 LONG = 5.0
 """[s] a lockstep_timeout no test waits out unless it means to."""
+DISCOVERY_S = 30.0
+"""[s] at most for a service to appear in the graph: seconds on a loaded CI machine (returns at once otherwise)."""
 
 
 @pytest.fixture
@@ -220,7 +222,7 @@ def test_reset_returns_the_initial_state(context, peer):
         assert peer.spin_until(lambda: len(peer.states) >= 30)
         assert np.max(np.abs(np.subtract(peer.states[-1].position, initial.position))) > 1e-4
         client = peer.node.create_client(Trigger, 'vsa_plant_sim/reset')
-        assert client.wait_for_service(timeout_sec=5.0)
+        assert client.wait_for_service(timeout_sec=DISCOVERY_S)
         future = client.call_async(Trigger.Request())
         peer.answer = None
         assert peer.spin_until(future.done) and future.result().success
