@@ -18,6 +18,8 @@ PERIOD = 0.0025
 """[s] the control period of paper_case1."""
 DRAIN = 0.05
 """[s] wall: the probe takes the joint states queued so far this long (after the stop, after the stall)."""
+PROBE_DEPTH = 10
+"""The probe's reliable history (see LoopProbe)."""
 ATTEMPTS = 3
 """Launches tried until the stop lands inside the loop (a probe that hears late can find the
 plant at its end; the verdict is only ever drawn from a run whose stall was inside it)."""
@@ -29,15 +31,18 @@ class LoopProbe:
     def __init__(self) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
-
-        from vsa_plant_sim.node import STATE_QOS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('stall_probe', context=self.ctx)
         self.seen = -1.0
-        self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
-        self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', lambda _m: None, STATE_QOS)
+        # Shallow: the probe is not spun while it waits out a stall, and a reliable reader
+        # that leaves a deep history unread slowed the loop 4-7x here (depth 2000: 60-120
+        # periods in 0.45 s, depth 10: 460; the newest stamp is all the probe needs).
+        qos = QoSProfile(depth=PROBE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(JointState, 'joint_states', self._on_state, qos)
+        self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', lambda _m: None, qos)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
