@@ -127,6 +127,7 @@ class FastStep:
             self._M_raw, self._C_raw, self._G_raw = views['M'], views['C'], views['G']
             self._x3, self._R_last, self._J6, self._dJ6 = views['x3'], views['Rf'], views['J6'], views['dJ6']
             self._H = np.zeros((4, 4))           # force_from_wrench's placement
+            self._J6_scratch = np.zeros((6, n))  # (and the Jacobian that pass also writes, unread)
 
         self.surface_kind, self.surface_par = pack_surface(ctrl.surface)
         self.traj_p = np.ascontiguousarray([ctrl.r_pd.offset, ctrl.r_pd.amplitude, ctrl.r_pd.omega, ctrl.r_pd.phase])
@@ -246,7 +247,7 @@ class FastStep:
             return None
         if self._chain is not None:         # the placement as the delay compensation's tool pass makes it
             ints, floats, _ = self._chain
-            CK.tool_placement(ints, floats, np.ascontiguousarray(self._pin(qv)), np.empty((6, self.n)), self._H)
+            CK.tool_placement(ints, floats, np.ascontiguousarray(self._pin(qv)), self._J6_scratch, self._H)
             return self._normal_force(self._H, F, t)
         kin, kd = self._kin, self._kin_data
         pin.forwardKinematics(kin, kd, self._pin(qv))
