@@ -119,6 +119,13 @@ def test_stale_damping_is_checked_and_is_a_clipped_passive_damping():
     assert sum(u * v for u, v in zip(stale_effort(qd, 4.0, [9.0] * 3), qd)) < 0.0   # takes energy out
 
 
+def test_the_stale_action_is_the_damping_or_the_callers_own_zero():
+    from vsa_plant_sim.command_gate import stale_action, stale_effort
+    zero = [0.0, 0.0]
+    assert stale_action([0.5, -2.0], 0.0, [1.0, 1.0], zero) is zero          # b_s = 0: zero effort, as given
+    assert stale_action([0.5, -2.0], 20.0, [50.0, 30.0], zero) == stale_effort([0.5, -2.0], 20.0, [50.0, 30.0])
+
+
 # --- throttle ------------------------------------------------------------------------------
 def test_throttle_emits_once_per_period_per_key():
     th = Throttle(1.0)

@@ -162,6 +162,13 @@ def stale_effort(qd: Sequence[float], b_s: float, limits: Sequence[float]) -> li
     return [min(max(-b_s * v, -lim), lim) for v, lim in zip(qd, limits)]
 
 
+def stale_action(qd: Sequence[float], b_s: float, limits: Sequence[float], zero: Any) -> Any:
+    """What the realtime plant applies over a period with no fresh command: ``stale_effort``
+    for b_s > 0, else ``zero`` (the caller's zero effort, returned as it is). The plant node
+    and the ROS-free runner decide it here alike."""
+    return stale_effort(qd, b_s, limits) if b_s > 0.0 else zero
+
+
 def urdf_limits(urdf_path: str | Path, joints: Sequence[str], position_margin: float = 0.0,
                 velocity_factor: float = 1.0) -> StateLimits:
     """StateLimits (with the effort limits) of ``joints`` from the URDF's ``<limit>`` tags.

@@ -108,7 +108,7 @@ from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
 
-from .command_gate import STATE_LIMIT_TABLE, gate_efforts, stale_effort, state_within_limits, urdf_limits
+from .command_gate import STATE_LIMIT_TABLE, gate_efforts, stale_action, state_within_limits, urdf_limits
 from .config import WorldConfig
 from .node_periods import run_periods
 from .node_wire import CommandsIn, StateOut
@@ -581,9 +581,8 @@ class PlantNode(Node):
             if self.world.t > 0.0 or self._stamped is not None or self._array is not None:
                 self.counters['stale_steps'] += 1
                 self._window['stale'] += 1
-                b_s = self._live['stale_damping']
-                if b_s > 0.0:       # the stale action: damping at the velocity just published
-                    cmd = stale_effort(self._qd_published, b_s, self._tau_limits)
+                b_s = self._live['stale_damping']   # the stale action: damping at the velocity just published
+                cmd = stale_action(self._qd_published, b_s, self._tau_limits, self._zero)
                 self._log('warning', 'stale', f'no fresh command: damping b_s = {b_s:g} N m s/rad' if b_s > 0.0
                           else 'no fresh command: zero effort')
         else:

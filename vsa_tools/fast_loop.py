@@ -29,7 +29,7 @@ import numpy as np
 from vsa_controller.controller import ControllerState, Measurement, VSAController
 from vsa_controller.fast_kernel import SURFACE_GIVEN
 from vsa_controller.laws import VSALaw
-from vsa_plant_sim.command_gate import stale_effort
+from vsa_plant_sim.command_gate import stale_action
 from vsa_plant_sim.world import World
 
 
@@ -59,7 +59,7 @@ def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[
     """``steps`` control steps of ``law`` on ``world`` (joints in the same order); the
     series of the general loop's Recording (same names, same order, same numbers). A
     period with no command to apply takes the plant's stale action (``stale_damping``,
-    :func:`~vsa_plant_sim.command_gate.stale_effort`) once a command has acted, zero
+    :func:`~vsa_plant_sim.command_gate.stale_action`) once a command has acted, zero
     effort before."""
     ctrl: VSAController = law.ctrl
     gains, L, n_out = law.gains, fast.layout, fast.n_out
@@ -108,8 +108,8 @@ def run_rows(world: World, law: VSALaw, fast, steps: int, stamp_time: Callable[[
             if applied is not None:
                 started = True
                 advance(table[applied, s_tau])
-            elif started and stale_damping > 0.0:         # the plant's stale action
-                advance(np.array(stale_effort(r.qd, stale_damping, limits)))
+            elif started:                                  # the plant's stale action
+                advance(np.asarray(stale_action(r.qd, stale_damping, limits, zero)))
             else:
                 advance(zero)
         else:
