@@ -240,6 +240,25 @@ def core_step_time(loop: Loop, calls: int = 2000) -> float:
     return float(np.median(times)) * 1e6
 
 
+def reference_time(calls: int = 2000) -> float:
+    """Median wall time [us] of a fixed workload that is none of this project's code (a few
+    small numpy operations and some Python arithmetic, about the mix of a control step):
+    how fast this host runs right now, comparable across versions of the node."""
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((6, 6)) + 6.0 * np.eye(6)
+    b = rng.standard_normal(6)
+    times = np.empty(calls)
+    for i in range(calls):
+        t0 = time.perf_counter()
+        x = np.linalg.solve(A, b)
+        y = (A @ x - b).tolist()
+        acc = 0.0
+        for v in y * 20:
+            acc += abs(v) if v == v else 0.0
+        times[i] = time.perf_counter() - t0
+    return float(np.median(times)) * 1e6
+
+
 def stats(values: list[float]) -> tuple[float, float, float]:
     us = 1e6 * np.asarray(values)
     return float(np.median(us)), float(np.percentile(us, 99)), float(us.max())
@@ -299,13 +318,13 @@ def run(config: str, context: rclpy.Context, steps: int, repeats: int, warm: int
         gc.enable()
         for u in undo:
             u()
-    host = core_step_time(loop)
+    host, step_alone = reference_time(), core_step_time(loop)
     mode = 'realtime' if loop.realtime else 'lockstep'
     print(f'\n{config} ({mode}, law {node.law_name}, loop_delay {node.loop_delay}): {repeats} x {steps} steps '
           f'after {warm} warm-up; d of the answers {dict(sorted(loop.delays.items()))}; commands digest '
           f'{loop.commands.hexdigest()[:16]}; supervisor trips {len(node.trips)}; counters {node.counters}')
-    print(f'  host speed: VSAController.step alone in a tight loop {host:.1f} us median (the README\'s '
-          'quiet-host figure: about 29 us); parts below scale with it')
+    print(f'  host speed: a fixed reference workload (none of this code) {host:.1f} us median; the parts '
+          f'below scale with it. VSAController.step alone in a tight loop: {step_alone:.1f} us median')
     best = min(range(repeats), key=lambda r: np.median(chunks[r]['answer (take to commands out)']))
     print(f'  {"[us]":40s} {"best median":>11s} {"p99":>8s} {"max":>8s}   medians of every chunk')
     for label in chunks[0]:
