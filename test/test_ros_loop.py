@@ -199,3 +199,34 @@ def test_the_executor_leaves_the_loops_subscriptions_alone(ros_context):
     finally:
         ex.shutdown()
         node.destroy_node()
+
+
+def test_synchronous_publishing_is_the_default_and_a_users_choice_is_kept():
+    from vsa_shared.ros_loop import PUBLICATION_MODE, prefer_synchronous_publishing
+    env: dict[str, str] = {}
+    assert prefer_synchronous_publishing(env) == 'SYNCHRONOUS' and env == {PUBLICATION_MODE: 'SYNCHRONOUS'}
+    env = {PUBLICATION_MODE: 'ASYNCHRONOUS'}
+    assert prefer_synchronous_publishing(env) == 'ASYNCHRONOUS' and env[PUBLICATION_MODE] == 'ASYNCHRONOUS'
+
+
+@pytest.mark.parametrize('module', ['vsa_controller.node', 'vsa_plant_sim.node'])
+def test_a_node_sets_the_publication_mode_before_its_context_starts(module, monkeypatch):
+    import importlib
+    import os
+
+    from vsa_shared.ros_loop import PUBLICATION_MODE
+    mod = importlib.import_module(module)
+    monkeypatch.delenv(PUBLICATION_MODE, raising=False)
+    seen = {}
+
+    class Started(Exception):
+        pass
+
+    def init(**_kwargs):
+        seen['mode'] = os.environ.get(PUBLICATION_MODE)
+        raise Started
+
+    monkeypatch.setattr(mod.rclpy, 'init', init)
+    with pytest.raises(Started):
+        mod._run([], None)
+    assert seen['mode'] == 'SYNCHRONOUS'

@@ -103,7 +103,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsa_shared.param_check import check_parameter_name, check_value
 from vsa_shared.paths import resolve
-from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop
+from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop, prefer_synchronous_publishing
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
@@ -732,6 +732,7 @@ def main(args: list[str] | None = None) -> int:
 
 
 def _run(args: list[str] | None, stop: StopFlag) -> int:
+    prefer_synchronous_publishing()      # (before the context starts: vsa_shared.ros_loop)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

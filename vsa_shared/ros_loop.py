@@ -31,6 +31,7 @@ where it is missing the loop falls back to the executor alone.
 from __future__ import annotations
 
 import gc
+import os
 import time
 from collections.abc import Callable, Collection, Sequence
 from typing import Any
@@ -72,6 +73,27 @@ a moment, a printer on a loaded machine) still gets every sample of this many pe
 (5 s at 400 Hz, 2 s at 1 kHz). A writer keeps only what an acknowledging reader has not
 taken yet, so a reader that keeps up costs nothing; with a depth of 100 a recorder that
 fell 41 periods plus the depth behind lost those rows (test/test_recorder_stall.py)."""
+PUBLICATION_MODE = 'RMW_FASTRTPS_PUBLICATION_MODE'
+"""The environment variable that sets Fast DDS's publication mode for a process (rmw_fastrtps;
+other middlewares do not read it)."""
+
+
+def prefer_synchronous_publishing(environ: Any = None) -> str:
+    """Set Fast DDS's publication mode of this process to SYNCHRONOUS unless the environment
+    already chose one (call before rclpy.init); returns the mode in effect.
+
+    With the middleware's asynchronous mode every sample goes through one background thread
+    that sends it to all matched readers. A reader that stops taking its messages (a hung
+    viewer, a paused echo) while keeping a deep reliable history held that thread up: in
+    realtime runs with such a reader (benchmarks/bench_realtime.py --fault stuck_reader,
+    3 + 5 runs) the controller got no joint state and no wrench for 0.2-0.25 s in 5 of 8 runs,
+    and the supervisor tripped in 4 of them. Sent in the publishing thread (SYNCHRONOUS) the
+    same runs held 5 of 5 with no stale period, and both nodes used less CPU. The variable
+    is read when a context starts, so a node's ``main`` calls this first."""
+    env = os.environ if environ is None else environ
+    return env.setdefault(PUBLICATION_MODE, 'SYNCHRONOUS')
+
+
 GC_FULL_EVERY = 50
 """Executor turns between collections of the older generations (about 1 s)."""
 QUIET_BEFORE_TIMER = 0.0015
