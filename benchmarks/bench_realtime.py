@@ -24,7 +24,10 @@ plant process stopped for 0.5 s), ``wrench_gap`` (no wrench for 0.2 s), ``stiffn
 2 ms in every 10 ms for 1 s), ``host_stall`` (both nodes stopped together for 75 ms, five times
 0.5 s apart, as a hypervisor's stall takes the whole machine: the plant then loses the
 periods, and the controller wakes to states that are old on the wall clock),
-``controller_stall`` (the same stalls of the controller alone, the plant running on). A
+``controller_stall`` (the same stalls of the controller alone, the plant running on),
+``stuck_reader`` (a process that subscribes to every per-period topic of the loop, reliable
+and STUCK_DEPTH deep as a recorder would, and never takes a message: a hung viewer or a
+paused echo; from FAULT_AT to the end). A
 run then counts as safe when it held or the supervisor tripped, and no command exceeded the
 effort limits.
 
@@ -55,7 +58,13 @@ from vsa_tools.recording import Recording  # noqa: E402
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 STARTUP = 0.05
 """[s] of sim time excluded from the contact check (the first samples of the approach)."""
-FAULTS = ('none', 'plant_stop', 'wrench_gap', 'stiffness_jump', 'starve', 'host_stall', 'controller_stall')
+FAULTS = ('none', 'plant_stop', 'wrench_gap', 'stiffness_jump', 'starve', 'host_stall', 'controller_stall',
+          'stuck_reader')
+STUCK_DEPTH = 2000
+"""The stuck reader's reliable history (the depth of the loop's own writers)."""
+STUCK_TOPICS = ('joint_states', 'vsa_plant_sim/ground_truth', 'ft_sensor/wrench', 'effort_controller/commands_stamped',
+                'vsa_controller/errors', 'vsa_controller/state')
+"""The per-period topics of the loop the stuck reader subscribes to."""
 FAULT_AT = 2.0
 """[s] into the run (sim time for the plant's own faults, wall time after the loop started
 for the process faults: realtime keeps the two together)."""
@@ -106,6 +115,28 @@ def serve_echo(count: int) -> None:
     end = time.monotonic() + 60.0
     while seen[0] < count and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def stuck_reader() -> None:
+    """Subscribe to STUCK_TOPICS (reliable, STUCK_DEPTH deep) and never take a message, until
+    SIGTERM (the stuck_reader fault)."""
+    import signal
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('vsa_bench_stuck_reader')
+    qos = QoSProfile(depth=STUCK_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    for topic in STUCK_TOPICS:
+        node.create_subscription(WrenchStamped if topic.endswith('wrench') else JointState, topic, lambda _m: None, qos)
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    while not stop:
+        time.sleep(0.1)             # (never spun: the messages stay in the readers' histories)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -197,9 +228,14 @@ def variant(params: Path, rate: int, fault: str, out: Path) -> Path:
 
 def inject(fault: str, procs: dict, started: float) -> None:
     """The process faults, once FAULT_AT wall seconds after the loop started (call it often)."""
-    if fault not in ('plant_stop', 'starve', 'host_stall', 'controller_stall') or time.monotonic() - started < FAULT_AT:
+    if fault not in ('plant_stop', 'starve', 'host_stall', 'controller_stall', 'stuck_reader') \
+            or time.monotonic() - started < FAULT_AT:
         return
     import signal
+    if fault == 'stuck_reader':     # (stopped with the run: one_run terminates it)
+        procs['stuck_reader'] = subprocess.Popen([sys.executable, __file__, '--stuck-reader'],
+                                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return
     if fault in ('host_stall', 'controller_stall'):
         pids = [procs['vsa_controller'].pid] + ([procs['vsa_plant_sim'].pid] if fault == 'host_stall' else [])
         for i in range(HOST_STALLS):
@@ -259,6 +295,10 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
             if c is not None and launch.procs[n].poll() is None:
                 last[n], t_last[n] = c, time.monotonic()
     steal = steal_seconds() - steal_first
+    stuck = launch.procs.pop('stuck_reader', None)
+    if stuck is not None:
+        stuck.terminate()
+        stuck.wait(timeout=10)
     codes = launch.stop()
     if echo_proc is not None:
         echo_proc.terminate()
@@ -308,12 +348,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--fault', choices=FAULTS, default='none', help='inject this fault into every run')
     ap.add_argument('--serve-echo', type=int, help=argparse.SUPPRESS)
     ap.add_argument('--print-errors', help=argparse.SUPPRESS)
+    ap.add_argument('--stuck-reader', action='store_true', help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.serve_echo:
         serve_echo(a.serve_echo)
         return 0
     if a.print_errors:
         print_errors(a.print_errors)
+        return 0
+    if a.stuck_reader:
+        stuck_reader()
         return 0
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix='vsa_bench_rt_'))
     base.mkdir(parents=True, exist_ok=True)
