@@ -87,9 +87,9 @@ def prefer_synchronous_publishing(environ: Any = None) -> str:
     viewer, a paused echo) while keeping a deep reliable history held that thread up: in
     realtime runs with such a reader (benchmarks/bench_realtime.py --fault stuck_reader,
     3 + 5 runs) the controller got no joint state and no wrench for 0.2-0.25 s in 5 of 8 runs,
-    and the supervisor tripped in 4 of them. Sent in the publishing thread (SYNCHRONOUS) the
-    same runs held 5 of 5 with no stale period, and both nodes used less CPU. The variable
-    is read when a context starts, so a node's ``main`` calls this first."""
+    and the supervisor tripped in 4 of them. Sent in the publishing thread (SYNCHRONOUS), the
+    same fault held 5 of 5 runs with no stale period, and both nodes used less CPU. The
+    variable is read when a context starts, so a node's ``main`` calls this first."""
     env = os.environ if environ is None else environ
     return env.setdefault(PUBLICATION_MODE, 'SYNCHRONOUS')
 
