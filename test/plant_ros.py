@@ -80,10 +80,19 @@ class Peer:
                                                         STATE_QOS)
         self.answer_scheduled: Callable[[JointState], tuple[list[float], int] | None] | None = None
         self.wrench: list[WrenchStamped] = []
-        self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
-        self.node.create_subscription(WrenchStamped, 'ft_sensor/wrench', self.wrench.append, STATE_QOS)
-        self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', self.truth.append, STATE_QOS)
-        self.node.create_subscription(Clock, '/clock', self.clock.append, STATE_QOS)
+        self.subscriptions = {
+            'joint_states': self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS),
+            'ft_sensor/wrench': self.node.create_subscription(WrenchStamped, 'ft_sensor/wrench', self.wrench.append,
+                                                              STATE_QOS),
+            'vsa_plant_sim/ground_truth': self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth',
+                                                                        self.truth.append, STATE_QOS),
+            '/clock': self.node.create_subscription(Clock, '/clock', self.clock.append, STATE_QOS)}
+
+    def ignore(self, *topics: str) -> None:
+        """Stop reading ``topics`` (of :attr:`subscriptions`): less for this process to take
+        when a test needs only the others."""
+        for topic in topics:
+            self.node.destroy_subscription(self.subscriptions.pop(topic))
 
     def _on_state(self, msg: JointState) -> None:
         self.states.append(msg)
