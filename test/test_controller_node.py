@@ -460,6 +460,26 @@ def test_realtime_a_late_wake_that_finds_the_deadline_and_the_wrench_together_us
         rig.close()
 
 
+def test_realtime_a_late_wake_after_the_grace_still_takes_the_queued_wrench(ros_context):
+    """Realtime: wrench_wait expired in time and its grace began; the wrench came while the
+    process was not running, and the next wake finds the grace's deadline and the wrench
+    together. The deadline is served first, and it takes the queued wrench before it calls
+    the wrench missing (without that, the state is answered with an older wrench)."""
+    rig = Rig(ros_context, mode='realtime', wrench_wait=0.02,
+              **{'supervisor.enabled': False, 'gate.stamp_check_clock': False})
+    try:
+        rig.js(0.0025)
+        assert rig.spin(lambda: rig.node._pending is not None, 5.0)
+        assert rig.spin(lambda: rig.node._grace, 5.0)       # the first deadline, seen in time
+        rig.wrench(0.0025)
+        time.sleep(0.2)                                     # > the grace: its deadline passes unseen
+        cmd = rig.next_command()
+        assert cmd is not None and cmd[1]['wrench_stale'] == 0.0
+        assert rig.node.counters['stale_wrench_steps'] == 0
+    finally:
+        rig.close()
+
+
 def test_the_kept_sim_time_reading_is_the_clocks_own(clocked_rig):
     """The node keeps its reading of sim time until the next /clock message is taken
     (_clock_now): at every point it reads what the clock itself says, and once sim time is

@@ -661,7 +661,9 @@ class VSAControllerNode(LifecycleNode):
             self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)
         self._last_state_ns = ns
         if self._pending is not None:  # its wrench did not come within a whole period
-            self._answer_stale()
+            self._take_queued_wrenches()
+            if self._pending is not None:
+                self._answer_stale()
         if new.t < self._last_state_t - 1e-12:
             self.get_logger().info(f'time went back from {self._last_state_t:.4f} s to {new.t:.4f} s (plant reset?): '
                                    'the wrenches stamped after it dropped')
@@ -675,8 +677,25 @@ class VSAControllerNode(LifecycleNode):
         match = self._wrenches.get(new.key) or self._nearest_wrench(new.t)
         if match is not None:
             self._answer(match[1], stale=False, t_wrench=match[0])
-        else:
+            return
+        self._take_queued_wrenches()        # (one that came while this state was read)
+        if self._pending is not None:
             self._arm_wait()
+
+    def _take_queued_wrenches(self) -> None:
+        """Take the wrenches already in the middleware's queue now, without waiting, while a
+        joint state waits for its own (``_on_wrench`` answers it when it is among them). A
+        loop serves a wake's timers before its messages, so a wake that came late (the
+        process descheduled on a loaded machine) finds the expired ``wrench_wait`` and the
+        wrench it waited for together, and without this the deadline would call that wrench
+        missing: the state would be answered with an older wrench, adaptation frozen, and a
+        run of such wakes trips the supervisor's stale-wrench limit."""
+        sub = self._wrench_sub
+        while self._pending is not None:
+            got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                return
+            sub.callback(got[0])
 
     def passive_subscriptions(self) -> list[Any]:
         """The sensor subscriptions that need not wake the loop now (LeanLoop's ``passive``):
@@ -770,6 +789,8 @@ class VSAControllerNode(LifecycleNode):
             self._answer(force, stale=False, t_wrench=self._last_wrench[0])
 
     def _on_wait_expired(self) -> None:
+        if self._pending is not None:
+            self._take_queued_wrenches()    # (queued behind this timer in the same wake)
         if self._pending is not None and not self._grace:
             # A deadline seen late (the process was descheduled) may find the wrench already
             # queued behind this timer (the loop serves a wake's timers before its messages,
