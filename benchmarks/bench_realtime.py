@@ -84,6 +84,33 @@ def cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
+def thread_cpu(pid: int) -> dict[int, tuple[str, float, int]]:
+    """{thread id: (name, utime + stime [s], the CPU it last ran on)} of a process's threads
+    ({} once it is gone): a node whose CPU share is high can be told apart (its main thread
+    working slowly, or another thread of it busy)."""
+    out = {}
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except (FileNotFoundError, ProcessLookupError):
+        return out
+    for tid in tids:
+        try:
+            text = Path(f'/proc/{pid}/task/{tid}/stat').read_text()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        name = text[text.index('(') + 1:text.rindex(')')]
+        fields = text.rsplit(')', 1)[1].split()
+        out[tid] = (name, (int(fields[11]) + int(fields[12])) / CLK_TCK, int(fields[36]))
+    return out
+
+
+def busiest_threads(first: dict, last: dict, seconds: float, top: int = 3) -> str:
+    """The ``top`` threads by CPU share between two thread_cpu readings, in words."""
+    shares = sorted(((v[1] - first.get(tid, (v[0], 0.0, 0))[1]) / max(1e-9, seconds), tid, v[0], v[2])
+                    for tid, v in last.items())[::-1][:top]
+    return ', '.join(f'{name} ({tid}) {100 * share:.0f} % on cpu {cpu}' for share, tid, name, cpu in shares)
+
+
 def steal_seconds() -> float:
     """CPU time the hypervisor took from this (virtual) machine since boot, summed over its
     CPUs [s] (/proc/stat 'steal'; NaN where the kernel does not report it): a run whose
@@ -93,6 +120,11 @@ def steal_seconds() -> float:
         return int(fields[8]) / CLK_TCK
     except (OSError, IndexError, ValueError):
         return float('nan')
+
+
+def held_run(r: dict, ref_rms: float) -> bool:
+    """A run that held: contact kept, rms e_f <= 1.5x the lockstep reference's, max |e_p| <= 1 mm."""
+    return bool(r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3)
 
 
 # --- child modes -----------------------------------------------------------------------
@@ -280,8 +312,10 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
     steal_first = steal_seconds()
     pids = {n: p.pid for n, p in launch.procs.items()}
     first = {n: cpu_seconds(pid) for n, pid in pids.items()}
+    threads_first = {n: thread_cpu(pid) for n, pid in pids.items()}
     t_first = time.monotonic()
     last, t_last = dict(first), dict.fromkeys(pids, t_first)
+    threads_last = dict(threads_first)
     plant = launch.procs['vsa_plant_sim']
     end = time.monotonic() + 10 * duration + 60
     pending = fault
@@ -294,6 +328,7 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
             c = cpu_seconds(pid)
             if c is not None and launch.procs[n].poll() is None:
                 last[n], t_last[n] = c, time.monotonic()
+                threads_last[n] = thread_cpu(pid) or threads_last[n]
     steal = steal_seconds() - steal_first
     stuck = launch.procs.pop('stuck_reader', None)
     if stuck is not None:
@@ -306,7 +341,9 @@ def one_run(params: Path, duration: float, out: Path, echo: bool, domain_id: int
     cpu = {n: (last[n] - first[n]) / max(1e-9, t_last[n] - t_first) if first[n] is not None else float('nan')
            for n in pids}
     logs = {n: launch.log(n) for n in pids}
-    row = dict(codes=codes, cpu=cpu, logs=logs, steal=steal)
+    threads = {n: busiest_threads(threads_first[n], threads_last[n], t_last[n] - t_first) for n in pids}
+    (out / 'threads.txt').write_text(''.join(f'{n}: {v}\n' for n, v in threads.items()))
+    row = dict(codes=codes, cpu=cpu, logs=logs, steal=steal, threads=threads)
     if not rec_path.exists():
         row['error'] = 'no recording'
         return row
@@ -399,9 +436,12 @@ def main(argv: list[str] | None = None) -> int:
               f'{r["codes"]}', flush=True)
         if r['trip_reason']:
             print(f'    the first trip: {r["trip_reason"]}', flush=True)
+        if not held_run(r, ref_rms) or max(cpu.get(n, 0.0) for n in ('vsa_plant_sim', 'vsa_controller')) > 0.8:
+            for n in ('vsa_plant_sim', 'vsa_controller'):     # (which thread took the CPU)
+                print(f'    busiest threads of {n}: {r["threads"].get(n, "")}', flush=True)
     ok = [r for r in rows if 'error' not in r]
     if ok:
-        held = [r for r in ok if r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3]
+        held = [r for r in ok if held_run(r, ref_rms)]
         rms = np.array([r['rms_e_f'] for r in ok])
         print(f'held (contact kept, rms e_f <= 1.5x lockstep, max |e_p| <= 1 mm): {len(held)} of {a.runs}; '
               f'contact kept in {sum(r["contact"] for r in ok)} of {a.runs}')
