@@ -100,6 +100,7 @@ TIMED = [
     ('wrench_stale_time', {'wrench_stale': True}),
     ('fault_time', {'fault': True, 'e_p': np.array([np.nan]), 'e_f': np.array([np.nan]),
                     's': np.array([np.nan, np.nan])}),
+    ('delay_time', {'delay': 6.0}),
 ]
 
 
@@ -128,6 +129,10 @@ def test_sgn_uses_max_s_and_a_stale_wrench_needs_contact_wanted():
     assert run(sgn)[-1].tripped
     free = [nominal(k * T, wrench_stale=True, f_nd=np.array([0.0])) for k in range(100)]
     assert not run(free)[-1].tripped
+    late = [nominal(k * T, delay=6.0, f_nd=np.array([0.0])) for k in range(100)]
+    assert not run(late)[-1].tripped                     # a late loop off the surface: no trip
+    at_limit = [nominal(k * T, delay=5.0) for k in range(100)]
+    assert not run(at_limit)[-1].tripped                 # d = max_delay is allowed
 
 
 def diagnostics(**extra):
@@ -285,3 +290,13 @@ def ctrl():
 def test_safe_torque_is_finite_for_any_input(ctrl, q, qd, t):
     tau = safe_torque(ctrl, np.array(q), np.array(qd), t, LIMITS)
     assert tau.shape == (2,) and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= ctrl.effort_limits)
+
+
+def test_the_step_input_carries_the_loop_delay():
+    """input_from_step passes the answered state's loop delay on (0 when the caller does not know it)."""
+    f = np.array([-10.0])
+    assert input_from_step(0.1, diagnostics(), f, f, DELTA).delay == 0.0
+    late = input_from_step(0.1, diagnostics(), f, f, DELTA, delay=6.0)
+    assert late.delay == 6.0
+    state = run([late._replace(t=k * T) for k in range(20)])[-1]
+    assert state.tripped and 'delay_time' in state.reason

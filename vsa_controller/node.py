@@ -969,13 +969,14 @@ class VSAControllerNode(LifecycleNode):
         """The supervisor's verdict on this step (vsa_controller.supervisor): the law's tau,
         or, once tripped (latched until ~/reset_supervisor), its safe hold. f_nd (m,) [N]: f_nd(t)."""
         Delta = self._gains.Delta if self._gains.switching == 'sat' else None
+        delay = self.delay_estimate() if self.mode == 'realtime' else 0.0
         if diag is not None:
-            inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1])
+            inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1], delay=delay)
         else:   # holding: no law quantities, the wrench is stale
             n, m = self.dims.n, self.dims.m
             inp = SupervisorInput(t=p.t, e_p=np.full(n - m, np.nan), e_f=np.full(m, np.nan), f_n=np.full(m, np.nan),
                                   f_nd=f_nd, s=np.full(n, np.nan), Delta=Delta, saturated=False, contact_lost=False,
-                                  wrench_stale=True, fault=False)
+                                  wrench_stale=True, fault=False, delay=delay)
         was = self._sup.tripped
         self._sup = supervise(self._limits, self._sup, inp)
         if not self._sup.tripped:

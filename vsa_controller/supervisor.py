@@ -14,6 +14,16 @@ a limit of ``SUPERVISOR_TABLE`` is exceeded:
         any torque saturated                                             saturation_time
         stale wrench while the task wants contact (f_nd < 0)             wrench_stale_time
         fault (non-finite input or intermediate, singular J_q)           fault_time
+        loop delay d > max_delay periods while the task wants contact    delay_time
+
+The loop delay is the measured one of the answered state (realtime: the periods from the
+state's publication to the period its command acts in; 0 in lockstep and wherever the
+caller does not know it). A controller that cannot keep up answers every state many
+periods late: its prediction runs over horizons it was not designed for and its commands
+meet states they were not computed for. Seen on a slow, shared host: steps that took 8-10
+ms instead of 0.6 (the host taking the controller's CPU), d of 6-19 for 0.1 s, and the
+arm diverged before |e_p| tripped. In 60 runs that held on that host d never stayed above
+5 for more than 5 ms, hence the defaults (5 periods for 20 ms).
 
 Each law is judged by its own design (``input_from_step``): its own boundary layer and
 the force it tracks when it reports them (the robust VSA law), else the configured Delta
@@ -79,6 +89,10 @@ SUPERVISOR_TABLE: tuple[SupervisorSpec, ...] = (
                    'wants contact', 's', 0.1, 0.0, 60.0),
     SupervisorSpec('fault_time', 'longest time the step may stay faulted (non-finite input, singular J_q)', 's',
                    0.05, 0.0, 60.0),
+    SupervisorSpec('max_delay', 'largest loop delay d of the answered state (the measured one; realtime) for '
+                   'delay_time', 'periods', 5.0, 0.0, 1e6),
+    SupervisorSpec('delay_time', 'longest time the loop delay may stay above max_delay while the task wants contact',
+                   's', 0.02, 0.0, 60.0),
     SupervisorSpec('hold_damping', 'joint damping of the safe hold', 'N m s/rad', 2.0, 0.0, 1e4),
     SupervisorSpec('backoff_force', 'force of the safe hold along each surface normal, to the free side; 0 = off',
                    'N', 2.0, 0.0, 1e3),
@@ -103,6 +117,8 @@ class SupervisorLimits:
     saturation_time: float
     wrench_stale_time: float
     fault_time: float
+    max_delay: float
+    delay_time: float
     hold_damping: float
     backoff_force: float
     backoff_distance: float
@@ -137,7 +153,8 @@ class SupervisorInput(NamedTuple):
     """What one control step reports at t [s] (the answered state's time, sim time).
 
     e_p (n-m,) [m], e_f (m,) [N], f_n, f_nd (m,) [N], s (n,) [m/s], Delta (n,) [m/s] or
-    None (switching 'sgn'); saturated, contact_lost, wrench_stale, fault: the step's flags.
+    None (switching 'sgn'); saturated, contact_lost, wrench_stale, fault: the step's flags;
+    delay: the loop delay d of the answered state [periods] (0: none, or not known).
     (An immutable record built once per control step: a NamedTuple, the cheapest to build.)
     """
 
@@ -152,10 +169,11 @@ class SupervisorInput(NamedTuple):
     contact_lost: bool
     wrench_stale: bool
     fault: bool
+    delay: float = 0.0
 
 
 #: The timed conditions, in the order of SupervisorState._since.
-TIMED = ('sliding', 'contact_lost', 'saturation', 'wrench_stale', 'fault')
+TIMED = ('sliding', 'contact_lost', 'saturation', 'wrench_stale', 'fault', 'delay')
 _NAN = float('nan')
 _NAN_SINCE = (_NAN,) * len(TIMED)
 """No timed condition holding."""
@@ -211,14 +229,15 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     outside = any(abs(si) > bi for si, bi in zip(s, bound))      # (NaN: not outside, as np.any(|s| > b))
     wants_contact = any(f < 0 for f in floats(inp.f_nd))
     holding = (outside, bool(inp.contact_lost), bool(inp.saturated), bool(inp.wrench_stale) and wants_contact,
-               bool(inp.fault))
+               bool(inp.fault), inp.delay > limits.max_delay and wants_contact)
     if not any(holding):                  # (the common step: nothing holds, every timer stops)
         return SupervisorState(False, '', _NAN, _NAN_SINCE, t)
     times = (limits.sliding_time, limits.contact_lost_time, limits.saturation_time, limits.wrench_stale_time,
-             limits.fault_time)
+             limits.fault_time, limits.delay_time)
     what = ('sliding variable outside the boundary layer' if inp.Delta is not None
             else 'sliding variable above max_s', 'contact lost', 'torque saturated',
-            'wrench stale while in contact', 'fault')
+            'wrench stale while in contact', 'fault',
+            f'loop delay {inp.delay:g} periods (above max_delay = {limits.max_delay:g}) while in contact')
     for i, (now, limit) in enumerate(zip(holding, times)):
         if not now:
             since[i] = float('nan')
@@ -293,10 +312,11 @@ def reported(diagnostics: Any, name: str, size: int) -> np.ndarray | None:
 
 def input_from_step(t: float, diagnostics: Any, f_n: np.ndarray, f_nd: np.ndarray, Delta: np.ndarray | None,
                     wrench_stale: bool = False, e_p: np.ndarray | None = None,
-                    e_f: np.ndarray | None = None) -> SupervisorInput:
+                    e_f: np.ndarray | None = None, delay: float = 0.0) -> SupervisorInput:
     """A SupervisorInput from a step's Diagnostics (controller.Diagnostics): f_n, f_nd (m,)
     [N] as measured and desired at t; Delta (n,) or None ('sgn'); e_p, e_f override the
-    diagnostics' (e.g. the errors at the measurement for a delay-compensated step).
+    diagnostics' (e.g. the errors at the measurement for a delay-compensated step); delay
+    the loop delay of the answered state [periods] (0: not known).
 
     Every law is judged by its own design; the controller node, the ROS-free runner and the
     Monte Carlo study all build the supervisor's input here, so they judge a law alike:
@@ -323,7 +343,8 @@ def input_from_step(t: float, diagnostics: Any, f_n: np.ndarray, f_nd: np.ndarra
     return SupervisorInput(t=float(t), e_p=d.e_p if e_p is None else e_p, e_f=d.e_f if e_f is None else e_f,
                            f_n=np.asarray(f_n, dtype=float), f_nd=np.asarray(f_nd, dtype=float), s=d.s,
                            Delta=Delta if own_Delta is None else own_Delta, saturated=bool(d.saturated),
-                           contact_lost=bool(d.contact_lost), wrench_stale=bool(wrench_stale), fault=bool(d.fault))
+                           contact_lost=bool(d.contact_lost), wrench_stale=bool(wrench_stale), fault=bool(d.fault),
+                           delay=float(delay))
 
 
 def limits_as_params(limits: SupervisorLimits) -> dict[str, Any]:

@@ -45,7 +45,7 @@ from .recording import Recording
 
 #: The limit a trip reason names (SUPERVISOR_TABLE's names), in the order the supervisor checks them.
 LIMITS = ('max_e_p', 'max_f_n', 'max_e_f', 'sliding_time', 'contact_lost_time', 'saturation_time',
-          'wrench_stale_time', 'fault_time')
+          'wrench_stale_time', 'fault_time', 'delay_time')
 _LIMIT = re.compile(r'\b(' + '|'.join(LIMITS) + r') = ')
 
 
