@@ -5,7 +5,7 @@ newest state, the recorder recording every step; optionally a ``~/errors`` subsc
 printing every message, as a user's ``ros2 topic echo`` would) this prints: contact kept
 (no period off the surface after the first contact, by the plant's own count over every
 period, and true f_n < 0 in every recorded row),
-rms e_f against the lockstep run of the same case (the ROS-free runner, equal to lockstep
+rms e_f against the lockstep run of the same case at the same instants (the ROS-free runner, equal to lockstep
 step for step), max |e_p|, the state-to-applied-command delay in periods (median, p99 and
 max, from the plant's ground truth), late ticks and overruns of the plant's period,
 stale periods, scheduled commands that came after their boundary (miss; NaN with a
@@ -122,9 +122,28 @@ def steal_seconds() -> float:
         return float('nan')
 
 
-def held_run(r: dict, ref_rms: float) -> bool:
-    """A run that held: contact kept, rms e_f <= 1.5x the lockstep reference's, max |e_p| <= 1 mm."""
-    return bool(r['contact'] and r['rms_e_f'] <= 1.5 * ref_rms and r['max_e_p'] <= 1e-3)
+def held_run(r: dict) -> bool:
+    """A run that held: contact kept, rms e_f <= 1.5x the lockstep reference's (at the same
+    times, ``matched_rms``), max |e_p| <= 1 mm."""
+    return bool(r['contact'] and r['rms_e_f'] <= 1.5 * r['ref_rms'] and r['max_e_p'] <= 1e-3)
+
+
+def matched_rms(ref, rec) -> float:
+    """rms e_f [N] of the lockstep reference ``ref`` at the times of the rows the run's
+    recording ``rec`` kept. A recorder that falls behind keeps the start (the contact
+    transient, the largest errors) and loses rows later, so the recording's rms over its own
+    rows is weighted towards the start; the reference over the same instants is the fair
+    comparison (seen at 1 kHz on a slow host: 23-44 % of the rows kept, the whole-run
+    ratio 1.36-1.78x for runs whose error after the first second was below the reference's)."""
+    t_ref = np.asarray(ref['t'], dtype=float)
+    e_ref = np.asarray(ref['e_f'], dtype=float).reshape(len(t_ref), -1)
+    t = np.asarray(rec['t'], dtype=float)
+    kept = np.all(np.isfinite(np.asarray(rec['e_f'], dtype=float).reshape(len(t), -1)), axis=1)
+    if len(t_ref) < 2 or not kept.any():
+        return float(np.sqrt(np.mean(e_ref ** 2)))
+    T = t_ref[1] - t_ref[0]
+    idx = np.clip(np.rint((t[kept] - t_ref[0]) / T).astype(int), 0, len(t_ref) - 1)
+    return float(np.sqrt(np.mean(e_ref[idx] ** 2)))
 
 
 # --- child modes -----------------------------------------------------------------------
@@ -421,12 +440,13 @@ def main(argv: list[str] | None = None) -> int:
         out = base / f'run{i:02d}'
         out.mkdir(exist_ok=True)
         r = one_run(params, a.duration, out, a.echo, domain, a.fault)
+        r['ref_rms'] = matched_rms(ref, r['rec']) if 'rec' in r else ref_rms
         rows.append(r)
         if 'error' in r:
             print(f'{i:3d} {r["error"]}: exit codes {r["codes"]}, logs in {out}')
             continue
         cpu = r['cpu']
-        print(f'{i:3d} {"yes" if r["contact"] else "NO":>7} {r["rms_e_f"]:8.4f} {r["rms_e_f"] / ref_rms:6.2f} '
+        print(f'{i:3d} {"yes" if r["contact"] else "NO":>7} {r["rms_e_f"]:8.4f} {r["rms_e_f"] / r["ref_rms"]:6.2f} '
               f'{1e3 * r["max_e_p"]:6.3f}mm {r["delay"][0]:5.1f}/{r["delay"][1]:4.1f}/{r["delay"][2]:4.1f}   '
               f'{r["plant_late_ticks"]:5.0f} {r["plant_overruns"]:4.0f} {r["plant_stale_steps"]:5.0f} '
               f'{r["plant_missed_schedules"]:5.0f} {r["dropped"]:5.0f} {r["trips"]:4d} '
@@ -436,30 +456,31 @@ def main(argv: list[str] | None = None) -> int:
               f'{r["codes"]}', flush=True)
         if r['trip_reason']:
             print(f'    the first trip: {r["trip_reason"]}', flush=True)
-        if not held_run(r, ref_rms) or max(cpu.get(n, 0.0) for n in ('vsa_plant_sim', 'vsa_controller')) > 0.8:
+        if not held_run(r) or max(cpu.get(n, 0.0) for n in ('vsa_plant_sim', 'vsa_controller')) > 0.8:
             for n in ('vsa_plant_sim', 'vsa_controller'):     # (which thread took the CPU)
                 print(f'    busiest threads of {n}: {r["threads"].get(n, "")}', flush=True)
     ok = [r for r in rows if 'error' not in r]
     if ok:
-        held = [r for r in ok if held_run(r, ref_rms)]
+        held = [r for r in ok if held_run(r)]
         rms = np.array([r['rms_e_f'] for r in ok])
+        ratio = np.array([r['rms_e_f'] / r['ref_rms'] for r in ok])
         print(f'held (contact kept, rms e_f <= 1.5x lockstep, max |e_p| <= 1 mm): {len(held)} of {a.runs}; '
               f'contact kept in {sum(r["contact"] for r in ok)} of {a.runs}')
         safe = [r for r in ok if (r['contact'] or r['trips']) and r['within_limits']]
         print(f'safe (held or tripped the supervisor, every command within the limits): {len(safe)} of {a.runs}; '
               f'tripped in {sum(r["trips"] > 0 for r in ok)}')
-        print(f'rms e_f over the runs: median {np.median(rms):.4f} N ({np.median(rms) / ref_rms:.2f}x lockstep), '
-              f'max {rms.max():.4f} N ({rms.max() / ref_rms:.2f}x)')
+        print(f'rms e_f over the runs: median {np.median(rms):.4f} N, max {rms.max():.4f} N; x lockstep at the '
+              f'same instants: median {np.median(ratio):.2f}x, max {ratio.max():.2f}x')
         for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder'):
             c = np.array([r['cpu'].get(n, np.nan) for r in ok])
             print(f'cpu {n}: median {100 * np.nanmedian(c):.0f} % of a core, max {100 * np.nanmax(c):.0f} %')
     if a.markdown and ok:
-        print(markdown(ok, ref_rms))
+        print(markdown(ok))
     print(f'runs kept in {base}' if a.keep else '')
     return 0
 
 
-def markdown(rows: list[dict], ref_rms: float) -> str:
+def markdown(rows: list[dict]) -> str:
     """The runs as the README's Markdown table."""
     out = ['| run | contact kept | rms e_f [N] | x lockstep | max \\|e_p\\| [mm] | delay median / p99 / max [periods] '
            '| late ticks | lost periods | stale periods | missed schedules | dropped states | trips '
@@ -468,7 +489,8 @@ def markdown(rows: list[dict], ref_rms: float) -> str:
            '|' + '---|' * 16]
     for i, r in enumerate(rows):
         cpu = [100 * r['cpu'].get(n, np.nan) for n in ('vsa_plant_sim', 'vsa_controller', 'vsa_recorder')]
-        out.append(f'| {i} | {"yes" if r["contact"] else "NO"} | {r["rms_e_f"]:.4f} | {r["rms_e_f"] / ref_rms:.2f} '
+        x_lock = r['rms_e_f'] / r['ref_rms']
+        out.append(f'| {i} | {"yes" if r["contact"] else "NO"} | {r["rms_e_f"]:.4f} | {x_lock:.2f} '
                    f'| {1e3 * r["max_e_p"]:.3f} | {r["delay"][0]:.1f} / {r["delay"][1]:.1f} / {r["delay"][2]:.1f} '
                    f'| {r["plant_late_ticks"]:.0f} | {r["plant_overruns"]:.0f} | {r["plant_stale_steps"]:.0f} '
                    f'| {r["plant_missed_schedules"]:.0f} | {r["dropped"]:.0f} | {r["trips"]} '
