@@ -464,7 +464,8 @@ def main(argv: list[str] | None = None) -> int:
         held = [r for r in ok if held_run(r)]
         rms = np.array([r['rms_e_f'] for r in ok])
         ratio = np.array([r['rms_e_f'] / r['ref_rms'] for r in ok])
-        print(f'held (contact kept, rms e_f <= 1.5x lockstep, max |e_p| <= 1 mm): {len(held)} of {a.runs}; '
+        print(f'held (contact kept, rms e_f <= 1.5x lockstep at the same instants, max |e_p| <= 1 mm): '
+              f'{len(held)} of {a.runs}; '
               f'contact kept in {sum(r["contact"] for r in ok)} of {a.runs}')
         safe = [r for r in ok if (r['contact'] or r['trips']) and r['within_limits']]
         print(f'safe (held or tripped the supervisor, every command within the limits): {len(safe)} of {a.runs}; '

@@ -78,7 +78,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vsa_shared.cdr_read import read as read_message
 from vsa_shared.param_check import ParamSpec
-from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop, prefer_synchronous_publishing
+from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop, prefer_synchronous_publishing, take_one
 from vsa_shared.cli import print_help_and_exit_if_asked
 from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
@@ -690,12 +690,8 @@ class VSAControllerNode(LifecycleNode):
         wrench it waited for together, and without this the deadline would call that wrench
         missing: the state would be answered with an older wrench, adaptation frozen, and a
         run of such wakes trips the supervisor's stale-wrench limit."""
-        sub = self._wrench_sub
-        while self._pending is not None:
-            got = sub.handle.take_message(sub.msg_type, sub.raw)
-            if got is None:
-                return
-            sub.callback(got[0])
+        while self._pending is not None and take_one(self._wrench_sub):
+            pass
 
     def passive_subscriptions(self) -> list[Any]:
         """The sensor subscriptions that need not wake the loop now (LeanLoop's ``passive``):
@@ -969,7 +965,7 @@ class VSAControllerNode(LifecycleNode):
         """The supervisor's verdict on this step (vsa_controller.supervisor): the law's tau,
         or, once tripped (latched until ~/reset_supervisor), its safe hold. f_nd (m,) [N]: f_nd(t)."""
         Delta = self._gains.Delta if self._gains.switching == 'sat' else None
-        delay = self.delay_estimate() if self.mode == 'realtime' else 0.0
+        delay = self.delay_estimate()      # (0 in lockstep)
         if diag is not None:
             inp = input_from_step(p.t, diag, f_n, f_nd, Delta, stale, e_p=e[0], e_f=e[1], delay=delay)
         else:   # holding: no law quantities, the wrench is stale

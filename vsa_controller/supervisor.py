@@ -236,8 +236,7 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
              limits.fault_time, limits.delay_time)
     what = ('sliding variable outside the boundary layer' if inp.Delta is not None
             else 'sliding variable above max_s', 'contact lost', 'torque saturated',
-            'wrench stale while in contact', 'fault',
-            f'loop delay {inp.delay:g} periods (above max_delay = {limits.max_delay:g}) while in contact')
+            'wrench stale while in contact', 'fault', 'loop delay above max_delay while in contact')
     for i, (now, limit) in enumerate(zip(holding, times)):
         if not now:
             since[i] = float('nan')
@@ -245,7 +244,8 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
         if math.isnan(since[i]):
             since[i] = t
         if t - since[i] >= limit:
-            return trip(f'{what[i]} for {t - since[i]:.4g} s >= {TIMED[i]}_time = {limit:g} s')
+            detail = f' (now {inp.delay:g} periods, max_delay = {limits.max_delay:g})' if TIMED[i] == 'delay' else ''
+            return trip(f'{what[i]}{detail} for {t - since[i]:.4g} s >= {TIMED[i]}_time = {limit:g} s')
     return SupervisorState(False, '', float('nan'), tuple(since), t)
 
 

@@ -94,6 +94,20 @@ def prefer_synchronous_publishing(environ: Any = None) -> str:
     return env.setdefault(PUBLICATION_MODE, 'SYNCHRONOUS')
 
 
+def take_one(sub: Any) -> bool:
+    """One queued message of the subscription ``sub`` to its callback, without waiting;
+    whether there was one (what the loop does for each ready subscription, and what a
+    callback may do to take a message queued behind it in the same wake)."""
+    info = sub.handle.take_message(sub.msg_type, sub.raw)
+    if info is None:
+        return False
+    if sub._callback_type is sub.CallbackType.MessageOnly:
+        sub.callback(info[0])
+    else:   # the callback takes the message info too, as with the executor
+        sub.callback(*info)
+    return True
+
+
 GC_FULL_EVERY = 50
 """Executor turns between collections of the older generations (about 1 s)."""
 QUIET_BEFORE_TIMER = 0.0015
@@ -221,14 +235,4 @@ class LeanLoop:
                 if self._take(sub):
                     took = True
 
-    @staticmethod
-    def _take(sub: Any) -> bool:
-        """One queued message of ``sub`` to its callback; whether there was one."""
-        info = sub.handle.take_message(sub.msg_type, sub.raw)
-        if info is None:
-            return False
-        if sub._callback_type is sub.CallbackType.MessageOnly:
-            sub.callback(info[0])
-        else:   # the callback takes the message info too, as with the executor
-            sub.callback(*info)
-        return True
+    _take = staticmethod(take_one)   # (a class attribute, so a profiler can wrap the loop's takes)

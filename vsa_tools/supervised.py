@@ -32,6 +32,7 @@ from vsa_controller.controller import Measurement
 from vsa_controller.gains import GAIN_NAMES
 from vsa_controller.laws import DEFAULT_LAW, build_law
 from vsa_controller.supervisor import (
+    TIMED,
     SupervisorState,
     initial_supervisor_state,
     input_from_step,
@@ -44,8 +45,7 @@ from .params_file import CONTROLLER
 from .recording import Recording
 
 #: The limit a trip reason names (SUPERVISOR_TABLE's names), in the order the supervisor checks them.
-LIMITS = ('max_e_p', 'max_f_n', 'max_e_f', 'sliding_time', 'contact_lost_time', 'saturation_time',
-          'wrench_stale_time', 'fault_time', 'delay_time')
+LIMITS = ('max_e_p', 'max_f_n', 'max_e_f') + tuple(f'{name}_time' for name in TIMED)
 _LIMIT = re.compile(r'\b(' + '|'.join(LIMITS) + r') = ')
 
 
