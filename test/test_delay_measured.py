@@ -17,18 +17,25 @@ T_NS = 2_500_000
 Q, QD = [0.6, 1.2], [0.0, 0.0]
 
 
-@pytest.fixture
-def node(ros_context):
+PARAMS = {'mode': 'realtime', 'loop_delay': 1, 'delay_margin': 0.0006, 'supervisor.enabled': False,
+          'gate.stamp_check_clock': False, 'use_sim_time': False, 'wrench_wait': 0.02}
+
+
+def make_node(ros_context):
+    import rclpy
     from rclpy.parameter import Parameter
     from vsa_controller.node import VSAControllerNode
-    params = {'mode': 'realtime', 'loop_delay': 1, 'delay_margin': 0.0006, 'supervisor.enabled': False,
-              'gate.stamp_check_clock': False, 'use_sim_time': False, 'wrench_wait': 0.02}
-    n = VSAControllerNode(context=ros_context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-    import rclpy
+    n = VSAControllerNode(context=ros_context, parameter_overrides=[Parameter(k, value=v) for k, v in PARAMS.items()])
     end = time.monotonic() + 10.0
     while not hasattr(n, '_pub_cmd') and time.monotonic() < end:
         rclpy.spin_once(n, timeout_sec=0.01)
     assert hasattr(n, '_pub_cmd')
+    return n
+
+
+@pytest.fixture
+def node(ros_context):
+    n = make_node(ros_context)
     yield n
     n.destroy_node()
 
@@ -151,3 +158,28 @@ def test_each_command_is_scheduled_for_the_delay_it_was_computed_for(node, still
         assert point.time_from_start.sec * 10**9 + point.time_from_start.nanosec == d * T_NS
         assert list(point.effort) == tau.tolist()
     node.destroy_subscription(sub)
+
+
+def test_the_lean_law_calls_answer_as_the_public_path(node, ros_context, still_clock, monkeypatch):
+    """The node's realtime steps through vsa_controller.lean_step give the commands, the
+    estimate and the errors of the public calls (a node whose lean calls never build) bit for
+    bit, over states answered with delays of 1 to 3 periods."""
+    import vsa_controller.node as node_module
+    ages = [0.0001, 0.0018, 0.0026, 0.006, 0.0021] * 4
+    for k, age in enumerate(ages):
+        answer(node, k, age)
+    assert node._lean[1] is not None and node._lean[1].answered == len(ages), 'every step (state 0: d = 0)'
+    monkeypatch.setattr(node_module.LeanStep, 'build', classmethod(lambda cls, ctrl, comp: None))
+    public = make_node(ros_context)    # (a second node of the same name: fine for callbacks called directly)
+    try:
+        for k, age in enumerate(ages):
+            answer(public, k, age)
+        assert public._lean[1] is None
+        assert [(i, d) for i, d, _ in node._history] == [(i, d) for i, d, _ in public._history]
+        assert {d for _, d, _ in node._history} == {0, 1, 2, 3}
+        for (_, _, a), (_, _, b) in zip(node._history, public._history):
+            assert np.array_equal(a, b)
+        assert np.array_equal(node._w_hat, public._w_hat)
+        assert np.array_equal(node._state.beta_hat, public._state.beta_hat)
+    finally:
+        public.destroy_node()

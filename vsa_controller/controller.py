@@ -217,6 +217,11 @@ class VSAController:
         out = None if fast is None else fast.step(gains, state, meas, freeze_adaptation)
         if out is None:
             return self.step_reference(gains, state, meas, freeze_adaptation)
+        return self.result_from_fast(out, fast)
+
+    def result_from_fast(self, out: np.ndarray, fast: Any) -> StepResult:
+        """The StepResult of the output vector ``out`` of the fast path ``fast`` (a
+        FastStep; laid out by its ``layout``; the result's arrays are views of ``out``)."""
         m, L = self.dims.m, fast.layout
         flags = out[fast.n_out - 3:]          # saturated, contact_lost, sigma_min
         diag = Diagnostics(e_p=out[L['e_p']], e_f=out[L['e_f']], s=out[L['s']], z=out[L['z']],

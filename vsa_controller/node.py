@@ -89,6 +89,7 @@ from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, ToolPass, ch
                     measured_errors, trajectory_value)
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
+from .lean_step import LeanStep, Measured
 from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law, check_own_gains, law_of_parameter
 from .robust_gains import PREFIX as ROBUST_PREFIX
 from .robust_gains import ROBUST_TABLE
@@ -256,6 +257,7 @@ class VSAControllerNode(LifecycleNode):
         self._state = self._ctrl.initial_state(self._gains) if self._lawobj is None else self._lawobj.initial_state()
         self.loop_delay = check_loop_delay(self._value('loop_delay'))
         self._comp: DelayCompensator | None = None
+        self._lean: tuple[Any, LeanStep | None] = (False, None)   # (the comp it was built for, it)
         # (state index k, the delay d it was computed for, tau): it acts from the period k + d on
         self._history: deque[tuple[int, int, np.ndarray]] = deque(maxlen=MAX_LOOP_DELAY + 2)
         self._step_d = 0                 # the d of the last step (delay_estimate when measured)
@@ -856,24 +858,46 @@ class VSAControllerNode(LifecycleNode):
         f_n = self._comp.normal_force(tool, force, t) if tool is not None else None
         return self._ctrl.force_from_wrench(q, force, t) if f_n is None else f_n
 
+    def _lean_step(self) -> LeanStep | None:
+        """The lean law calls (vsa_controller.lean_step) for the paper's law and this node's
+        controller and, with loop_delay, its predictor; None where they never answer."""
+        if self._lawobj is not None:
+            return None
+        comp = self._comp if self.loop_delay else None
+        lean = self._lean[1]
+        if self._lean[0] is not comp or (lean is not None and not lean.current()):
+            self._lean = (comp, LeanStep.build(self._ctrl, comp))
+        return self._lean[1]
+
     def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool, tool: ToolPass | None = None,
-             f_nd: np.ndarray | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
+             f_nd: np.ndarray | None = None, measured: Measured | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
         """One step of the law for the pending state k; with loop_delay L > 0 computed for the
         measurement predicted L periods ahead (vsa_controller.delay; ``tool``: its kinematics
-        pass at p.q, made already; f_nd (m,) [N]: f_nd(p.t) when known). Returns the step
-        result and e_p, e_f at the measurement."""
+        pass at p.q, made already; f_nd (m,) [N]: f_nd(p.t) when known; ``measured``: f_n and
+        the errors from LeanStep.measure, whose calls then answer the step where they can).
+        Returns the step result and e_p, e_f at the measurement."""
         meas = Measurement(p.t, p.q, p.qd, f_n)
         L = self._step_d = self._delay_for(p)
         law = self._lawobj
+        lean = self._lean[1] if measured is not None else None
         if not L:
-            res = (self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale) if law is None
-                   else law.step(self._state, meas, freeze_adaptation=stale))
+            res = lean.step(self._gains, self._state, p.q, p.qd, p.t, f_n, stale) if lean is not None else None
+            if res is None:
+                res = (self._ctrl.step(self._gains, self._state, meas, freeze_adaptation=stale) if law is None
+                       else law.step(self._state, meas, freeze_adaptation=stale))
             return res, res.diagnostics.e_p, res.diagnostics.e_f
         if self._comp is None:
             self._comp = DelayCompensator(self._ctrl)
         prev = self._prev if self._prev is not None and self._prev[0] == k - 1 else None
         f_prev = prev[1] if prev is not None else None
         sent = [self._acting(j) for j in range(k, k + L)]
+        if lean is not None and measured.e_p is not None:
+            out = lean.predicted_step(self._gains, self._state, p.q, p.qd, p.t, f_n, stale, sent,
+                                      prev[2] if prev is not None else None,
+                                      self._acting(k - 1) if prev is not None else None, f_prev, self._w_hat)
+            if out is not None:
+                res, self._w_hat = out
+                return res, measured.e_p, measured.e_f
         # the disturbance estimate from the last period, then the prediction, on one kinematics pass
         pred, self._w_hat, x = self._comp.observe_and_predict(
             self._gains, meas, prev[2] if prev is not None else None,
@@ -883,6 +907,8 @@ class VSAControllerNode(LifecycleNode):
                else law.step(self._state, pred, freeze_adaptation=stale))
         if x is None:
             e_p, e_f = measured_errors(self._ctrl, meas)
+        elif measured is not None and measured.e_p is not None:
+            e_p, e_f = measured.e_p, measured.e_f
         elif tool is not None and tool.q is p.q and f_nd is not None:
             e_p, e_f = self._comp.errors(tool, p.t, f_n, f_nd)
         else:
@@ -907,16 +933,21 @@ class VSAControllerNode(LifecycleNode):
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
                 force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
-            # with the delay compensation its kinematics pass at q goes first: f_n from its placement
-            tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
-            f_n = self._force_from_wrench(p.q, force, p.t, tool)
+            # f_n of (9) (and with the prediction the errors) by the lean calls where they answer
+            measured = lean.measure(p.q, force, p.t, f_nd) if (lean := self._lean_step()) is not None else None
+            tool = None
+            if measured is not None:
+                f_n = measured.f_n
+            else:   # with the delay compensation its kinematics pass at q goes first: f_n from its placement
+                tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
+                f_n = self._force_from_wrench(p.q, force, p.t, tool)
             # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
             # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
             frozen = stale or not adaptation_allowed(self._input_gate.limits, None,
                                                      p.t if t_wrench is None else t_wrench, p.t, f_n,
                                                      self._gains.contact_threshold)
             self._frozen = frozen
-            res, e_p, e_f = self._law(p, k, f_n, frozen, tool, f_nd)
+            res, e_p, e_f = self._law(p, k, f_n, frozen, tool, f_nd, measured)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
         tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)

@@ -1,0 +1,161 @@
+"""The node's lean law calls (vsa_controller.lean_step) give the public path's numbers bit for bit.
+
+``LeanStep.measure``, ``step`` and ``predicted_step`` against the calls the node made before
+(``VSAController.force_from_wrench``, or ``DelayCompensator.tool_pass``, ``normal_force``
+and ``errors``; ``VSAController.step``; ``DelayCompensator.observe_and_predict`` then
+``VSAController.step``) on random states of the paper's arm (rotating plane) and the
+spatial arm (static planes): delays 1..3, with and without a previous sample and an
+estimate, adaptation frozen and not, in and out of contact. Equal bit for bit (the same
+kernels on the same arrays, so 1e-12 holds a fortiori). Where a call would not answer it
+returns None (the node then takes the public path): no previous force, arrays the kernels
+are not compiled for, a non-finite measurement, a fault of the step, a controller whose
+fields changed, and ``build`` refuses controllers the calls do not cover. ROS-free.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from test_delay_fused import _Plane, paper, random_measurement, spatial
+from vsa_controller.controller import Measurement
+from vsa_controller.delay import DelayCompensator
+from vsa_controller.lean_step import LeanStep
+
+STEPS = 60
+FIELDS = [f.name for f in dataclasses.fields(__import__('vsa_controller.controller', fromlist=['Diagnostics'])
+                                             .Diagnostics)]
+
+
+def assert_same_result(a, b) -> None:
+    assert np.array_equal(a.tau, b.tau), (a.tau, b.tau)
+    assert np.array_equal(a.state.beta_hat, b.state.beta_hat)
+    for name in FIELDS:
+        x, y = getattr(a.diagnostics, name), getattr(b.diagnostics, name)
+        if isinstance(x, np.ndarray):
+            assert np.array_equal(x, y, equal_nan=True), name
+        else:
+            assert x == y or (x != x and y != y), name
+
+
+def _wrench(rng: np.random.Generator) -> np.ndarray:
+    return np.array([2.0, -10.0, 1.0]) + 3.0 * rng.standard_normal(3)
+
+
+@pytest.mark.parametrize('make', [paper, spatial], ids=['rotating_plane', 'static_planes'])
+def test_measure_and_step_without_prediction_equal_the_public_calls(make):
+    ctrl, gains = make()
+    lean = LeanStep.build(ctrl, None)
+    assert lean is not None
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(5)
+    for i in range(STEPS):
+        meas, F = random_measurement(rng, ctrl), _wrench(rng)
+        got = lean.measure(meas.q, F, meas.t, ctrl.f_nd(meas.t)[0])
+        assert np.array_equal(got.f_n, ctrl.force_from_wrench(meas.q, F, meas.t))
+        assert got.e_p is None and got.e_f is None
+        freeze = bool(i % 3 == 0)
+        ref = ctrl.step(gains, state, meas, freeze_adaptation=freeze)
+        res = lean.step(gains, state, meas.q, meas.qd, meas.t, meas.f_n, freeze)
+        assert_same_result(res, ref)
+        state = ref.state
+
+
+@pytest.mark.parametrize('make', [paper, spatial], ids=['rotating_plane', 'static_planes'])
+def test_measure_and_predicted_step_equal_the_public_calls(make):
+    ctrl, gains = make()
+    comp = DelayCompensator(ctrl)
+    lean = LeanStep.build(ctrl, comp)
+    assert lean is not None
+    n, m = ctrl.dims.n, ctrl.dims.m
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(6)
+    w_pub = w_lean = None
+    answered = 0
+    for i in range(STEPS):
+        meas, F = random_measurement(rng, ctrl), _wrench(rng)
+        f_nd = ctrl.f_nd(meas.t)[0]
+        tool = comp.tool_pass(meas.q)
+        f_n = comp.normal_force(tool, F, meas.t)
+        got = lean.measure(meas.q, F, meas.t, f_nd)
+        assert np.array_equal(got.f_n, f_n)
+        e_p, e_f = comp.errors(tool, meas.t, f_n, f_nd)
+        assert np.array_equal(got.e_p, e_p) and np.array_equal(got.e_f, e_f)
+        if i % 5 == 1:          # out of contact
+            f_n = np.abs(f_n) + 1.0
+        meas = Measurement(meas.t, meas.q, meas.qd, f_n)
+        d = 1 + i % 3
+        sent = [3.0 * rng.standard_normal(n) for _ in range(d)]
+        first = i % 7 == 0
+        qd_prev = None if first else meas.qd + 0.01 * rng.standard_normal(n)
+        tau_prev = None if first else 3.0 * rng.standard_normal(n)
+        f_prev = f_n + rng.standard_normal(m)
+        freeze = bool(i % 4 == 0)
+        if i % 11 == 0:
+            w_pub = w_lean = None
+        pred, w_pub, _ = comp.observe_and_predict(gains, meas, qd_prev, tau_prev, sent, f_prev, w_pub, state, tool)
+        ref = ctrl.step(gains, state, pred, freeze_adaptation=freeze)
+        out = lean.predicted_step(gains, state, meas.q, meas.qd, meas.t, f_n, freeze, sent, qd_prev, tau_prev,
+                                  f_prev, w_lean)
+        assert out is not None
+        res, w_lean = out
+        assert_same_result(res, ref)
+        assert (w_lean is None and w_pub is None) or np.array_equal(w_lean, w_pub)
+        answered += 1
+        state = ref.state
+    assert answered == STEPS
+
+
+def test_calls_that_would_not_answer_return_none():
+    ctrl, gains = paper()
+    comp = DelayCompensator(ctrl)
+    lean = LeanStep.build(ctrl, comp)
+    n = ctrl.dims.n
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(7)
+    meas = random_measurement(rng, ctrl)
+    f_n, sent = meas.f_n, [np.zeros(n)]
+
+    def predicted(**change):
+        args = dict(q=meas.q, qd=meas.qd, f_n=f_n, sent=sent, qd_prev=meas.qd, tau_prev=np.zeros(n),
+                    f_prev=f_n, w_hat=None)
+        args.update(change)
+        return lean.predicted_step(gains, state, args['q'], args['qd'], meas.t, args['f_n'], False, args['sent'],
+                                   args['qd_prev'], args['tau_prev'], args['f_prev'], args['w_hat'])
+
+    assert predicted() is not None
+    assert predicted(f_prev=None) is None                           # the force trend from the stiffness
+    assert predicted(sent=[]) is None                               # no horizon: the plain step
+    strided = np.repeat(meas.q, 2)[::2]                             # not C-contiguous: never compiled for
+    assert not strided.flags.c_contiguous
+    assert predicted(q=strided) is None
+    assert predicted(qd=meas.qd.astype(np.float32)) is None
+    assert predicted(w_hat=np.zeros(n + 1)) is None
+    assert predicted(q=np.array([np.nan, 0.0])) is None             # the kernel refuses it: public path
+    assert lean.measure(strided, np.zeros(3), 0.0, f_n) is None
+    assert lean.measure(meas.q, [0.0, 0.0, 0.0], 0.0, f_n) is None
+    assert lean.step(gains, state, meas.q, meas.qd, meas.t, f_n.astype(np.float32), False) is None
+    # a fault of the step (J_q singular: the arm stretched out) is left to the reference path
+    stretched = np.zeros(n)
+    assert ctrl.step(gains, state, Measurement(0.0, stretched, np.zeros(n), f_n)).diagnostics.fault
+    assert lean.step(gains, state, stretched, np.zeros(n), 0.0, f_n, False) is None
+    # a field assigned to the controller rebuilds its fast path: the calls stop answering
+    assert lean.current()
+    ctrl.effort_limits = ctrl.effort_limits.copy()
+    assert not lean.current()
+    assert lean.step(gains, state, meas.q, meas.qd, meas.t, f_n, False) is None
+    assert predicted() is None
+    assert lean.measure(meas.q, np.zeros(3), 0.0, f_n) is None
+    assert LeanStep.build(ctrl, DelayCompensator(ctrl)).current()
+
+
+def test_build_refuses_what_the_calls_do_not_cover():
+    ctrl, gains = paper()
+    assert LeanStep.build(dataclasses.replace(ctrl, fast=False), None) is None
+    generic, _ = paper()
+    generic.surface = _Plane(generic.surface)                       # no closed forms for it
+    assert LeanStep.build(generic, None) is None
+    assert LeanStep.build(generic, DelayCompensator(generic)) is None
+    other, _ = paper()
+    assert LeanStep.build(ctrl, DelayCompensator(other)) is None    # a predictor of another controller

@@ -1,0 +1,187 @@
+"""The controller node's per-period law call with its compiled kernels called directly.
+
+Yao, Chan and Wang, Automatica 30(9), 1994. What one node step computes from a measured
+state and wrench is, on the paper's arm and surfaces, six compiled calls: the tool's
+placement (``chain_kernel.tool_placement``), the normal force of (9) from the wrench
+(``fast_kernel.normal_force``), the errors e_p of (34) and e_f = f_n - f_nd at the
+measurement (``delay_kernel.errors``), in realtime the disturbance estimate and the
+prediction d periods ahead (``chain_kernel.observe_predict``, vsa_controller.delay), and
+the step itself, (4)-(7), (10)-(25) and the adaptation (17) (``chain_kernel.step_terms``,
+``fast_kernel.vsa_step``). Reached through the public methods (DelayCompensator.tool_pass,
+normal_force, observe_and_predict, errors, VSAController.step) each call comes with its
+checks, fresh buffers and result records, which on this arm cost more than the kernels
+(bench_node_answer: about 38 us of 67 us per step in a tight loop, more with cold caches).
+
+:class:`LeanStep` makes the same calls on the same arrays, in the same order, with its
+buffers allocated once and the checks made once for the whole node (the joint order is
+Pinocchio's, both compiled passes read the arm, the surface has closed forms, the law is
+the paper's): so the numbers are the public path's bit for bit
+(test/test_lean_step.py holds them equal on random states, with and without the
+prediction). Where a call would not answer (a kernel reports a fault or a non-finite
+input, the controller's surface was replaced, the force trend is not known yet) it
+returns None and the node takes the public path, which answers as before (the reference
+step on a fault).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import chain_kernel as CK
+from . import delay_kernel as DK
+from . import fast_kernel as K
+from .controller import ControllerState, Gains, StepResult, VSAController
+from .delay import DelayCompensator, _f64
+
+
+class Measured(NamedTuple):
+    """A state's measured force and errors: f_n (m,) [N] of (9), e_p (n-m,) [m] of (34),
+    e_f = f_n - f_nd (m,) [N] (None: not computed, the lockstep step reports its own)."""
+
+    f_n: np.ndarray
+    e_p: np.ndarray | None
+    e_f: np.ndarray | None
+
+
+class LeanStep:
+    """The node's law call on the compiled kernels (module docstring) for ``ctrl`` and, when
+    the node predicts over its loop delay, its DelayCompensator ``comp``.
+
+    Build it with :meth:`build`, which returns None where the public path must answer every
+    step (fast path off, an arm a compiled pass does not read, joints not in Pinocchio's
+    order, a surface without closed forms)."""
+
+    @classmethod
+    def build(cls, ctrl: VSAController, comp: DelayCompensator | None) -> LeanStep | None:
+        fast = ctrl.fast_path()
+        if fast is None or fast._chain is None or fast._to_pin is not None or fast.surface_kind == K.SURFACE_GIVEN:
+            return None
+        if comp is not None:
+            if comp.ctrl is not ctrl or comp._chain is None or not comp._identity or not comp.fast:
+                return None
+            if ctrl.surface is not comp._surface:
+                comp._closed_forms()
+            if not comp._e_kind or (comp._n_kind == CK.NORMALS_GIVEN and comp._N_static is None):
+                return None
+        return cls(ctrl, comp)
+
+    def __init__(self, ctrl: VSAController, comp: DelayCompensator | None) -> None:
+        self.ctrl, self.comp, self.fast = ctrl, comp, ctrl.fast_path()
+        fast = self.fast
+        n, m = ctrl.dims.n, ctrl.dims.m
+        self.n, self.m, self.p = n, m, n - m
+        self.T = float(ctrl.T)
+        self._J6, self._H = np.zeros((6, n)), np.zeros((4, 4))
+        self._q1, self._qd1, self._f_pred = np.zeros(n), np.zeros(n), np.zeros(m)
+        self._x = np.zeros(ctrl.model.d if comp is None else comp._rows_c.size)
+        self._commands: dict[int, np.ndarray] = {}
+        self._surface = ctrl.surface
+        #: steps these calls answered (the others went to the public path)
+        self.answered = 0
+        # each call's fixed arguments (read-only model data and work buffers), gathered once
+        self._ints, self._floats, self._terms = fast._chain
+        self._force_fixed = (fast.rows, fast.surface_kind, fast.surface_par, m)
+        self._vsa_fixed = (fast._M_raw, fast._C_raw, fast._G_raw, fast.s_coef, fast.rho_coef, fast._J6, fast._dJ6,
+                           fast._x3, fast.perm, fast.rows, fast.surface_kind, fast.surface_par, fast._no_geo,
+                           fast.traj_p, fast.traj_f, fast.basis, fast.K_f0)
+        if comp is not None:
+            self._errors_fixed = (comp._e_kind, comp._par, comp._A_p, comp._origin)
+            self._errors_rows = (comp._rows_c, comp._traj)
+            self._predict_fixed = (comp.substeps, comp._n_kind, comp._par, comp._N_given, comp._rows_c)
+
+    def current(self) -> bool:
+        """Whether the controller still has the fast path and surface this was built on (a
+        field assigned to the controller rebuilds its fast path: VSAController.__setattr__)."""
+        ctrl = self.ctrl
+        return ctrl._fast is self.fast and ctrl.surface is self._surface
+
+    # -- the measurement: f_n (9) and the errors (34) -----------------------------------
+    def measure(self, q: np.ndarray, force: np.ndarray, t: float, f_nd: np.ndarray) -> Measured | None:
+        """f_n of (9) at q (n,) [rad] from the force on the environment ``force`` (3,) [N] in
+        the tool frame at t [s], and with the prediction (``comp`` given) the errors at the
+        measurement for f_nd (m,) [N] = f_nd(t): what VSAController.force_from_wrench (or
+        DelayCompensator.tool_pass, normal_force and errors) give. None: the public path
+        answers (arrays not C-contiguous float64 of their sizes, the surface replaced)."""
+        if not self.current() or _f64(q, self.n) is None or _f64(force, 3) is None:
+            return None
+        comp, t = self.comp, float(t)
+        f_n = np.empty(self.m)
+        if comp is None:            # as FastStep.force_from_wrench: its chain and its buffers
+            fast = self.fast
+            CK.tool_placement(self._ints, self._floats, q, fast._J6_scratch, fast._H)
+            K.normal_force(fast._H, force, *self._force_fixed, t, f_n)
+            return Measured(f_n, None, None)
+        f_nd = _f64(f_nd, self.m)
+        if f_nd is None:
+            return None
+        H = self._H                 # as DelayCompensator.tool_pass, normal_force and errors
+        CK.tool_placement(*comp._chain, q, self._J6, H)
+        K.normal_force(H, force, *self._force_fixed, t, f_n)
+        e = np.empty(self.n)
+        DK.errors(*self._errors_fixed, H, *self._errors_rows, t, f_n, f_nd, e)
+        return Measured(f_n, e[:self.p], e[self.p:])
+
+    # -- the step -----------------------------------------------------------------------
+    def step(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, t: float,
+             f_n: np.ndarray, freeze: bool) -> StepResult | None:
+        """VSAController.step at the measurement (t, q, q', f_n) itself (no prediction)."""
+        n = self.n
+        if not self.current() or _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, self.m) is None:
+            return None
+        return self._step(gains, state, q, qd, f_n, float(t), freeze)
+
+    def predicted_step(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, t: float,
+                       f_n: np.ndarray, freeze: bool, sent: list[np.ndarray], qd_prev: np.ndarray | None,
+                       tau_prev: np.ndarray | None, f_prev: np.ndarray | None, w_hat: np.ndarray | None
+                       ) -> tuple[StepResult, np.ndarray | None] | None:
+        """DelayCompensator.observe_and_predict (the estimate w_hat from the last period, the
+        measurement predicted len(sent) >= 1 periods ahead), then VSAController.step at the
+        prediction: (the step's result, the new w_hat). Arguments as the node passes them to
+        observe_and_predict (sent: the commands acting over the horizon, oldest first)."""
+        comp = self.comp
+        n, m, d, t = self.n, self.m, len(sent), float(t)
+        if comp is None or not d or not self.current():
+            return None
+        # DelayCompensator.fused's checks (the kernels are compiled for C-contiguous float64;
+        # without f_prev the force trend is the stiffness route, in Python)
+        if (_f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None or _f64(f_prev, m) is None
+                or (w_hat is not None and _f64(w_hat, n) is None)):
+            return None
+        observe = comp.disturbance_gain != 0.0 and _f64(qd_prev, n) is not None and _f64(tau_prev, n) is not None
+        if not observe and comp._observable(qd_prev, tau_prev):
+            return None
+        commands = self._commands.get(d)
+        if commands is None:
+            commands = self._commands[d] = np.empty((d, n))
+        for i, command in enumerate(sent):
+            commands[i] = command
+        has_w = w_hat is not None
+        w_out = np.empty(n)         # (kept by the caller as the next w_hat: never a work buffer)
+        q1, qd1, f_pred = self._q1, self._qd1, self._f_pred
+        status = CK.observe_predict(*comp._chain, q, qd, f_n, f_prev, True, comp._f_rate,
+                                    w_hat if has_w else comp._zero_n, has_w, qd_prev if observe else qd,
+                                    tau_prev if observe else qd, observe, comp.disturbance_gain, t, self.T, commands,
+                                    *self._predict_fixed, q1, qd1, f_pred, w_out, self._x)
+        if not status & 4:          # (0: a non-finite input; the public path answers it)
+            return None
+        res = self._step(gains, state, q1, qd1, f_pred, t + d * self.T, freeze)
+        if res is None:
+            return None
+        return res, (w_out if status & 2 else w_hat)
+
+    def _step(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float,
+              freeze: bool) -> StepResult | None:
+        """FastStep.step_into on checked q, q', f_n, wrapped as VSAController.step wraps it."""
+        fast = self.fast
+        beta_hat = state.beta_hat
+        if _f64(beta_hat, fast.k) is None:
+            return None
+        CK.step_terms(self._ints, self._floats, q, qd, self._terms)
+        out = np.empty(fast.n_out)
+        status = K.vsa_step(*self._vsa_fixed, fast._packed(gains), self.T, fast.effort_limits, q, qd, f_n, t,
+                            beta_hat, bool(freeze), out)
+        if status != K.STATUS_OK:   # a fault: the reference step answers it (and reports it)
+            return None
+        self.answered += 1
+        return self.ctrl.result_from_fast(out, fast)
