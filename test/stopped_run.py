@@ -32,6 +32,7 @@ class LoopProbe:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import JointState
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
@@ -43,6 +44,9 @@ class LoopProbe:
         qos = QoSProfile(depth=PROBE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(JointState, 'joint_states', self._on_state, qos)
         self.node.create_subscription(JointState, 'vsa_plant_sim/ground_truth', lambda _m: None, qos)
+        # (and the wrench: the plant counts an observer on its wrench, joint states and ground
+        # truth alike; without it the plant waited out its 30 s start timeout in every run)
+        self.node.create_subscription(WrenchStamped, 'ft_sensor/wrench', lambda _m: None, qos)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
