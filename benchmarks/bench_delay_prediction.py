@@ -19,6 +19,7 @@ import numpy as np
 from vsa_controller.config import build
 from vsa_controller.controller import Measurement
 from vsa_controller.delay import DelayCompensator, errors_at, measured_errors
+from vsa_controller.lean_step import LeanStep
 from vsa_controller.supervisor import make_limits, safe_torque
 
 
@@ -66,16 +67,34 @@ def main() -> None:
         comp.predict(gains, meas[i], [taus[i + 1]], 1, f_prev, state, w)
         measured_errors(ctrl, meas[i])
     rows.append(('node, d = 1: observe_and_predict + errors_at', timeit(node_step, args.steps)))
+    force, f_nd = np.array([0.0, -10.0, 0.0]), np.array([-10.0])
+
+    def law_public(i: int) -> None:     # the node's law part through the public calls
+        tool = comp.tool_pass(qs[i])
+        f_n = comp.normal_force(tool, force, meas[i].t)
+        m_i = Measurement(meas[i].t, qs[i], qds[i], f_n)
+        pred, _, _ = comp.observe_and_predict(gains, m_i, qds[i - 1], taus[i], [taus[i + 1]], f_prev, taus[i + 2],
+                                              state, tool)
+        ctrl.step(gains, state, pred)
+        comp.errors(tool, meas[i].t, f_n, f_nd)
+    lean = LeanStep.build(ctrl, comp)
+
+    def law_lean(i: int) -> None:       # the same numbers through vsa_controller.lean_step
+        got = lean.measure(qs[i], force, meas[i].t, f_nd)
+        lean.predicted_step(gains, state, qs[i], qds[i], meas[i].t, got.f_n, False, [taus[i + 1]], qds[i - 1],
+                            taus[i], f_prev, taus[i + 2])
     rows.append(('the same as observe, predict, measured_errors', timeit(three_calls, args.steps)))
+    rows.append(("node's law, d = 1: pass, f_n, predict, step, errors", timeit(law_public, args.steps)))
+    rows.append(('the same through LeanStep', timeit(law_lean, args.steps)))
     rows.append(('observe (lumped unmodelled torque)',
                  timeit(lambda i: comp.observe(meas[i], qds[i - 1], taus[i], f_prev, taus[i + 1]), args.steps)))
     rows.append(('supervisor.safe_torque', timeit(lambda i: safe_torque(ctrl, qs[i], qds[i], 0.001 * i, limits),
                                                   args.steps)))
     T = ctrl.T
     print(f'Delay compensation cost over {args.steps} random states near the paper task (T = {T * 1e3:.1f} ms)')
-    print(f'{"part":44s} {"median us":>10s} {"p99 us":>10s} {"median/T":>9s}')
+    print(f'{"part":52s} {"median us":>10s} {"p99 us":>10s} {"median/T":>9s}')
     for name, t in rows:
-        print(f'{name:44s} {np.median(t) * 1e6:10.1f} {np.percentile(t, 99) * 1e6:10.1f} {np.median(t) / T:9.1%}')
+        print(f'{name:52s} {np.median(t) * 1e6:10.1f} {np.percentile(t, 99) * 1e6:10.1f} {np.median(t) / T:9.1%}')
 
 
 if __name__ == '__main__':

@@ -10,7 +10,8 @@ the step itself, (4)-(7), (10)-(25) and the adaptation (17) (``chain_kernel.step
 ``fast_kernel.vsa_step``). Reached through the public methods (DelayCompensator.tool_pass,
 normal_force, observe_and_predict, errors, VSAController.step) each call comes with its
 checks, fresh buffers and result records, which on this arm cost more than the kernels
-(bench_node_answer: about 38 us of 67 us per step in a tight loop, more with cold caches).
+(in a tight loop, `benchmarks/bench_delay_prediction.py`: 67 us per step against 53 us for
+the same calls made here).
 
 :class:`LeanStep` makes the same calls on the same arrays, in the same order, with its
 buffers allocated once and the checks made once for the whole node (the joint order is
@@ -74,7 +75,7 @@ class LeanStep:
         self.T = float(ctrl.T)
         self._J6, self._H = np.zeros((6, n)), np.zeros((4, 4))
         self._q1, self._qd1, self._f_pred = np.zeros(n), np.zeros(n), np.zeros(m)
-        self._x = np.zeros(ctrl.model.d if comp is None else comp._rows_c.size)
+        self._x = np.zeros(0 if comp is None else comp._rows_c.size)   # (the prediction's x, unread)
         self._commands: dict[int, np.ndarray] = {}
         self._surface = ctrl.surface
         #: steps these calls answered (the others went to the public path)
