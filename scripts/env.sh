@@ -44,7 +44,8 @@ export AMENT_PREFIX_PATH="$VSA_VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 for _vsa_where in "$VSA_ROOT" /; do
   (cd "$_vsa_where" && PYTHONPATH="$([ "$_vsa_where" = / ] || echo "$VSA_ROOT")" "$VSA_PY" -c \
     'from vsa_controller.config import build; from vsa_controller.delay import DelayCompensator
-c, g = build({}); c.warm_up(); DelayCompensator(c).warm_up(g)') >/dev/null 2>&1 \
+from vsa_controller.lean_step import LeanStep
+c, g = build({}); c.warm_up(); DelayCompensator(c).warm_up(g); LeanStep.warm_up(c, g, DelayCompensator(c))') >/dev/null 2>&1 \
     || echo "[env] warning: could not warm up the compiled control step in $_vsa_where" >&2
 done
 export VSA_ROOT VSA_VENV VSA_PY

@@ -169,6 +169,7 @@ def test_the_lean_law_calls_answer_as_the_public_path(node, ros_context, still_c
     for k, age in enumerate(ages):
         answer(node, k, age)
     assert node._lean[1] is not None and node._lean[1].answered == len(ages), 'every step (state 0: d = 0)'
+    assert node._lean[1].whole == len(ages), 'each in one compiled call (lean_kernel)'
     monkeypatch.setattr(node_module.LeanStep, 'build', classmethod(lambda cls, ctrl, comp: None))
     public = make_node(ros_context)    # (a second node of the same name: fine for callbacks called directly)
     try:

@@ -9,7 +9,13 @@ estimate, adaptation frozen and not, in and out of contact. Equal bit for bit (t
 kernels on the same arrays, so 1e-12 holds a fortiori). Where a call would not answer it
 returns None (the node then takes the public path): no previous force, arrays the kernels
 are not compiled for, a non-finite measurement, a fault of the step, a controller whose
-fields changed, and ``build`` refuses controllers the calls do not cover. ROS-free.
+fields changed, and ``build`` refuses controllers the calls do not cover.
+
+``LeanStep.answer`` (the whole law call in one compiled function, vsa_controller.lean_kernel)
+against measure, plausibility.adaptation_allowed and step / predicted_step: the same
+numbers bit for bit, the same veto of (17)'s adaptation (stale, too old, out of contact, a
+non-finite force), with and without the predictor, at d = 0 (the predictor's arm measures)
+and d = 1..3; None where those calls would not answer. ROS-free.
 """
 from __future__ import annotations
 
@@ -22,6 +28,7 @@ from test_delay_fused import _Plane, paper, random_measurement, spatial
 from vsa_controller.controller import Measurement
 from vsa_controller.delay import DelayCompensator
 from vsa_controller.lean_step import LeanStep
+from vsa_controller.plausibility import adaptation_allowed
 
 STEPS = 60
 FIELDS = [f.name for f in dataclasses.fields(__import__('vsa_controller.controller', fromlist=['Diagnostics'])
@@ -159,3 +166,122 @@ def test_build_refuses_what_the_calls_do_not_cover():
     assert LeanStep.build(generic, DelayCompensator(generic)) is None
     other, _ = paper()
     assert LeanStep.build(ctrl, DelayCompensator(other)) is None    # a predictor of another controller
+
+
+def _veto_case(i: int, rng: np.random.Generator) -> tuple[bool, bool, float]:
+    """stale, age_ok and contact_threshold [N] for step i: each way of freezing (17) and none."""
+    return bool(i % 5 == 3), bool(i % 7 != 4), float(rng.choice([0.0, 0.5, 30.0]))
+
+
+def _expected_frozen(ctrl, f_n, t, stale, age_ok, threshold) -> bool:
+    """The node's veto: stale, or adaptation_allowed's on a trusted wrench whose age is fine
+    (age 0) or beyond gate.wrench_max_age (an age of 1 s)."""
+    limits = __import__('types').SimpleNamespace(wrench_max_age=0.5)
+    return stale or not adaptation_allowed(limits, None, t - (0.0 if age_ok else 1.0), t, f_n, threshold)
+
+
+@pytest.mark.parametrize('make', [paper, spatial], ids=['rotating_plane', 'static_planes'])
+@pytest.mark.parametrize('predictor', [False, True], ids=['no_predictor', 'predictor'])
+def test_answer_equals_measure_veto_and_step(make, predictor):
+    """d = 0 (the lockstep call; with the predictor built, its arm measures): answer against
+    measure, the veto and step."""
+    ctrl, gains = make()
+    lean = LeanStep.build(ctrl, DelayCompensator(ctrl) if predictor else None)
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(8)
+    frozen_seen = set()
+    for i in range(STEPS):
+        meas, F = random_measurement(rng, ctrl), _wrench(rng)
+        if i % 6 == 2:
+            F = -F                                      # pulling: out of contact
+        f_nd = ctrl.f_nd(meas.t)[0]
+        stale, age_ok, threshold = _veto_case(i, rng)
+        got = lean.answer(gains, state, meas.q, meas.qd, F, meas.t, f_nd, stale, age_ok, threshold)
+        ref_m = lean.measure(meas.q, F, meas.t, f_nd)
+        frozen = _expected_frozen(ctrl, ref_m.f_n, meas.t, stale, age_ok, threshold)
+        ref = lean.step(gains, state, meas.q, meas.qd, meas.t, ref_m.f_n, frozen)
+        assert got is not None and ref is not None
+        assert np.array_equal(got.f_n, ref_m.f_n)
+        assert got.frozen == frozen
+        frozen_seen.add(frozen)
+        assert_same_result(got.result, ref)
+        assert np.array_equal(got.e_p, ref.diagnostics.e_p) and np.array_equal(got.e_f, ref.diagnostics.e_f)
+        assert got.w_hat is None
+        state = ref.state
+    assert frozen_seen == {False, True}
+
+
+@pytest.mark.parametrize('make', [paper, spatial], ids=['rotating_plane', 'static_planes'])
+def test_predicted_answer_equals_measure_veto_and_predicted_step(make):
+    ctrl, gains = make()
+    comp = DelayCompensator(ctrl)
+    lean = LeanStep.build(ctrl, comp)
+    n, m = ctrl.dims.n, ctrl.dims.m
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(9)
+    w = None
+    for i in range(STEPS):
+        meas, F = random_measurement(rng, ctrl), _wrench(rng)
+        if i % 6 == 2:
+            F = -F
+        f_nd = ctrl.f_nd(meas.t)[0]
+        stale, age_ok, threshold = _veto_case(i, rng)
+        d = 1 + i % 3
+        sent = [3.0 * rng.standard_normal(n) for _ in range(d)]
+        first = i % 7 == 0
+        qd_prev = None if first else meas.qd + 0.01 * rng.standard_normal(n)
+        tau_prev = None if first else 3.0 * rng.standard_normal(n)
+        f_prev = -np.abs(10.0 * rng.standard_normal(m))
+        if i % 11 == 0:
+            w = None
+        got = lean.answer(gains, state, meas.q, meas.qd, F, meas.t, f_nd, stale, age_ok, threshold, sent, qd_prev,
+                          tau_prev, f_prev, w)
+        ref_m = lean.measure(meas.q, F, meas.t, f_nd)
+        frozen = _expected_frozen(ctrl, ref_m.f_n, meas.t, stale, age_ok, threshold)
+        ref = lean.predicted_step(gains, state, meas.q, meas.qd, meas.t, ref_m.f_n, frozen, sent, qd_prev, tau_prev,
+                                  f_prev, w)
+        assert got is not None and ref is not None
+        res, w_ref = ref
+        assert np.array_equal(got.f_n, ref_m.f_n)
+        assert np.array_equal(got.e_p, ref_m.e_p) and np.array_equal(got.e_f, ref_m.e_f)
+        assert got.frozen == frozen
+        assert_same_result(got.result, res)
+        assert (got.w_hat is None and w_ref is None) or np.array_equal(got.w_hat, w_ref)
+        w = w_ref
+        state = res.state
+
+
+def test_answer_returns_none_where_the_calls_would_not_answer():
+    ctrl, gains = paper()
+    lean = LeanStep.build(ctrl, DelayCompensator(ctrl))
+    n, m = ctrl.dims.n, ctrl.dims.m
+    state = ctrl.initial_state(gains)
+    meas = random_measurement(np.random.default_rng(10), ctrl)
+    F, f_nd = np.array([0.0, -10.0, 0.0]), ctrl.f_nd(meas.t)[0]
+
+    def call(q=meas.q, force=F, sent=(np.zeros(n),), f_prev=np.full(m, -5.0), w_hat=None):
+        return lean.answer(gains, state, q, meas.qd, force, meas.t, f_nd, False, True, 0.5, list(sent),
+                           meas.qd, np.zeros(n), f_prev, w_hat)
+
+    assert call() is not None and call(sent=()) is not None
+    assert call(f_prev=None) is None                                # the force trend from the stiffness
+    assert call(force=[0.0, -10.0, 0.0]) is None                    # not an ndarray: never compiled for
+    assert call(w_hat=np.zeros(n + 1)) is None
+    assert call(q=np.array([np.nan, 0.0])) is None                  # the prediction refuses it
+    assert call(q=np.array([np.nan, 0.0]), sent=()) is None         # the step refuses it
+    assert call(q=np.zeros(n), sent=()) is None                     # a fault of the step (J_q singular)
+    ctrl.effort_limits = ctrl.effort_limits.copy()                  # the fast path rebuilt: stale calls
+    assert call() is None and call(sent=()) is None
+
+
+def test_warm_up_compiles_both_calls_and_changes_nothing():
+    from vsa_controller import lean_kernel as LK
+    ctrl, gains = paper()
+    comp = DelayCompensator(ctrl)
+    comp._f_rate[:] = 3.0
+    LeanStep.warm_up(ctrl, gains, comp)
+    assert LK.answer.signatures and LK.predicted_answer.signatures
+    assert np.all(comp._f_rate == 3.0)
+    lean = LeanStep.build(ctrl, comp)
+    lean.warm(gains)
+    assert (lean.answered, lean.whole) == (0, 0)

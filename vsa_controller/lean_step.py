@@ -22,6 +22,13 @@ prediction). Where a call would not answer (a kernel reports a fault or a non-fi
 input, the controller's surface was replaced, the force trend is not known yet) it
 returns None and the node takes the public path, which answers as before (the reference
 step on a fault).
+
+:meth:`LeanStep.answer` is what the node calls first: measure, the veto of (17)'s
+adaptation (plausibility.adaptation_allowed's on a trusted wrench) and step or
+predicted_step as one compiled call (vsa_controller.lean_kernel), again bit for bit the
+separate calls' numbers (test/test_lean_step.py). It removes the Python between the six
+kernels: 16 us of the realtime answer's 238 us, 8 of lockstep's 220, side by side with the
+separate calls (`benchmarks/bench_node_answer_ab.py`). The node warms it up at start-up.
 """
 from __future__ import annotations
 
@@ -32,6 +39,7 @@ import numpy as np
 from . import chain_kernel as CK
 from . import delay_kernel as DK
 from . import fast_kernel as K
+from . import lean_kernel as LK
 from .controller import ControllerState, Gains, StepResult, VSAController
 from .delay import DelayCompensator, _f64
 
@@ -43,6 +51,20 @@ class Measured(NamedTuple):
     f_n: np.ndarray
     e_p: np.ndarray | None
     e_f: np.ndarray | None
+
+
+class Answer(NamedTuple):
+    """One law call's answer (LeanStep.answer): the step's result, f_n (m,) [N] of (9) at
+    the measurement, e_p (n-m,) [m] and e_f (m,) [N] at the measurement (the step's own
+    without the prediction), whether (17)'s adaptation froze, and the disturbance estimate
+    to keep (the prediction's; w_hat as given without it)."""
+
+    result: StepResult
+    f_n: np.ndarray
+    e_p: np.ndarray
+    e_f: np.ndarray
+    frozen: bool
+    w_hat: np.ndarray | None
 
 
 class LeanStep:
@@ -77,9 +99,10 @@ class LeanStep:
         self._q1, self._qd1, self._f_pred = np.zeros(n), np.zeros(n), np.zeros(m)
         self._x = np.zeros(0 if comp is None else comp._rows_c.size)   # (the prediction's x, unread)
         self._commands: dict[int, np.ndarray] = {}
+        self._flags = np.zeros(1)
         self._surface = ctrl.surface
-        #: steps these calls answered (the others went to the public path)
-        self.answered = 0
+        #: steps these calls answered (the others went to the public path); of them by answer
+        self.answered = self.whole = 0
         # each call's fixed arguments (read-only model data and work buffers), gathered once
         self._ints, self._floats, self._terms = fast._chain
         self._force_fixed = (fast.rows, fast.surface_kind, fast.surface_par, m)
@@ -90,6 +113,14 @@ class LeanStep:
             self._errors_fixed = (comp._e_kind, comp._par, comp._A_p, comp._origin)
             self._errors_rows = (comp._rows_c, comp._traj)
             self._predict_fixed = (comp.substeps, comp._n_kind, comp._par, comp._N_given, comp._rows_c)
+        # answer's: the measurement's pass (the predictor's arm and buffers when there is one, as
+        # in measure), its force, then the step's chain
+        fixed_m = ((*comp._chain, self._J6, self._H) if comp is not None
+                   else (self._ints, self._floats, fast._J6_scratch, fast._H))
+        self._answer_head = (*fixed_m, self._ints, self._floats, self._terms)
+        self._answer_force = (fast.rows, fast.surface_kind, fast.surface_par)
+        if comp is not None:
+            self._answer_predict = (comp.substeps, comp._n_kind, comp._par, comp._N_given)
 
     def current(self) -> bool:
         """Whether the controller still has the fast path and surface this was built on (a
@@ -123,6 +154,85 @@ class LeanStep:
         DK.errors(*self._errors_fixed, H, *self._errors_rows, t, f_n, f_nd, e)
         return Measured(f_n, e[:self.p], e[self.p:])
 
+    @classmethod
+    def warm_up(cls, ctrl: VSAController, gains: Gains, comp: DelayCompensator | None = None) -> None:
+        """Compile answer's kernels now (or load them from numba's cache: a cold compile takes
+        seconds, which the first control step must not pay), for ctrl and, when given, its
+        predictor comp, on a throw-away state at rest in contact. Nothing of ctrl or comp
+        changes."""
+        lean = cls.build(ctrl, comp)
+        if lean is not None:
+            lean.warm(gains)
+
+    def warm(self, gains: Gains) -> None:
+        """warm_up for this instance (its counters and the predictor's force trend kept)."""
+        n, m = self.n, self.m
+        q, qd, f = np.full(n, 0.5), np.zeros(n), np.full(m, -5.0)
+        state, force, saved = self.ctrl.initial_state(gains), np.array([0.0, 0.0, 5.0]), (self.answered, self.whole)
+        self.answer(gains, state, q, qd, force, 0.0, f, False, True, 0.5)
+        if self.comp is not None:
+            f_rate = self.comp._f_rate.copy()
+            self.answer(gains, state, q, qd, force, 0.0, f, False, True, 0.5, [np.zeros(n)], qd, np.zeros(n), f)
+            self.comp._f_rate[:] = f_rate
+        self.answered, self.whole = saved
+
+    # -- the whole call ------------------------------------------------------------------
+    def answer(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, force: np.ndarray,
+               t: float, f_nd: np.ndarray, stale: bool, age_ok: bool, contact_threshold: float,
+               sent: list[np.ndarray] | None = None, qd_prev: np.ndarray | None = None,
+               tau_prev: np.ndarray | None = None, f_prev: np.ndarray | None = None,
+               w_hat: np.ndarray | None = None) -> Answer | None:
+        """measure, the adaptation's veto and step (``sent`` None or empty) or predicted_step
+        (``sent`` the commands acting over the horizon, oldest first) in one compiled call
+        (vsa_controller.lean_kernel), bit for bit what those calls give. The veto is
+        plausibility.adaptation_allowed's for a trusted wrench: ``stale`` (the wrench is not
+        this state's) or not ``age_ok`` (its age beyond gate.wrench_max_age) or not every
+        f_n_i <= -contact_threshold freezes (17). Arguments otherwise as for measure and
+        predicted_step. None where those calls would not answer (the public path answers)."""
+        n, m = self.n, self.m
+        if (not self.current() or _f64(q, n) is None or _f64(qd, n) is None or _f64(force, 3) is None
+                or _f64(f_nd, m) is None):
+            return None
+        fast, t = self.fast, float(t)
+        beta_hat = state.beta_hat
+        if _f64(beta_hat, fast.k) is None:
+            return None
+        f_n, out, flags = np.empty(m), np.empty(fast.n_out), self._flags
+        g = fast._packed(gains)
+        d = len(sent) if sent else 0
+        if not d:
+            status = LK.answer(*self._answer_head, q, qd, force, t, *self._answer_force, bool(stale), bool(age_ok),
+                               float(contact_threshold), *self._vsa_fixed, g, self.T, fast.effort_limits, beta_hat,
+                               f_n, flags, out)
+            if status != 0:
+                return None
+            self.answered += 1
+            self.whole += 1
+            res = self.ctrl.result_from_fast(out, fast)
+            diag = res.diagnostics
+            return Answer(res, f_n, diag.e_p, diag.e_f, bool(flags[0]), w_hat)
+        comp = self.comp
+        if comp is None or _f64(f_prev, m) is None:
+            return None
+        horizon = self._horizon(sent, qd_prev, tau_prev, w_hat)
+        if horizon is None:
+            return None
+        observe, commands, has_w = horizon
+        e, w_out = np.empty(n), np.empty(n)
+        status = LK.predicted_answer(*self._answer_head, q, qd, force, t, f_nd, *self._answer_force,
+                                     *self._errors_fixed, *self._errors_rows, bool(stale), bool(age_ok),
+                                     float(contact_threshold), f_prev, comp._f_rate,
+                                     w_hat if has_w else comp._zero_n, has_w, qd_prev if observe else qd,
+                                     tau_prev if observe else qd, observe, comp.disturbance_gain, commands,
+                                     *self._answer_predict, *self._vsa_fixed, g, self.T, fast.effort_limits,
+                                     beta_hat, f_n, e, self._q1, self._qd1, self._f_pred, w_out, self._x, flags, out)
+        if status < 0:
+            return None
+        self.answered += 1
+        self.whole += 1
+        return Answer(self.ctrl.result_from_fast(out, fast), f_n, e[:self.p], e[self.p:], bool(flags[0]),
+                      w_out if status & 2 else w_hat)
+
     # -- the step -----------------------------------------------------------------------
     def step(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, t: float,
              f_n: np.ndarray, freeze: bool) -> StepResult | None:
@@ -146,18 +256,12 @@ class LeanStep:
             return None
         # DelayCompensator.fused's checks (the kernels are compiled for C-contiguous float64;
         # without f_prev the force trend is the stiffness route, in Python)
-        if (_f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None or _f64(f_prev, m) is None
-                or (w_hat is not None and _f64(w_hat, n) is None)):
+        if _f64(q, n) is None or _f64(qd, n) is None or _f64(f_n, m) is None or _f64(f_prev, m) is None:
             return None
-        observe = comp.disturbance_gain != 0.0 and _f64(qd_prev, n) is not None and _f64(tau_prev, n) is not None
-        if not observe and comp._observable(qd_prev, tau_prev):
+        horizon = self._horizon(sent, qd_prev, tau_prev, w_hat)
+        if horizon is None:
             return None
-        commands = self._commands.get(d)
-        if commands is None:
-            commands = self._commands[d] = np.empty((d, n))
-        for i, command in enumerate(sent):
-            commands[i] = command
-        has_w = w_hat is not None
+        observe, commands, has_w = horizon
         w_out = np.empty(n)         # (kept by the caller as the next w_hat: never a work buffer)
         q1, qd1, f_pred = self._q1, self._qd1, self._f_pred
         status = CK.observe_predict(*comp._chain, q, qd, f_n, f_prev, True, comp._f_rate,
@@ -170,6 +274,26 @@ class LeanStep:
         if res is None:
             return None
         return res, (w_out if status & 2 else w_hat)
+
+    def _horizon(self, sent: list[np.ndarray], qd_prev: np.ndarray | None, tau_prev: np.ndarray | None,
+                 w_hat: np.ndarray | None) -> tuple[bool, np.ndarray, bool] | None:
+        """For the prediction's call (DelayCompensator.fused's checks): whether the estimate
+        is observed (the previous q' and command known and usable), the commands (d, n) of
+        the horizon in a buffer, whether w_hat is given; None where the public path answers
+        (w_hat not a float64 (n,), a previous sample the kernel is not compiled for)."""
+        comp, n = self.comp, self.n
+        if w_hat is not None and _f64(w_hat, n) is None:
+            return None
+        observe = comp.disturbance_gain != 0.0 and _f64(qd_prev, n) is not None and _f64(tau_prev, n) is not None
+        if not observe and comp._observable(qd_prev, tau_prev):
+            return None
+        d = len(sent)
+        commands = self._commands.get(d)
+        if commands is None:
+            commands = self._commands[d] = np.empty((d, n))
+        for i, command in enumerate(sent):
+            commands[i] = command
+        return observe, commands, w_hat is not None
 
     def _step(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, f_n: np.ndarray, t: float,
               freeze: bool) -> StepResult | None:

@@ -89,13 +89,13 @@ from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, ToolPass, ch
                     measured_errors, trajectory_value)
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
-from .lean_step import LeanStep, Measured
+from .lean_step import Answer, LeanStep, Measured
 from .laws import DEFAULT_LAW, LAW_GAIN_TABLES, LAW_NAMES, build_law, check_own_gains, law_of_parameter
 from .robust_gains import PREFIX as ROBUST_PREFIX
 from .robust_gains import ROBUST_TABLE
 from .node_messages import EffortArray, ScheduledEffort, StampedValues
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
-from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits
+from .plausibility import GATE_SPECS, STAMP_TOL, adaptation_allowed, make_gate_limits
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
                          make_limits, safe_torque, supervise)
 
@@ -382,6 +382,8 @@ class VSAControllerNode(LifecycleNode):
             if tool is not None:
                 self._comp.errors(tool, 0.0, meas.f_n, meas.f_n)
             measured_errors(self._ctrl, meas)
+        if (lean := self._lean_step()) is not None:
+            lean.warm(self._gains)                            # the whole law call (lean_kernel)
         if self._lawobj is not None:
             self._lawobj.step(self._state, meas)
         inp = input_from_step(0.0, res.diagnostics, meas.f_n, self._ctrl.f_nd(0.0)[0], self._gains.Delta)
@@ -869,15 +871,38 @@ class VSAControllerNode(LifecycleNode):
             self._lean = (comp, LeanStep.build(self._ctrl, comp))
         return self._lean[1]
 
+    def _lean_answer(self, lean: LeanStep, p: _Pending, k: int, L: int, force: np.ndarray, f_nd: np.ndarray,
+                     stale: bool, t_wrench: float | None) -> Answer | None:
+        """The whole law call for the pending state k in one compiled call (LeanStep.answer):
+        f_n of (9) from ``force`` (3,) [N] (tool frame), the veto of (17)'s adaptation that
+        _answer's public path makes (adaptation_allowed on this state's trusted wrench,
+        stamped t_wrench), and the step, predicted L periods ahead when L > 0 (the
+        commands acting over the horizon from _acting, the previous sample from _prev).
+        None where it does not answer (no previous sample with L > 0, a kernel refusing its
+        input or faulting): the public path answers then."""
+        age = p.t - (p.t if t_wrench is None else t_wrench)
+        age_ok = math.isfinite(age) and -STAMP_TOL <= age <= self._input_gate.limits.wrench_max_age + STAMP_TOL
+        threshold = self._gains.contact_threshold
+        if not L:
+            return lean.answer(self._gains, self._state, p.q, p.qd, force, p.t, f_nd, stale, age_ok, threshold)
+        prev = self._prev if self._prev is not None and self._prev[0] == k - 1 else None
+        if prev is None:
+            return None
+        sent = [self._acting(j) for j in range(k, k + L)]
+        return lean.answer(self._gains, self._state, p.q, p.qd, force, p.t, f_nd, stale, age_ok, threshold, sent,
+                           prev[2], self._acting(k - 1), prev[1], self._w_hat)
+
     def _law(self, p: _Pending, k: int, f_n: np.ndarray, stale: bool, tool: ToolPass | None = None,
-             f_nd: np.ndarray | None = None, measured: Measured | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
+             f_nd: np.ndarray | None = None, measured: Measured | None = None,
+             L: int | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
         """One step of the law for the pending state k; with loop_delay L > 0 computed for the
         measurement predicted L periods ahead (vsa_controller.delay; ``tool``: its kinematics
         pass at p.q, made already; f_nd (m,) [N]: f_nd(p.t) when known; ``measured``: f_n and
-        the errors from LeanStep.measure, whose calls then answer the step where they can).
+        the errors from LeanStep.measure, whose calls then answer the step where they can;
+        ``L``: the delay when decided already, else _delay_for's).
         Returns the step result and e_p, e_f at the measurement."""
         meas = Measurement(p.t, p.q, p.qd, f_n)
-        L = self._step_d = self._delay_for(p)
+        L = self._step_d = self._delay_for(p) if L is None else L
         law = self._lawobj
         lean = self._lean[1] if measured is not None else None
         if not L:
@@ -933,21 +958,30 @@ class VSAControllerNode(LifecycleNode):
         else:
             if self._wrench_frame_id != self._ctrl.model.tool_frame_id:
                 force = self._ctrl.model.rotation_to_tool(p.q, self._wrench_frame_id) @ force
-            # f_n of (9) (and with the prediction the errors) by the lean calls where they answer
-            measured = lean.measure(p.q, force, p.t, f_nd) if (lean := self._lean_step()) is not None else None
-            tool = None
-            if measured is not None:
-                f_n = measured.f_n
-            else:   # with the delay compensation its kinematics pass at q goes first: f_n from its placement
-                tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
-                f_n = self._force_from_wrench(p.q, force, p.t, tool)
-            # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
-            # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
-            frozen = stale or not adaptation_allowed(self._input_gate.limits, None,
-                                                     p.t if t_wrench is None else t_wrench, p.t, f_n,
-                                                     self._gains.contact_threshold)
-            self._frozen = frozen
-            res, e_p, e_f = self._law(p, k, f_n, frozen, tool, f_nd, measured)
+            L = self._step_d = self._delay_for(p)
+            lean = self._lean_step()
+            # the whole law call compiled where it answers (f_n, the veto, the step), bit for bit:
+            got = self._lean_answer(lean, p, k, L, force, f_nd, stale, t_wrench) if lean is not None else None
+            if got is not None:
+                res, f_n, e_p, e_f, self._frozen = got.result, got.f_n, got.e_p, got.e_f, got.frozen
+                if L:
+                    self._w_hat = got.w_hat
+            else:
+                # f_n of (9) (and with the prediction the errors) by the lean calls where they answer
+                measured = lean.measure(p.q, force, p.t, f_nd) if lean is not None else None
+                tool = None
+                if measured is not None:
+                    f_n = measured.f_n
+                else:   # with the delay compensation its kinematics pass at q goes first: f_n from its placement
+                    tool = self._comp.tool_pass(p.q) if self.loop_delay and self._comp is not None else None
+                    f_n = self._force_from_wrench(p.q, force, p.t, tool)
+                # (17) adapts only on a trusted wrench of this state while in contact (a stale one: frozen)
+                # (a wrench paired within stamp_tolerance is only as fresh as its own stamp)
+                frozen = stale or not adaptation_allowed(self._input_gate.limits, None,
+                                                         p.t if t_wrench is None else t_wrench, p.t, f_n,
+                                                         self._gains.contact_threshold)
+                self._frozen = frozen
+                res, e_p, e_f = self._law(p, k, f_n, frozen, tool, f_nd, measured, L)
             tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
         tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)
