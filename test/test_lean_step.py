@@ -204,7 +204,8 @@ def test_answer_equals_measure_veto_and_step(make, predictor):
         assert np.array_equal(got.f_n, ref_m.f_n)
         assert got.frozen == frozen
         frozen_seen.add(frozen)
-        assert_same_result(got.result, ref)
+        assert_same_result(lean.result(got), ref)
+        assert np.array_equal(got.tau, ref.tau) and np.array_equal(got.beta_hat, ref.state.beta_hat)
         assert np.array_equal(got.e_p, ref.diagnostics.e_p) and np.array_equal(got.e_f, ref.diagnostics.e_f)
         assert got.w_hat is None
         state = ref.state
@@ -245,7 +246,8 @@ def test_predicted_answer_equals_measure_veto_and_predicted_step(make):
         assert np.array_equal(got.f_n, ref_m.f_n)
         assert np.array_equal(got.e_p, ref_m.e_p) and np.array_equal(got.e_f, ref_m.e_f)
         assert got.frozen == frozen
-        assert_same_result(got.result, res)
+        assert_same_result(lean.result(got), res)
+        assert np.array_equal(got.tau, res.tau) and np.array_equal(got.beta_hat, res.state.beta_hat)
         assert (got.w_hat is None and w_ref is None) or np.array_equal(got.w_hat, w_ref)
         w = w_ref
         state = res.state
@@ -285,3 +287,57 @@ def test_warm_up_compiles_both_calls_and_changes_nothing():
     lean = LeanStep.build(ctrl, comp)
     lean.warm(gains)
     assert (lean.answered, lean.whole) == (0, 0)
+
+
+def test_quiet_is_supervise_finding_nothing_holding():
+    """LeanStep.quiet against supervise on input_from_step of the same step's records, for
+    answers of both calls with limits, layers, flags, delays and NaNs either side of every
+    condition: quiet exactly when supervise's next state has no timer running and no trip,
+    and then that state is quiet_state(t)."""
+    import math
+
+    from vsa_controller.supervisor import initial_supervisor_state, input_from_step, make_limits, quiet_state, supervise
+    ctrl, gains = paper()
+    lean = LeanStep.build(ctrl, DelayCompensator(ctrl))
+    n, m = ctrl.dims.n, ctrl.dims.m
+    state = ctrl.initial_state(gains)
+    rng = np.random.default_rng(11)
+    outcomes = {True: 0, False: 0}
+    for i in range(300):
+        meas, F = random_measurement(rng, ctrl), _wrench(rng)
+        f_nd = ctrl.f_nd(meas.t)[0] * rng.choice([1.0, -1.0])
+        sent = [3.0 * rng.standard_normal(n)] if i % 2 else None
+        got = lean.answer(gains, state, meas.q, meas.qd, F, meas.t, ctrl.f_nd(meas.t)[0], False, True, 0.5, sent,
+                          meas.qd, np.zeros(n), np.full(m, -5.0), None)
+        assert got is not None
+        out = got.out.copy()
+        out[lean._flags_at:lean._flags_at + 2] = 0.0                # (random states mostly saturate)
+        if i % 9 == 4:
+            out[lean._s_at + i % n] = np.nan                        # NaN: never outside the layer
+        if i % 13 == 6:
+            out[lean._flags_at + i % 2] = 1.0                       # saturated / contact lost
+        e_p = got.e_p.copy()
+        if i % 11 == 5:
+            e_p[:] = np.nan
+        scale = rng.choice([1e-4, 1e-2, 1.0, 1e3, 1e3, 1e3])
+        limits = make_limits({'max_e_p': scale * 0.01, 'max_f_n': scale * 100.0, 'max_e_f': scale * 20.0,
+                              'max_s': min(scale, 100.0), 'max_delay': float(rng.choice([0.0, 1.0, 5.0]))})
+        Delta = gains.Delta * rng.choice([1.0, 1e4]) if i % 3 else None
+        if i % 5 == 2:                                              # s just inside or just outside the bound
+            bound = np.full(n, limits.max_s) if Delta is None else Delta
+            out[lean._s_at:lean._s_at + n] = bound * rng.choice([-1.5, -0.5, 0.5, 1.5], n)
+        ans = got._replace(out=out, e_p=e_p)
+        diag = lean.result(ans).diagnostics
+        stale, delay = bool(i % 4 == 1), float(rng.choice([0.0, 1.0, 2.0, 7.0]))
+        expected = supervise(limits, initial_supervisor_state(),
+                             input_from_step(meas.t, diag, ans.f_n, f_nd, Delta, stale, e_p=ans.e_p, e_f=ans.e_f,
+                                             delay=delay))
+        nothing = not expected.tripped and all(math.isnan(x) for x in expected._since)
+        assert lean.quiet(ans, f_nd, stale, delay, Delta, limits) == nothing, i
+        if nothing:
+            q_state = quiet_state(meas.t)
+            assert (q_state.tripped, q_state.reason, q_state._t_last) == (False, '', expected._t_last)
+            assert math.isnan(expected.trip_time) and math.isnan(q_state.trip_time)
+        outcomes[nothing] += 1
+    assert min(outcomes.values()) > 50, outcomes
+    assert not lean.quiet(got, f_nd, False, 0.0, gains.Delta.astype(np.float32), make_limits())   # supervise judges it

@@ -102,3 +102,37 @@ def predicted_answer(m_ints, m_floats, m_J6, m_H, ints, floats, terms, q, qd, fo
                       geo, traj_p, traj_f, basis, K_f0, g, T, effort_limits, q1, qd1, f_pred, t1, beta_hat, frozen,
                       out)
     return status if done == K.STATUS_OK else NO_STEP
+
+
+@jit
+def _max_abs_above(v, limit):
+    """smallvec.max_abs(v) > limit: the largest |v_i| that is not NaN (0.0 when none)."""
+    best = 0.0
+    for i in range(v.shape[0]):
+        if abs(v[i]) > best:
+            best = abs(v[i])
+    return best > limit
+
+
+@jit
+def quiet(e_p, e_f, f_n, f_nd, out, s_at, flags_at, n, Delta, by_Delta, stale, delay, lim):
+    """Whether no condition of the supervisor holds on a step that did not fault
+    (supervisor.supervise's common step, its verdict unchanged by any timer): e_p (n-m,),
+    e_f, f_n, f_nd (m,) as the supervisor judges them, the step's s (n,) at out[s_at:] and
+    its saturated, contact_lost flags at out[flags_at], out[flags_at + 1]; Delta (n,) the
+    layer the sliding condition is judged by (by_Delta; else lim[3] = max_s for every
+    entry); lim = max_e_p, max_f_n, max_e_f, max_s, max_delay. The same comparisons, in the
+    same precision, as supervise (NaN: never above a limit, never outside)."""
+    if _max_abs_above(e_p, lim[0]) or _max_abs_above(f_n, lim[1]) or _max_abs_above(e_f, lim[2]):
+        return False
+    for i in range(n):
+        bound = Delta[i] if by_Delta else lim[3]
+        if abs(out[s_at + i]) > bound:
+            return False
+    if out[flags_at] != 0.0 or out[flags_at + 1] != 0.0:
+        return False
+    wants_contact = False
+    for j in range(f_nd.shape[0]):
+        if f_nd[j] < 0.0:
+            wants_contact = True
+    return not (wants_contact and (stale or delay > lim[4]))

@@ -32,7 +32,7 @@ separate calls (`benchmarks/bench_node_answer_ab.py`). The node warms it up at s
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -42,6 +42,7 @@ from . import fast_kernel as K
 from . import lean_kernel as LK
 from .controller import ControllerState, Gains, StepResult, VSAController
 from .delay import DelayCompensator, _f64
+from .supervisor import make_limits
 
 
 class Measured(NamedTuple):
@@ -54,12 +55,16 @@ class Measured(NamedTuple):
 
 
 class Answer(NamedTuple):
-    """One law call's answer (LeanStep.answer): the step's result, f_n (m,) [N] of (9) at
-    the measurement, e_p (n-m,) [m] and e_f (m,) [N] at the measurement (the step's own
-    without the prediction), whether (17)'s adaptation froze, and the disturbance estimate
-    to keep (the prediction's; w_hat as given without it)."""
+    """One law call's answer (LeanStep.answer): the step's output vector ``out``
+    (fast_step's layout: LeanStep.result makes the StepResult of it), its tau (n,) [N m] and
+    next beta_hat (k,) (views of out), f_n (m,) [N] of (9) at the measurement, e_p (n-m,)
+    [m] and e_f (m,) [N] at the measurement (the step's own without the prediction),
+    whether (17)'s adaptation froze, and the disturbance estimate to keep (the
+    prediction's; w_hat as given without it)."""
 
-    result: StepResult
+    out: np.ndarray
+    tau: np.ndarray
+    beta_hat: np.ndarray
     f_n: np.ndarray
     e_p: np.ndarray
     e_f: np.ndarray
@@ -100,6 +105,11 @@ class LeanStep:
         self._x = np.zeros(0 if comp is None else comp._rows_c.size)   # (the prediction's x, unread)
         self._commands: dict[int, np.ndarray] = {}
         self._flags = np.zeros(1)
+        L = fast.layout
+        self._tau_at, self._beta_at, self._e_p_at, self._e_f_at = L['tau'], L['beta_hat'], L['e_p'], L['e_f']
+        self._s_at, self._flags_at = L['s'].start, fast.n_out - 3      # (saturated, contact_lost, sigma_min)
+        self._zero_n = np.zeros(n)
+        self._limits: tuple[object, np.ndarray] = (None, np.zeros(5))
         self._surface = ctrl.surface
         #: steps these calls answered (the others went to the public path); of them by answer
         self.answered = self.whole = 0
@@ -169,7 +179,9 @@ class LeanStep:
         n, m = self.n, self.m
         q, qd, f = np.full(n, 0.5), np.zeros(n), np.full(m, -5.0)
         state, force, saved = self.ctrl.initial_state(gains), np.array([0.0, 0.0, 5.0]), (self.answered, self.whole)
-        self.answer(gains, state, q, qd, force, 0.0, f, False, True, 0.5)
+        ans = self.answer(gains, state, q, qd, force, 0.0, f, False, True, 0.5)
+        if ans is not None:
+            self.quiet(ans, f, False, 0.0, None, make_limits())
         if self.comp is not None:
             f_rate = self.comp._f_rate.copy()
             self.answer(gains, state, q, qd, force, 0.0, f, False, True, 0.5, [np.zeros(n)], qd, np.zeros(n), f)
@@ -208,9 +220,8 @@ class LeanStep:
                 return None
             self.answered += 1
             self.whole += 1
-            res = self.ctrl.result_from_fast(out, fast)
-            diag = res.diagnostics
-            return Answer(res, f_n, diag.e_p, diag.e_f, bool(flags[0]), w_hat)
+            return Answer(out, out[self._tau_at], out[self._beta_at], f_n, out[self._e_p_at], out[self._e_f_at],
+                          bool(flags[0]), w_hat)
         comp = self.comp
         if comp is None or _f64(f_prev, m) is None:
             return None
@@ -230,8 +241,32 @@ class LeanStep:
             return None
         self.answered += 1
         self.whole += 1
-        return Answer(self.ctrl.result_from_fast(out, fast), f_n, e[:self.p], e[self.p:], bool(flags[0]),
+        return Answer(out, out[self._tau_at], out[self._beta_at], f_n, e[:self.p], e[self.p:], bool(flags[0]),
                       w_out if status & 2 else w_hat)
+
+    def result(self, ans: Answer) -> StepResult:
+        """The StepResult of an answer (VSAController.result_from_fast: its arrays views of
+        ans.out), the records the public step returns."""
+        return self.ctrl.result_from_fast(ans.out, self.fast)
+
+    def quiet(self, ans: Answer, f_nd: np.ndarray, stale: bool, delay: float, Delta: np.ndarray | None,
+              limits: Any) -> bool:
+        """Whether no condition of the supervisor (vsa_controller.supervisor) holds on the
+        step of ``ans``, judged as supervise judges the paper's law (input_from_step with
+        ans.e_p, ans.e_f, the step's s and flags; f_nd (m,) [N] = f_nd(t); the wrench
+        ``stale``; the loop ``delay`` [periods]; the layer Delta (n,) or None for 'sgn';
+        SupervisorLimits ``limits``), without the step's records (lean_kernel.quiet). Then
+        supervise's next state is supervisor.quiet_state(t). False also where it does not
+        judge (a Delta that is not a float64 (n,)): supervise decides."""
+        if Delta is not None and _f64(Delta, self.n) is None:
+            return False
+        src, lim = self._limits
+        if src is not limits:
+            lim = np.array([limits.max_e_p, limits.max_f_n, limits.max_e_f, limits.max_s, limits.max_delay],
+                           dtype=float)
+            self._limits = (limits, lim)
+        return LK.quiet(ans.e_p, ans.e_f, ans.f_n, f_nd, ans.out, self._s_at, self._flags_at, self.n,
+                        self._zero_n if Delta is None else Delta, Delta is not None, bool(stale), float(delay), lim)
 
     # -- the step -----------------------------------------------------------------------
     def step(self, gains: Gains, state: ControllerState, q: np.ndarray, qd: np.ndarray, t: float,

@@ -84,7 +84,7 @@ from vsa_shared.signals import StopFlag
 from vsa_shared.throttle import Throttle, log_throttled
 
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
-from .controller import Measurement
+from .controller import ControllerState, Measurement
 from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, ToolPass, check_loop_delay, errors_at,
                     measured_errors, trajectory_value)
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
@@ -97,7 +97,7 @@ from .node_messages import EffortArray, ScheduledEffort, StampedValues
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
 from .plausibility import GATE_SPECS, STAMP_TOL, adaptation_allowed, make_gate_limits
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
-                         make_limits, safe_torque, supervise)
+                         make_limits, quiet_state, safe_torque, supervise)
 
 NODE_NAME = 'vsa_controller'
 READY = 'vsa_controller ready'
@@ -950,7 +950,7 @@ class VSAControllerNode(LifecycleNode):
         c0 = time.perf_counter()
         beta_used = self._state.beta_hat
         k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
-        e = None
+        e = lazy = None
         self._frozen = True
         f_nd = trajectory_value(self._ctrl.f_nd, p.t)      # f_nd(t) (m,) [N], once per step
         if force is None or not self._active:     # (not active: the lifecycle's safe hold)
@@ -962,8 +962,9 @@ class VSAControllerNode(LifecycleNode):
             lean = self._lean_step()
             # the whole law call compiled where it answers (f_n, the veto, the step), bit for bit:
             got = self._lean_answer(lean, p, k, L, force, f_nd, stale, t_wrench) if lean is not None else None
-            if got is not None:
-                res, f_n, e_p, e_f, self._frozen = got.result, got.f_n, got.e_p, got.e_f, got.frozen
+            if got is not None:     # (its records are made once the commands are out)
+                tau, f_n, e, self._frozen = got.tau, got.f_n, (got.e_p, got.e_f), got.frozen
+                self._state, diag, lazy = ControllerState(beta_hat=got.beta_hat), None, (lean, got)
                 if L:
                     self._w_hat = got.w_hat
             else:
@@ -982,12 +983,15 @@ class VSAControllerNode(LifecycleNode):
                                                          self._gains.contact_threshold)
                 self._frozen = frozen
                 res, e_p, e_f = self._law(p, k, f_n, frozen, tool, f_nd, measured, L)
-            tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
+                tau, diag, self._state, e = res.tau, res.diagnostics, res.state, (e_p, e_f)
             self._prev = (k, f_n, p.qd)
-        tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)
+        if lazy is None or not self._quiet(p, *lazy, f_nd, stale):
+            if lazy is not None:
+                diag = lazy[0].result(lazy[1]).diagnostics
+            tau = self._supervise(p, tau, diag, f_n, e, stale, f_nd)
         compute = time.perf_counter() - c0
         tau_list = tau.tolist()
-        d = self._step_d if diag is not None else self.loop_delay
+        d = self._step_d if diag is not None or lazy is not None else self.loop_delay
         if self._pub_cmd_scheduled is not None:     # realtime: first, the one a scheduling plant reads
             self._pub_cmd_scheduled.publish(self._msg_scheduled.fill(
                 p.key, divmod(d * self._T_ns, 1_000_000_000), tau_list))
@@ -1006,6 +1010,8 @@ class VSAControllerNode(LifecycleNode):
         self.answer_times.append(1e-9 * (now_ns - p.received_ns) if p.received_ns else time.perf_counter() - c0)
         self._steps += 1
         self.counters['steps'] = self._steps
+        if diag is None and lazy is not None:
+            diag = lazy[0].result(lazy[1]).diagnostics
         if f_n is not None:         # (a check of the wrench's sign convention: it only logs)
             self._check_sign(f_n, f_nd)
         self._publish_diagnostics(p, tau, diag, f_n, beta_used, stale, compute, e)
@@ -1024,6 +1030,20 @@ class VSAControllerNode(LifecycleNode):
                     f'the measured normal force is {median:+.3g} N (median of the first {SIGN_CHECK_STEPS} steps) '
                     'while the task presses: f_n must be <= 0 in contact. Is wrench_convention right '
                     f'({"force_on_environment" if self._wrench_sign > 0 else "force_on_sensor"})?')
+
+    def _quiet(self, p: _Pending, lean: LeanStep, ans: Answer, f_nd: np.ndarray, stale: bool) -> bool:
+        """The supervisor's common step on the answer of the whole law call, judged without
+        the step's records (LeanStep.quiet): True, with the supervisor's next state set, when
+        no condition holds (the law's tau stands); False when _supervise must judge it (the
+        supervisor tripped or off, or a condition holds)."""
+        limits = self._limits
+        if self._sup.tripped or not limits.enabled:
+            return False
+        Delta = self._gains.Delta if self._gains.switching == 'sat' else None
+        if not lean.quiet(ans, f_nd, stale, self.delay_estimate(), Delta, limits):
+            return False
+        self._sup = quiet_state(p.t)
+        return True
 
     def _supervise(self, p: _Pending, tau: np.ndarray, diag: Any, f_n: np.ndarray | None,
                    e: tuple[np.ndarray, np.ndarray] | None, stale: bool, f_nd: np.ndarray) -> np.ndarray:

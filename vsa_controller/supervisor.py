@@ -192,6 +192,11 @@ class SupervisorState:
     _t_last: float = field(default=float('-inf'), repr=False)
 
 
+def quiet_state(t: float) -> SupervisorState:
+    """The state after a step at t [s] on which no condition held (every timer stopped)."""
+    return SupervisorState(False, '', _NAN, _NAN_SINCE, float(t))
+
+
 def initial_supervisor_state() -> SupervisorState:
     """Not tripped, no condition holding."""
     return SupervisorState()
@@ -231,7 +236,7 @@ def supervise(limits: SupervisorLimits, state: SupervisorState, inp: SupervisorI
     holding = (outside, bool(inp.contact_lost), bool(inp.saturated), bool(inp.wrench_stale) and wants_contact,
                bool(inp.fault), inp.delay > limits.max_delay and wants_contact)
     if not any(holding):                  # (the common step: nothing holds, every timer stops)
-        return SupervisorState(False, '', _NAN, _NAN_SINCE, t)
+        return quiet_state(t)
     times = (limits.sliding_time, limits.contact_lost_time, limits.saturation_time, limits.wrench_stale_time,
              limits.fault_time, limits.delay_time)
     what = ('sliding variable outside the boundary layer' if inp.Delta is not None
