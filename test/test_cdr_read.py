@@ -12,7 +12,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from vsa_shared.cdr_read import JointStateView, WrenchStampedView, joint_state, read, wrench_stamped
+from vsa_shared.cdr_read import JointStateLayout, JointStateView, WrenchStampedView, joint_state, read, wrench_stamped
 
 doubles = st.floats(allow_nan=True, allow_infinity=True, width=64)
 names = st.text(alphabet=st.characters(blacklist_categories=('Cs',), blacklist_characters='\x00'), max_size=12)
@@ -85,3 +85,51 @@ def test_bytes_that_do_not_read_give_none_and_read_falls_back():
     assert isinstance(back, JointState) and (back.header.stamp.sec, back.header.stamp.nanosec) == (1, 2)
     js = read(data, JointState)
     assert isinstance(js, JointStateView) and list(js.position) == [0.1, 0.2] and js.name == ['joint1', 'joint2']
+
+
+@settings(max_examples=150, deadline=None)
+@given(joint_states(), joint_states(), st.booleans())
+def test_a_learned_layout_reads_what_the_field_reader_reads_or_nothing(first, other, same_shape):
+    """JointStateLayout learned from one message reads another as joint_state does whenever
+    it answers; it answers for every message that differs only in its stamp and numbers,
+    and refuses one whose names, frame_id or sequence lengths differ."""
+    if same_shape:          # the same writer: only the stamp and the numbers change
+        other = JointState(header=other.header, name=list(first.name),
+                           position=[v for v, _ in zip(list(other.position) * 6 + [0.5] * 5, first.position)],
+                           velocity=[v for v, _ in zip(list(other.velocity) * 6 + [0.25] * 5, first.velocity)],
+                           effort=[v for v, _ in zip(list(other.effort) * 6 + [1.0] * 5, first.effort)])
+        other.header.frame_id = first.header.frame_id
+    layout = JointStateLayout(serialize_message(first))
+    assert layout.names == list(first.name)
+    data = serialize_message(other)
+    got, view = layout.read(data), joint_state(data)
+    same = (list(other.name) == list(first.name) and other.header.frame_id == first.header.frame_id
+            and [len(other.position), len(other.velocity), len(other.effort)]
+            == [len(first.position), len(first.velocity), len(first.effort)])
+    assert (got is not None) == same
+    if got is not None:
+        sec, nanosec, position, velocity = got
+        assert (sec, nanosec) == (view.header.stamp.sec, view.header.stamp.nanosec)
+        assert same_floats(position, view.position) and same_floats(velocity, view.velocity)
+
+
+def test_a_layout_refuses_what_does_not_read():
+    msg = JointState(name=['joint1', 'joint2'], position=[0.1, 0.2], velocity=[0.3, 0.4])
+    data = serialize_message(msg)
+    layout = JointStateLayout(data)
+    assert layout.read(data) is not None
+    assert layout.read(data[:-1]) is None, 'cut short'
+    assert layout.read(b'\x01\x00' + data[2:]) is None, 'big-endian encapsulation'
+    a, b, _ = layout._parts[-1]                         # the efforts' count
+    moved = bytearray(data)
+    moved[a:b] = (1).to_bytes(4, 'little')
+    assert layout.read(bytes(moved)) is None
+    padded = bytearray(data)                            # frame_id '' is 1 byte (its NUL) at 16: 3 bytes of padding
+    padded[17:20] = b'\xff\xfe\xfd'
+    assert layout.read(bytes(padded)) == layout.read(data), 'padding is not part of the layout'
+    for bad in (data[:30], b'\x01\x00' + data[2:]):
+        try:
+            JointStateLayout(bad)
+        except ValueError:
+            continue
+        raise AssertionError('learned a layout from bytes that do not read')

@@ -76,6 +76,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from vsa_shared.cdr_read import JointStateLayout, JointStateView, Stamp
 from vsa_shared.cdr_read import read as read_message
 from vsa_shared.param_check import ParamSpec
 from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop, prefer_synchronous_publishing, take_one
@@ -154,6 +155,10 @@ class _Pending(NamedTuple):
     stamp: Any
     sent_ns: int = 0        # the joint state's source timestamp (the plant's wall clock) [ns]
     received_ns: int = 0    # when our middleware received it [ns]
+
+
+#: joint states read field by field, without a hit of the learned layout, before the node stops learning it
+LAYOUT_RELEARN = 8
 
 
 def stamp_key(stamp: Any) -> tuple[int, int]:
@@ -282,6 +287,8 @@ class VSAControllerNode(LifecycleNode):
         self._wait_armed = False        # the wrench_wait timer runs (armed for a pending joint state)
         self._js_names: list[str] | None = None     # the last joint names accepted, and the indices of
         self._js_idx: list[int] | None = None       # our joints in them (None: the same order)
+        self._js_layout: JointStateLayout | None = None     # the serialized joint states' (exactly our joints)
+        self._js_misses = 0                         # states since the layout last read one
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
@@ -638,8 +645,30 @@ class VSAControllerNode(LifecycleNode):
         return _Pending((sec, nanosec), sec + 1e-9 * nanosec, q, qd, stamp)
 
     def _on_joint_state_bytes(self, data: bytes, info: dict[str, int]) -> None:
-        """A serialized joint state (the subscription is raw), read as a view."""
-        self._on_joint_state(read_message(data, JointState), info)
+        """A serialized joint state (the subscription is raw): by the layout of the last ones
+        where it has it (cdr_read.JointStateLayout, learned from a state of exactly our
+        joints in our order, whose lengths the parse checked), else read as a view and
+        parsed (_on_joint_state), which also answers what the layout reads but is not finite."""
+        layout = self._js_layout
+        got = layout.read(data) if layout is not None else None
+        if got is not None:
+            sec, nanosec, position, velocity = got
+            if all(map(math.isfinite, position)) and all(map(math.isfinite, velocity)):
+                self._js_misses = 0
+                self._arrived()
+                self._accept_state(_Pending((sec, nanosec), sec + 1e-9 * nanosec, np.array(position),
+                                            np.array(velocity), Stamp(sec, nanosec)), info)
+                return
+        msg = read_message(data, JointState)
+        self._on_joint_state(msg, info)
+        if got is None and self._js_misses < LAYOUT_RELEARN:     # (a writer whose layout keeps changing: parse)
+            self._js_misses += 1
+            if (isinstance(msg, JointStateView) and self._js_idx is None and msg.name == self._js_names
+                    and len(msg.position) == len(msg.velocity) == len(msg.name)):
+                try:
+                    self._js_layout = JointStateLayout(data)
+                except ValueError:
+                    self._js_layout = None
 
     def _on_wrench_bytes(self, data: bytes) -> None:
         """A serialized wrench (the subscription is raw), read as a view."""
@@ -653,6 +682,10 @@ class VSAControllerNode(LifecycleNode):
             self._input_gate.reject('joint_state', 'shape: names, positions and velocities do not match')
             self._count_rejections()
             return
+        self._accept_state(new, info)
+
+    def _accept_state(self, new: _Pending, info: dict[str, int]) -> None:
+        """A parsed joint state: the gate, then answered now or when its wrench comes."""
         reason = self._input_gate.joint_state(new.t, new.q, new.qd, self._clock_now())
         if reason is not None:          # implausible: answered like a missing sample (no command)
             self._count_rejections()
