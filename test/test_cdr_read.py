@@ -133,3 +133,26 @@ def test_a_layout_refuses_what_does_not_read():
         except ValueError:
             continue
         raise AssertionError('learned a layout from bytes that do not read')
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamps, names, names, st.lists(doubles, min_size=6, max_size=6), st.booleans())
+def test_a_learned_wrench_layout_reads_what_the_field_reader_reads_or_nothing(stamp, frame, other_frame, values,
+                                                                            same_frame):
+    from vsa_shared.cdr_read import WrenchLayout
+    first = WrenchStamped()
+    first.header.frame_id = frame
+    layout = WrenchLayout(serialize_message(first))
+    assert layout.frame_id == frame
+    msg = WrenchStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.header.frame_id = frame if same_frame else other_frame
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, t.x, t.y, t.z = values
+    data = serialize_message(msg)
+    got, view = layout.read(data), wrench_stamped(data)
+    assert (got is not None) == (msg.header.frame_id == frame)
+    if got is not None:
+        assert got[:2] == (view.header.stamp.sec, view.header.stamp.nanosec)
+        assert same_floats(got[2], [*view.wrench.force, *view.wrench.torque])
+    assert layout.read(data[:20]) is None

@@ -184,3 +184,18 @@ def test_the_lean_law_calls_answer_as_the_public_path(node, ros_context, still_c
         assert np.array_equal(node._state.beta_hat, public._state.beta_hat)
     finally:
         public.destroy_node()
+
+
+def test_the_nodes_f_nd_is_trajectory_value_to_an_ulp(node):
+    """The node's own f_nd(t) (Python floats) against delay.trajectory_value (numpy) at
+    random times, and it follows a replaced trajectory."""
+    import dataclasses
+
+    from vsa_controller.delay import trajectory_value
+    rng = np.random.default_rng(12)
+    for t in rng.uniform(0.0, 1e4, 2000):
+        np.testing.assert_array_max_ulp(node._f_nd(t), trajectory_value(node._ctrl.f_nd, t), maxulp=1)
+    traj = node._ctrl.f_nd
+    node._ctrl.f_nd = dataclasses.replace(traj, offset=traj.offset - 3.0, omega=2.0 * traj.omega)
+    np.testing.assert_array_max_ulp(node._f_nd(0.37), trajectory_value(node._ctrl.f_nd, 0.37), maxulp=1)
+    assert not np.allclose(node._f_nd(0.37), trajectory_value(traj, 0.37))

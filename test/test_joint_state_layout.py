@@ -1,8 +1,9 @@
-"""The controller node reads its serialized joint states by their learned layout
-(vsa_shared.cdr_read.JointStateLayout) once one state of exactly its joints came, and answers
-them exactly as field by field: the same commands, the same rejections (a non-finite state,
-one out of the URDF limits), and a writer that changes its layout (other names, an order of
-its own) is read field by field again. The node's callbacks are called with the bytes the
+"""The controller node reads its serialized joint states and wrenches by their learned
+layouts (vsa_shared.cdr_read.JointStateLayout, WrenchLayout) once one state of exactly its
+joints (one wrench) came, and answers them exactly as field by field: the same commands, the
+same rejections (a non-finite state, one out of the URDF limits, a wrench in another frame),
+and a writer that changes its layout (other names, an order of its own) is read field by
+field again. The node's callbacks are called with the bytes the
 middleware would hand over (its raw subscription); the wall clock is held still."""
 from __future__ import annotations
 
@@ -27,15 +28,15 @@ def serialized(names, q, qd, k, frame):
     return serialize_message(js), serialize_message(w)
 
 
-def feed(node, states) -> list:
-    """Each (names, q, qd) as state k = 0, 1, ... with its wrench; the commands answered."""
+def feed(node, states, frames=None) -> list:
+    """Each (names, q, qd) as state k = 0, 1, ... with its wrench (in frames[k] where
+    given); the commands answered (None: not answered at once)."""
     out = []
     for k, (names, q, qd) in enumerate(states):
-        js, w = serialized(names, q, qd, k, node.wrench_frame)
+        js, w = serialized(names, q, qd, k, (frames or {}).get(k, node.wrench_frame))
         node._on_wrench_bytes(w)
-        before = node._steps
         node._on_joint_state_bytes(js, {'source_timestamp': NOW_NS - 100_000, 'received_timestamp': NOW_NS})
-        out.append(node._history[-1][2].copy() if node._steps == before + 1 else None)
+        out.append(node._history[-1][2].copy() if node._history and node._history[-1][0] == k else None)
     return out
 
 
@@ -50,20 +51,26 @@ def test_the_layout_answers_as_the_field_reader(ros_context, still_clock, monkey
         states[5] = (joints, [float('nan'), 1.2], [0.0, 0.0])         # rejected: not finite
         states[7] = (joints, [0.6, 40.0], [0.0, 0.0])                 # rejected: beyond the URDF limits
         states[9] = (joints[::-1], states[9][1][::-1], states[9][2][::-1])   # another order: field by field
-        got = feed(node, states)
+        frames = {3: 'world'}                                         # a wrench rejected: its frame
+        got = feed(node, states, frames)
         layout, rejected = node._js_layout, node.counters['rejected_joint_states']
+        w_layout, w_rejected = node._w_layout, node.counters['rejected_wrenches']
         monkeypatch.setattr(node_module, 'LAYOUT_RELEARN', 0)       # a node that never learns one
         plain = make_node(ros_context)
         try:
-            want = feed(plain, states)
-            assert plain._js_layout is None
+            want = feed(plain, states, frames)
+            assert plain._js_layout is None and plain._w_layout is None
             assert plain.counters['rejected_joint_states'] == rejected == 2
+            assert plain.counters['rejected_wrenches'] == w_rejected == 1
         finally:
             plain.destroy_node()
         assert layout is not None and layout.names == joints
-        assert [g is None for g in got] == [w is None for w in want] == [k in (5, 7) for k in range(12)]
+        assert w_layout is not None and w_layout.frame_id == node.wrench_frame
+        assert [g is None for g in got] == [w is None for w in want]
+        assert got[5] is None and got[7] is None and got[3] is None and sum(g is None for g in got) == 3
         for g, w in zip(got, want):
             assert (g is None and w is None) or np.array_equal(g, w)
         assert node._js_misses == 0, 'the states after the reordered one were read by the layout again'
+        assert node._w_misses == 0
     finally:
         node.destroy_node()

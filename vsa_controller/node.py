@@ -76,7 +76,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from vsa_shared.cdr_read import JointStateLayout, JointStateView, Stamp
+from vsa_shared.cdr_read import JointStateLayout, JointStateView, Stamp, WrenchLayout, WrenchStampedView
 from vsa_shared.cdr_read import read as read_message
 from vsa_shared.param_check import ParamSpec
 from vsa_shared.ros_loop import WRITER_DEPTH, LeanLoop, prefer_synchronous_publishing, take_one
@@ -87,7 +87,7 @@ from vsa_shared.throttle import Throttle, log_throttled
 from .config import STRUCTURAL_DEFAULTS, STRUCTURAL_DOC, build
 from .controller import ControllerState, Measurement
 from .delay import (DELAY_PARAMS, MAX_LOOP_DELAY, DelayCompensator, ToolPass, check_loop_delay, errors_at,
-                    measured_errors, trajectory_value)
+                    measured_errors)
 from .gains import GAIN_NAMES, GAIN_TABLE, GainSpec, make_gains
 from .input_gate import InputGate
 from .lean_step import Answer, LeanStep, Measured
@@ -159,6 +159,15 @@ class _Pending(NamedTuple):
 
 #: joint states read field by field, without a hit of the learned layout, before the node stops learning it
 LAYOUT_RELEARN = 8
+
+
+def _pending(sec: int, nanosec: int, q: np.ndarray, qd: np.ndarray, stamp: Any, info: dict[str, int] | None
+             ) -> _Pending:
+    """The _Pending of a joint state stamped (sec, nanosec), with the middleware's message
+    info (its source and received timestamps, when given)."""
+    info = info or {}
+    return _Pending((sec, nanosec), sec + 1e-9 * nanosec, q, qd, stamp, int(info.get('source_timestamp', 0)),
+                    int(info.get('received_timestamp', 0)))
 
 
 def stamp_key(stamp: Any) -> tuple[int, int]:
@@ -289,6 +298,9 @@ class VSAControllerNode(LifecycleNode):
         self._js_idx: list[int] | None = None       # our joints in them (None: the same order)
         self._js_layout: JointStateLayout | None = None     # the serialized joint states' (exactly our joints)
         self._js_misses = 0                         # states since the layout last read one
+        self._w_layout: WrenchLayout | None = None   # the serialized wrenches'
+        self._w_misses = 0
+        self._f_nd_par: tuple[Any, list[tuple[float, float, float, float]]] = (None, [])
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
@@ -617,7 +629,7 @@ class VSAControllerNode(LifecycleNode):
         caller's frame on every call, suppressed or not)."""
         log_throttled(self.get_logger(), self._throttler, level, key, text, time.monotonic())
 
-    def _parse_joint_state(self, msg: Any) -> _Pending | None:
+    def _parse_joint_state(self, msg: Any, info: dict[str, int] | None = None) -> _Pending | None:
         names, position, velocity = msg.name, msg.position, msg.velocity
         if len(position) != len(names) or len(velocity) != len(names):
             self._log('error', 'js_lengths', f'joint state rejected: {len(names)} names, '
@@ -642,7 +654,7 @@ class VSAControllerNode(LifecycleNode):
             return None
         stamp = msg.header.stamp
         sec, nanosec = int(stamp.sec), int(stamp.nanosec)
-        return _Pending((sec, nanosec), sec + 1e-9 * nanosec, q, qd, stamp)
+        return _pending(sec, nanosec, q, qd, stamp, info)
 
     def _on_joint_state_bytes(self, data: bytes, info: dict[str, int]) -> None:
         """A serialized joint state (the subscription is raw): by the layout of the last ones
@@ -656,8 +668,8 @@ class VSAControllerNode(LifecycleNode):
             if all(map(math.isfinite, position)) and all(map(math.isfinite, velocity)):
                 self._js_misses = 0
                 self._arrived()
-                self._accept_state(_Pending((sec, nanosec), sec + 1e-9 * nanosec, np.array(position),
-                                            np.array(velocity), Stamp(sec, nanosec)), info)
+                self._accept_state(_pending(sec, nanosec, np.array(position), np.array(velocity),
+                                            Stamp(sec, nanosec), info))
                 return
         msg = read_message(data, JointState)
         self._on_joint_state(msg, info)
@@ -671,28 +683,41 @@ class VSAControllerNode(LifecycleNode):
                     self._js_layout = None
 
     def _on_wrench_bytes(self, data: bytes) -> None:
-        """A serialized wrench (the subscription is raw), read as a view."""
-        self._on_wrench(read_message(data, WrenchStamped))
+        """A serialized wrench (the subscription is raw): by the layout of the last ones where
+        it has it (cdr_read.WrenchLayout), else read as a view (_on_wrench)."""
+        layout = self._w_layout
+        got = layout.read(data) if layout is not None else None
+        if got is not None:
+            sec, nanosec, v = got
+            self._w_misses = 0
+            self._accept_wrench(sec, nanosec, layout.frame_id, [v[0], v[1], v[2]], [v[3], v[4], v[5]])
+            return
+        msg = read_message(data, WrenchStamped)
+        self._on_wrench(msg)
+        if self._w_misses < LAYOUT_RELEARN and isinstance(msg, WrenchStampedView):
+            self._w_misses += 1
+            try:
+                self._w_layout = WrenchLayout(data)
+            except ValueError:
+                self._w_layout = None
 
     def _on_joint_state(self, msg: Any, info: dict[str, int]) -> None:
         """A joint state (a JointState or a vsa_shared.cdr_read view of one)."""
         self._arrived()
-        new = self._parse_joint_state(msg)
+        new = self._parse_joint_state(msg, info)
         if new is None:
             self._input_gate.reject('joint_state', 'shape: names, positions and velocities do not match')
             self._count_rejections()
             return
-        self._accept_state(new, info)
+        self._accept_state(new)
 
-    def _accept_state(self, new: _Pending, info: dict[str, int]) -> None:
+    def _accept_state(self, new: _Pending) -> None:
         """A parsed joint state: the gate, then answered now or when its wrench comes."""
         reason = self._input_gate.joint_state(new.t, new.q, new.qd, self._clock_now())
         if reason is not None:          # implausible: answered like a missing sample (no command)
             self._count_rejections()
             self._log('error', 'js_implausible', f'joint state at t = {new.t:.4f} s rejected: {reason}')
             return
-        new = _Pending(new.key, new.t, new.q, new.qd, new.stamp, int(info.get('source_timestamp', 0)),
-                       int(info.get('received_timestamp', 0)))
         ns = new.key[0] * 1_000_000_000 + new.key[1]
         if self.mode == 'realtime' and self._last_state_ns is not None and ns > self._last_state_ns:
             self.counters['dropped_states'] += max(0, round((ns - self._last_state_ns) / self._T_ns) - 1)
@@ -802,18 +827,24 @@ class VSAControllerNode(LifecycleNode):
 
     def _on_wrench(self, msg: Any) -> None:
         """A wrench (a WrenchStamped or a vsa_shared.cdr_read view of one)."""
-        f, tq = msg.wrench.force, msg.wrench.torque
-        force_xyz = [f.x, f.y, f.z]
-        t_w = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        reason = self._input_gate.wrench(t_w, force_xyz, [tq.x, tq.y, tq.z], self._clock_now(),
-                                         frame_ok=msg.header.frame_id == self.wrench_frame)
+        f, tq, stamp = msg.wrench.force, msg.wrench.torque, msg.header.stamp
+        self._accept_wrench(stamp.sec, stamp.nanosec, msg.header.frame_id, [f.x, f.y, f.z], [tq.x, tq.y, tq.z])
+
+    def _accept_wrench(self, sec: int, nanosec: int, frame_id: str, force_xyz: list[float],
+                       torque_xyz: list[float]) -> None:
+        """A wrench stamped (sec, nanosec) in frame_id: the gate, kept by its stamp, and the
+        answer of the joint state that waits for it."""
+        t_w = sec + 1e-9 * nanosec
+        reason = self._input_gate.wrench(t_w, force_xyz, torque_xyz, self._clock_now(),
+                                         frame_ok=frame_id == self.wrench_frame)
         if reason is not None:          # never used: the stale path takes the last trusted one
             self._count_rejections()
-            self._log('error', 'wrench_rejected', f'wrench at t = {t_w:.4f} s in frame {msg.header.frame_id!r} '
+            self._log('error', 'wrench_rejected', f'wrench at t = {t_w:.4f} s in frame {frame_id!r} '
                       f'(need {self.wrench_frame!r}) rejected: {reason}')
             return
-        force = self._wrench_sign * np.array(force_xyz, dtype=float)
-        key = stamp_key(msg.header.stamp)
+        sign = self._wrench_sign                  # (+-1.0: exact, as the product of the arrays was)
+        force = np.array((sign * force_xyz[0], sign * force_xyz[1], sign * force_xyz[2]))
+        key = (int(sec), int(nanosec))
         self._last_wrench = self._wrenches[key] = (key[0] + 1e-9 * key[1], force)
         while len(self._wrenches) > STAMP_BUFFER:
             self._wrenches.popitem(last=False)
@@ -973,6 +1004,19 @@ class VSAControllerNode(LifecycleNode):
             e_p, e_f = errors_at(self._ctrl, x, p.t, f_n)
         return res, e_p, e_f
 
+    def _f_nd(self, t: float) -> np.ndarray:
+        """f_nd(t) (m,) [N] of the controller's CosineTrajectory: delay.trajectory_value's
+        operations, in the same order, on Python floats (math.cos; numpy's cos on (m,) arrays
+        costs more than the rest of it). Within an ulp of it (equal where both take the
+        platform's cos); f_nd here feeds the supervisor, the errors and the diagnostics, never
+        the step, which evaluates its own."""
+        traj, par = self._f_nd_par
+        if traj is not self._ctrl.f_nd:
+            traj = self._ctrl.f_nd
+            par = list(zip(traj.offset.tolist(), traj.amplitude.tolist(), traj.omega.tolist(), traj.phase.tolist()))
+            self._f_nd_par = (traj, par)
+        return np.array([o + a * math.cos(w * t + ph) for o, a, w, ph in par])
+
     def _answer(self, force: np.ndarray | None, stale: bool, t_wrench: float | None = None) -> None:
         """One control step for the pending joint state; ``force`` None = hold; ``t_wrench``
         [s] the stamp of the wrench ``force`` came from (None: the joint state's own)."""
@@ -985,7 +1029,7 @@ class VSAControllerNode(LifecycleNode):
         k = (p.key[0] * 1_000_000_000 + p.key[1]) // self._T_ns
         e = lazy = None
         self._frozen = True
-        f_nd = trajectory_value(self._ctrl.f_nd, p.t)      # f_nd(t) (m,) [N], once per step
+        f_nd = self._f_nd(p.t)                             # f_nd(t) (m,) [N], once per step
         if force is None or not self._active:     # (not active: the lifecycle's safe hold)
             tau, diag, f_n = self._ctrl.hold_torque(p.q, p.qd, float(self._value('hold_damping'))), None, None
         else:

@@ -160,6 +160,22 @@ def _floats(v: Any, size: int) -> list[float] | None:
     return None
 
 
+def _within(values: list[float], lo: Sequence[float], hi: Sequence[float]) -> bool:
+    """lo_i <= v_i <= hi_i for every i (False at a NaN): the gates' common case, a plain loop."""
+    for v, a, b in zip(values, lo, hi):
+        if not a <= v <= b:
+            return False
+    return True
+
+
+def _below(values: list[float], bound: Sequence[float]) -> bool:
+    """|v_i| <= bound_i for every i (False at a NaN)."""
+    for v, b in zip(values, bound):
+        if not abs(v) <= b:
+            return False
+    return True
+
+
 def check_joint_state(limits: GateLimits, q: Any, qd: Any) -> str | None:
     """None if the joint state is plausible, else why not.
 
@@ -169,8 +185,7 @@ def check_joint_state(limits: GateLimits, q: Any, qd: Any) -> str | None:
     n = len(limits.joints)
     ql, qdl = _floats(q, n), _floats(qd, n)
     if ql is not None and qdl is not None and all(map(math.isfinite, ql)) and all(map(math.isfinite, qdl)) \
-            and all(lo <= x <= hi for x, lo, hi in zip(ql, limits._q_lo, limits._q_hi)) \
-            and all(abs(x) <= v for x, v in zip(qdl, limits._qd_max)):
+            and _within(ql, limits._q_lo, limits._q_hi) and _below(qdl, limits._qd_max):
         return None                 # (the common case in Python floats; a reason from the checks below)
     q, why = _vector('q', q, n)
     if why:
@@ -196,7 +211,7 @@ def check_wrench(limits: GateLimits, force: Any, torque: Any) -> str | None:
     torque (3,) [N m] with every |M_i| <= torque_range, all finite; else why not."""
     fl, tl = _floats(force, 3), _floats(torque, 3)
     if fl is not None and tl is not None and all(map(math.isfinite, fl)) and all(map(math.isfinite, tl)) \
-            and all(abs(x) <= limits.force_range for x in fl) and all(abs(x) <= limits.torque_range for x in tl):
+            and _below(fl, (limits.force_range,) * 3) and _below(tl, (limits.torque_range,) * 3):
         return None                 # (the common case in Python floats; a reason from the checks below)
     for label, v, bound, unit, name in (('force', force, limits.force_range, 'N', 'gate.force_range'),
                                         ('torque', torque, limits.torque_range, 'N m', 'gate.torque_range')):

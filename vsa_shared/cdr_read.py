@@ -20,7 +20,7 @@ have got either way. Tests compare both on random messages.
 A writer of joint states sends the same frame_id, names and sequence lengths every time:
 ``JointStateLayout`` learns where the numbers lie from one message and reads the next ones
 with a few byte comparisons and two struct calls (1.2 us against 5.4 us for reading every
-field, two joints, in a tight loop).
+field, two joints, in a tight loop); ``WrenchLayout`` does the same for a wrench.
 """
 from __future__ import annotations
 
@@ -194,6 +194,33 @@ class JointStateLayout:
         return sec, nanosec, p.unpack_from(data, p_at), v.unpack_from(data, v_at)
 
 
+class WrenchLayout:
+    """JointStateLayout's counterpart for a WrenchStamped: learned from one message
+    (``data``; ValueError when it does not read as one), ``read`` takes a message with the
+    same frame_id (``frame_id``) and length with a byte comparison and two struct calls."""
+
+    def __init__(self, data: bytes) -> None:
+        try:
+            header, at = _header(data)
+        except (struct.error, UnicodeDecodeError) as err:
+            raise ValueError(f'not a WrenchStamped: {err}') from err
+        at += -(at - 4) % 8
+        if at + _XYZ2.size > len(data):
+            raise ValueError('not a WrenchStamped: too short')
+        self.frame_id = header.frame_id
+        self._size, self._at = len(data), at
+        self._frame_end = 16 + _U32.unpack_from(data, 12)[0]
+        self._frame = data[12:self._frame_end]
+
+    def read(self, data: bytes) -> tuple[int, int, tuple[float, ...]] | None:
+        """(sec, nanosec, (force x, y, z, torque x, y, z)) of ``data`` when it has this
+        layout, else None."""
+        if len(data) != self._size or data[:2] != _CDR_LE or data[12:self._frame_end] != self._frame or not _LITTLE:
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return sec, nanosec, _XYZ2.unpack_from(data, self._at)
+
+
 def wrench_stamped(data: bytes) -> WrenchStampedView | None:
     """A serialized geometry_msgs/WrenchStamped as a WrenchStampedView (None: see the module
     docstring)."""
@@ -217,4 +244,5 @@ def read(data: bytes, msg_type: type) -> Any:
 
 _READERS: dict[type, Any] = {JointState: joint_state, WrenchStamped: wrench_stamped}
 
-__all__ = ['JointStateLayout', 'JointStateView', 'WrenchStampedView', 'joint_state', 'read', 'wrench_stamped']
+__all__ = ['JointStateLayout', 'JointStateView', 'WrenchLayout', 'WrenchStampedView', 'joint_state', 'read',
+           'wrench_stamped']
