@@ -96,7 +96,7 @@ from .robust_gains import PREFIX as ROBUST_PREFIX
 from .robust_gains import ROBUST_TABLE
 from .node_messages import EffortArray, ScheduledEffort, StampedValues
 from .node_params import CONTROLLER_SPECS, validate_controller_parameters
-from .plausibility import GATE_SPECS, STAMP_TOL, adaptation_allowed, make_gate_limits
+from .plausibility import GATE_SPECS, adaptation_allowed, make_gate_limits, wrench_fresh
 from .supervisor import (PREFIX, SUPERVISOR_TABLE, SupervisorInput, initial_supervisor_state, input_from_step,
                          make_limits, quiet_state, safe_torque, supervise)
 
@@ -300,7 +300,6 @@ class VSAControllerNode(LifecycleNode):
         self._js_misses = 0                         # states since the layout last read one
         self._w_layout: WrenchLayout | None = None   # the serialized wrenches'
         self._w_misses = 0
-        self._f_nd_par: tuple[Any, list[tuple[float, float, float, float]]] = (None, [])
         self._grace = False
         self._wrenches: OrderedDict[tuple[int, int], tuple[float, np.ndarray]] = OrderedDict()
         self._last_wrench: tuple[float, np.ndarray] | None = None
@@ -944,8 +943,7 @@ class VSAControllerNode(LifecycleNode):
         commands acting over the horizon from _acting, the previous sample from _prev).
         None where it does not answer (no previous sample with L > 0, a kernel refusing its
         input or faulting): the public path answers then."""
-        age = p.t - (p.t if t_wrench is None else t_wrench)
-        age_ok = math.isfinite(age) and -STAMP_TOL <= age <= self._input_gate.limits.wrench_max_age + STAMP_TOL
+        age_ok = wrench_fresh(self._input_gate.limits, p.t if t_wrench is None else t_wrench, p.t)
         threshold = self._gains.contact_threshold
         if not L:
             return lean.answer(self._gains, self._state, p.q, p.qd, force, p.t, f_nd, stale, age_ok, threshold)
@@ -1005,17 +1003,9 @@ class VSAControllerNode(LifecycleNode):
         return res, e_p, e_f
 
     def _f_nd(self, t: float) -> np.ndarray:
-        """f_nd(t) (m,) [N] of the controller's CosineTrajectory: delay.trajectory_value's
-        operations, in the same order, on Python floats (math.cos; numpy's cos on (m,) arrays
-        costs more than the rest of it). Within an ulp of it (equal where both take the
-        platform's cos); f_nd here feeds the supervisor, the errors and the diagnostics, never
-        the step, which evaluates its own."""
-        traj, par = self._f_nd_par
-        if traj is not self._ctrl.f_nd:
-            traj = self._ctrl.f_nd
-            par = list(zip(traj.offset.tolist(), traj.amplitude.tolist(), traj.omega.tolist(), traj.phase.tolist()))
-            self._f_nd_par = (traj, par)
-        return np.array([o + a * math.cos(w * t + ph) for o, a, w, ph in par])
+        """f_nd(t) (m,) [N] (CosineTrajectory.value: within an ulp of numpy's; it feeds the
+        supervisor, the errors and the diagnostics, never the step, which evaluates its own)."""
+        return self._ctrl.f_nd.value(t)
 
     def _answer(self, force: np.ndarray | None, stale: bool, t_wrench: float | None = None) -> None:
         """One control step for the pending joint state; ``force`` None = hold; ``t_wrench``

@@ -100,6 +100,8 @@ class GateLimits:
         object.__setattr__(self, '_q_lo', (self.q_min - self.position_margin).tolist())
         object.__setattr__(self, '_q_hi', (self.q_max + self.position_margin).tolist())
         object.__setattr__(self, '_qd_max', (self.velocity_factor * self.qd_max).tolist())
+        object.__setattr__(self, '_force_bounds', (self.force_range,) * 3)       # (and check_wrench's)
+        object.__setattr__(self, '_torque_bounds', (self.torque_range,) * 3)
 
 
 def urdf_joint_limits(urdf_path: str, joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -211,7 +213,7 @@ def check_wrench(limits: GateLimits, force: Any, torque: Any) -> str | None:
     torque (3,) [N m] with every |M_i| <= torque_range, all finite; else why not."""
     fl, tl = _floats(force, 3), _floats(torque, 3)
     if fl is not None and tl is not None and all(map(math.isfinite, fl)) and all(map(math.isfinite, tl)) \
-            and _below(fl, (limits.force_range,) * 3) and _below(tl, (limits.torque_range,) * 3):
+            and _below(fl, limits._force_bounds) and _below(tl, limits._torque_bounds):
         return None                 # (the common case in Python floats; a reason from the checks below)
     for label, v, bound, unit, name in (('force', force, limits.force_range, 'N', 'gate.force_range'),
                                         ('torque', torque, limits.torque_range, 'N m', 'gate.torque_range')):
@@ -252,6 +254,14 @@ def check_stamp(limits: GateLimits, t: float, t_last: float | None, t_now: float
     return None
 
 
+def wrench_fresh(limits: GateLimits, t_wrench: float, t_state: float) -> bool:
+    """Whether a wrench stamped t_wrench [s] is fresh enough for the joint state stamped
+    t_state [s] to adapt on: its age t_state - t_wrench finite and in [0, wrench_max_age]
+    (each end within STAMP_TOL)."""
+    age = t_state - t_wrench
+    return math.isfinite(age) and -STAMP_TOL <= age <= limits.wrench_max_age + STAMP_TOL
+
+
 def adaptation_veto(limits: GateLimits, wrench_reason: str | None, t_wrench: float | None, t_state: float,
                     f_n: Any, contact_threshold: float) -> str | None:
     """None if (17) may adapt on this step, else why not.
@@ -266,12 +276,11 @@ def adaptation_veto(limits: GateLimits, wrench_reason: str | None, t_wrench: flo
         return f'wrench not trusted: {wrench_reason}'
     if t_wrench is None:
         return 'no wrench'
-    age = t_state - t_wrench
+    fresh = wrench_fresh(limits, t_wrench, t_state)
     fl = _floats(f_n, np.size(f_n)) if type(f_n) is np.ndarray and f_n.ndim == 1 else None
-    if fl and math.isfinite(age) and -STAMP_TOL <= age <= limits.wrench_max_age + STAMP_TOL \
-            and all(map(math.isfinite, fl)) and all(x <= -contact_threshold for x in fl):
+    if fl and fresh and all(map(math.isfinite, fl)) and all(x <= -contact_threshold for x in fl):
         return None                 # (the common case in Python floats; a reason from the checks below)
-    if not (math.isfinite(age) and -STAMP_TOL <= age <= limits.wrench_max_age + STAMP_TOL):
+    if not fresh:
         return f'wrench of {t_wrench:.9g} s is not fresh for the state of {t_state:.9g} s (gate.wrench_max_age)'
     f = np.atleast_1d(np.asarray(f_n, dtype=float))
     if f.size == 0 or not np.all(np.isfinite(f)):

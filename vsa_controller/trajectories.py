@@ -8,7 +8,9 @@ derivatives ((16), (21)).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,6 +43,19 @@ class CosineTrajectory:
         c, s = np.cos(arg), np.sin(arg)
         return (self.offset + self.amplitude * c, -self.amplitude * self.omega * s,
                 -self.amplitude * self.omega ** 2 * c)
+
+    @cached_property
+    def _terms(self) -> list[tuple[float, float, float, float]]:
+        """(offset, amplitude, omega, phase) per component as Python floats (made once)."""
+        return list(zip(self.offset.tolist(), self.amplitude.tolist(), self.omega.tolist(), self.phase.tolist()))
+
+    def value(self, t: float) -> np.ndarray:
+        """y(t) (p,) alone: offset + amplitude cos(omega t + phase), the same operations in
+        the same order per component on Python floats (math.cos; numpy's cos on (p,) arrays
+        costs more than the rest of it), so within an ulp of ``self(t)[0]`` (equal where both
+        take the platform's cos). For callers that need y every control period and not
+        bitwise numpy's (the controller node's f_nd for its supervisor and diagnostics)."""
+        return np.array([o + a * math.cos(w * t + ph) for o, a, w, ph in self._terms])
 
 
 def paper_r_pd() -> CosineTrajectory:

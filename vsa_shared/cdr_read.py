@@ -99,38 +99,56 @@ def _header(data: bytes) -> tuple[Header, int]:
     return Header(Stamp(sec, nanosec), frame_id), at
 
 
-def _doubles(data: bytes, at: int) -> tuple[array, int]:
-    """A float64 sequence at ``at`` (its count aligned to 4, its elements to 8)."""
+def _joint_state_fields(data: bytes, parts: list[tuple[int, int]] | None = None
+                        ) -> tuple[Header, list[str], list[tuple[int, int]]]:
+    """A serialized sensor_msgs/JointState's header, names and (count, offset of the values)
+    of its position, velocity and effort sequences (each count aligned to 4, its elements to
+    8); with ``parts`` given, the (start, end) of the bytes that fix its layout appended to
+    it (the frame_id, the names' count, each name, each sequence's count; not the padding
+    between them). ValueError, struct.error or UnicodeDecodeError when the bytes do not add up."""
+    header, at = _header(data)
+    keep = parts is not None
+    if keep:
+        parts.append((12, at))
     at += -(at - 4) % 4
     count = _U32.unpack_from(data, at)[0]
+    if keep:
+        parts.append((at, at + 4))
     at += 4
-    if count:
-        at += -(at - 4) % 8
-    end = at + 8 * count
-    if end > len(data):
-        raise ValueError('sequence past the end')
-    return array('d', data[at:end]), end          # (native order: little-endian, _header checked)
+    if count > len(data):
+        raise ValueError('too many names')
+    names = []
+    for _ in range(count):
+        begin = at + -(at - 4) % 4 if keep else at
+        name, at = _string(data, at)
+        names.append(name)
+        if keep:
+            parts.append((begin, at))
+    seqs = []
+    for _ in range(3):
+        at += -(at - 4) % 4
+        count = _U32.unpack_from(data, at)[0]
+        if keep:
+            parts.append((at, at + 4))
+        at += 4
+        if count:
+            at += -(at - 4) % 8
+        seqs.append((count, at))
+        at += 8 * count
+        if at > len(data):
+            raise ValueError('sequence past the end')
+    return header, names, seqs
 
 
 def joint_state(data: bytes) -> JointStateView | None:
     """A serialized sensor_msgs/JointState as a JointStateView (None: see the module docstring)."""
     try:
-        header, at = _header(data)
-        at += -(at - 4) % 4
-        count = _U32.unpack_from(data, at)[0]
-        at += 4
-        if count > len(data):
-            raise ValueError('too many names')
-        names = []
-        for _ in range(count):
-            name, at = _string(data, at)
-            names.append(name)
-        position, at = _doubles(data, at)
-        velocity, at = _doubles(data, at)
-        effort, at = _doubles(data, at)
+        header, names, ((n_p, p_at), (n_v, v_at), (n_e, e_at)) = _joint_state_fields(data)
     except (ValueError, struct.error, UnicodeDecodeError):
         return None
-    return JointStateView(header, names, position, velocity, effort)
+    # (array('d') reads native order: little-endian, _header checked)
+    return JointStateView(header, names, array('d', data[p_at:p_at + 8 * n_p]), array('d', data[v_at:v_at + 8 * n_v]),
+                          array('d', data[e_at:e_at + 8 * n_e]))
 
 
 class JointStateLayout:
@@ -146,34 +164,9 @@ class JointStateLayout:
     reads it field by field)."""
 
     def __init__(self, data: bytes) -> None:
+        parts: list[tuple[int, int]] = []
         try:
-            _header(data)
-            parts = [(12, _string(data, 12)[1])]        # (start, end) of the bytes that fix the layout
-            at = parts[0][1]
-            at += -(at - 4) % 4
-            count = _U32.unpack_from(data, at)[0]
-            parts.append((at, at + 4))
-            at += 4
-            if count > len(data):
-                raise ValueError('too many names')
-            names = []
-            for _ in range(count):
-                begin = at + -(at - 4) % 4
-                name, at = _string(data, at)
-                names.append(name)
-                parts.append((begin, at))
-            seqs = []
-            for _ in range(3):                  # position, velocity, effort: (count, values' offset)
-                at += -(at - 4) % 4
-                count = _U32.unpack_from(data, at)[0]
-                parts.append((at, at + 4))
-                at += 4
-                if count:
-                    at += -(at - 4) % 8
-                seqs.append((count, at))
-                at += 8 * count
-                if at > len(data):
-                    raise ValueError('sequence past the end')
+            _, names, seqs = _joint_state_fields(data, parts)
         except (struct.error, UnicodeDecodeError) as err:
             raise ValueError(f'not a JointState: {err}') from err
         (n_p, p_at), (n_v, v_at), _ = seqs
